@@ -1,0 +1,409 @@
+//! The versioned C ABI between the host and a plugin library.
+//!
+//! # Shape
+//! A library exports two symbols:
+//! * `seebelow_abi_version() -> u32`: read first; the host refuses any other version, naming
+//!   both. This function's signature never changes between versions.
+//! * `seebelow_library() -> *const LibraryDescriptor`: the library's metadata and one
+//!   [`PluginDescriptor`] per plugin, each with `create`/`destroy` and a role-specific table of
+//!   `extern "C"` functions (`*Vtable`).
+//!
+//! # Rules (both sides)
+//! * Only `#[repr(C)]` plain data crosses; slices travel as pointer + length ([`AbiSlice`]),
+//!   strings as UTF-8 pointer + length ([`AbiStr`]), never NUL-terminated.
+//! * Inputs are borrowed for the duration of the call. Outputs larger than a struct are written
+//!   as views into buffers the plugin owns; they stay valid until the next call on the same
+//!   instance, and the host copies them before that. Whoever allocates, frees: the host never
+//!   frees plugin memory and the plugin never frees host memory.
+//! * Every fallible call returns a [`Status`]; on failure the host reads
+//!   [`LibraryDescriptor::last_error`] (thread-local in the plugin) on the same thread, right away.
+//! * Panics never unwind across the boundary: the shims catch them, report [`STATUS_PANIC`] and
+//!   poison the instance, which refuses further calls.
+//! * The host keeps a library loaded for as long as any instance or descriptor from it lives
+//!   (in practice, for the life of the process).
+//! * Enum fields ([`crate::CommandMode`], [`crate::StrategyStatus`]) carry only the listed values.
+
+use std::ffi::c_void;
+use std::marker::PhantomData;
+
+use crate::types::*;
+
+/// The ABI version this SDK speaks. Bump on any change to a type or table in this module.
+pub const ABI_VERSION: u32 = 1;
+/// Symbol of the version function.
+pub const ABI_VERSION_SYMBOL: &str = "seebelow_abi_version";
+/// Symbol of the library descriptor function.
+pub const LIBRARY_SYMBOL: &str = "seebelow_library";
+/// The SDK's crate version, stamped into every library.
+pub const SDK_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Signature of `seebelow_abi_version`.
+pub type AbiVersionFn = unsafe extern "C" fn() -> u32;
+/// Signature of `seebelow_library`.
+pub type LibraryFn = unsafe extern "C" fn() -> *const LibraryDescriptor;
+
+/// Result code of a fallible ABI call.
+pub type Status = i32;
+/// The call succeeded.
+pub const STATUS_OK: Status = 0;
+/// The call failed; see `last_error`.
+pub const STATUS_ERROR: Status = 1;
+/// The plugin panicked; see `last_error`. The instance is poisoned.
+pub const STATUS_PANIC: Status = 2;
+
+/// A borrowed UTF-8 string.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct AbiStr {
+    /// First byte (may dangle when `len` is 0).
+    pub ptr: *const u8,
+    /// Length in bytes.
+    pub len: usize,
+}
+
+impl AbiStr {
+    /// The empty string.
+    pub const EMPTY: AbiStr = AbiStr {
+        ptr: std::ptr::null(),
+        len: 0,
+    };
+    /// Borrows a Rust string.
+    pub fn new(s: &str) -> Self {
+        Self {
+            ptr: s.as_ptr(),
+            len: s.len(),
+        }
+    }
+    /// Reads the string (invalid UTF-8 is replaced).
+    ///
+    /// # Safety
+    /// `ptr` must point to `len` readable bytes that outlive `'a` (or `len` must be 0).
+    pub unsafe fn as_str<'a>(&self) -> std::borrow::Cow<'a, str> {
+        if self.len == 0 || self.ptr.is_null() {
+            return std::borrow::Cow::Borrowed("");
+        }
+        // SAFETY: guaranteed by the caller.
+        let bytes = unsafe { std::slice::from_raw_parts(self.ptr, self.len) };
+        String::from_utf8_lossy(bytes)
+    }
+}
+
+/// A borrowed slice of plain data.
+#[repr(C)]
+#[derive(Debug)]
+pub struct AbiSlice<T> {
+    /// First element (may dangle when `len` is 0).
+    pub ptr: *const T,
+    /// Number of elements.
+    pub len: usize,
+    _marker: PhantomData<T>,
+}
+
+impl<T> Clone for AbiSlice<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for AbiSlice<T> {}
+
+impl<T> Default for AbiSlice<T> {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+impl<T> AbiSlice<T> {
+    /// The empty slice.
+    pub const EMPTY: AbiSlice<T> = AbiSlice {
+        ptr: std::ptr::null(),
+        len: 0,
+        _marker: PhantomData,
+    };
+    /// Borrows a Rust slice.
+    pub fn new(s: &[T]) -> Self {
+        Self {
+            ptr: s.as_ptr(),
+            len: s.len(),
+            _marker: PhantomData,
+        }
+    }
+    /// Reads the slice.
+    ///
+    /// # Safety
+    /// `ptr` must point to `len` initialised `T`s that outlive `'a` (or `len` must be 0).
+    pub unsafe fn as_slice<'a>(&self) -> &'a [T] {
+        if self.len == 0 || self.ptr.is_null() {
+            return &[];
+        }
+        // SAFETY: guaranteed by the caller.
+        unsafe { std::slice::from_raw_parts(self.ptr, self.len) }
+    }
+}
+
+/// A borrowed triangle mesh.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AbiMesh {
+    /// Vertex positions (m).
+    pub vertices: AbiSlice<Vec3>,
+    /// Triangles as vertex indices.
+    pub triangles: AbiSlice<[u32; 3]>,
+}
+
+/// A borrowed surface grid.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct AbiGrid {
+    /// Lattice geometry.
+    pub info: GridInfo,
+    /// `info.nu · info.nv` cells.
+    pub cells: AbiSlice<GridCell>,
+}
+
+/// A sampler's proposal: `exhausted = 1` means no cell is left.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AbiProposal {
+    /// 1 when no cell is left, else 0.
+    pub exhausted: u32,
+    /// The proposed cell when `exhausted` is 0.
+    pub cell: u32,
+}
+
+/// A registration result: views into the plugin's buffers.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct AbiRegistration {
+    /// The surface grid.
+    pub grid: AbiGrid,
+    /// The whole surface mesh.
+    pub surface_mesh: AbiMesh,
+    /// The mesh cropped to the ROI.
+    pub roi_mesh: AbiMesh,
+}
+
+/// The last error raised on this thread by the library.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct ErrorInfo {
+    /// [`crate::ErrorKind`] code.
+    pub kind: u32,
+    /// Message.
+    pub message: AbiStr,
+    /// Offending config key (dotted), or empty.
+    pub key: AbiStr,
+}
+
+/// Log levels passed to [`HostApi::log`].
+pub mod level {
+    /// Errors.
+    pub const ERROR: u32 = 1;
+    /// Warnings.
+    pub const WARN: u32 = 2;
+    /// Information.
+    pub const INFO: u32 = 3;
+    /// Debugging detail.
+    pub const DEBUG: u32 = 4;
+    /// Tracing detail.
+    pub const TRACE: u32 = 5;
+}
+
+/// Services the host offers a library; handed over once after loading.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct HostApi {
+    /// The host's ABI version.
+    pub abi_version: u32,
+    /// Emits a log line through the host's `tracing` (level from [`level`]).
+    pub log: unsafe extern "C" fn(level: u32, target: AbiStr, message: AbiStr),
+}
+
+/// What `create` receives besides the config text.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct CreateContext {
+    /// Seed for this instance.
+    pub seed: u64,
+    /// Trial number.
+    pub trial: u32,
+    /// The trial's run directory.
+    pub run_dir: AbiStr,
+    /// The world instance of the same library for this trial, or null. The host passes a world
+    /// only to plugins of the library that created it.
+    pub world: *mut c_void,
+}
+
+/// Creates an instance from TOML config text; writes the opaque instance to `out`.
+pub type CreateFn =
+    unsafe extern "C" fn(config: AbiStr, ctx: *const CreateContext, out: *mut *mut c_void) -> Status;
+/// Destroys an instance created by the same descriptor's `create`.
+pub type DestroyFn = unsafe extern "C" fn(instance: *mut c_void);
+
+/// One plugin in a library.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct PluginDescriptor {
+    /// Name used in experiment files.
+    pub name: AbiStr,
+    /// [`crate::Role`] code.
+    pub role: u32,
+    /// The plugin's version.
+    pub version: AbiStr,
+    /// One-line description.
+    pub description: AbiStr,
+    /// The default config, as TOML text.
+    pub default_config: AbiStr,
+    /// Constructor.
+    pub create: CreateFn,
+    /// Destructor.
+    pub destroy: DestroyFn,
+    /// The role's function table (`*const SamplerVtable` for a sampler, …).
+    pub vtable: *const c_void,
+}
+
+/// A library's metadata and plugins.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct LibraryDescriptor {
+    /// ABI version (equal to what `seebelow_abi_version` returned).
+    pub abi_version: u32,
+    /// Version of the SDK the library was built with.
+    pub sdk_version: AbiStr,
+    /// The library's crate name.
+    pub library_name: AbiStr,
+    /// The plugins it exports.
+    pub plugins: AbiSlice<PluginDescriptor>,
+    /// Receives the host's services; called once, before any `create`.
+    pub set_host: unsafe extern "C" fn(host: *const HostApi),
+    /// The last error raised on the calling thread.
+    pub last_error: unsafe extern "C" fn() -> ErrorInfo,
+}
+
+/// Functions of a world.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct WorldVtable {
+    /// Writes the ground-truth mesh view to `out` and 1 or 0 to `has`.
+    pub ground_truth: unsafe extern "C" fn(*mut c_void, out: *mut AbiMesh, has: *mut u8) -> Status,
+}
+
+/// Functions of a scene source.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct SceneSourceVtable {
+    /// Captures a cloud; writes a view of its points to `out`.
+    pub capture: unsafe extern "C" fn(*mut c_void, out: *mut AbiSlice<Vec3>) -> Status,
+}
+
+/// Functions of a force sensor.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct ForceSensorVtable {
+    /// Reads a sample at time `t` (s).
+    pub read: unsafe extern "C" fn(*mut c_void, t: f64, out: *mut ForceSample) -> Status,
+}
+
+/// Functions of a robot.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct RobotVtable {
+    /// Writes the current state.
+    pub state: unsafe extern "C" fn(*mut c_void, out: *mut RobotState) -> Status,
+    /// Sets the command.
+    pub command: unsafe extern "C" fn(*mut c_void, command: *const RobotCommand) -> Status,
+    /// Advances by `dt` (s) and writes the new state.
+    pub step: unsafe extern "C" fn(*mut c_void, dt: f64, out: *mut RobotState) -> Status,
+}
+
+/// Functions of a registration plugin.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct RegistrationVtable {
+    /// Registers a cloud; writes views of the result to `out`.
+    pub register:
+        unsafe extern "C" fn(*mut c_void, cloud: AbiSlice<Vec3>, out: *mut AbiRegistration) -> Status,
+}
+
+/// Functions of a sampler.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct SamplerVtable {
+    /// Proposes the next cell.
+    pub propose: unsafe extern "C" fn(
+        *mut c_void,
+        grid: *const AbiGrid,
+        history: AbiSlice<Observation>,
+        out: *mut AbiProposal,
+    ) -> Status,
+    /// Takes an observation.
+    pub observe: unsafe extern "C" fn(*mut c_void, observation: *const Observation) -> Status,
+    /// Writes a view of the per-cell estimate to `out`.
+    pub estimate: unsafe extern "C" fn(
+        *mut c_void,
+        grid: *const AbiGrid,
+        out: *mut AbiSlice<CellEstimate>,
+    ) -> Status,
+}
+
+/// Functions of a palpation strategy.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct StrategyVtable {
+    /// Starts a palpation.
+    pub begin: unsafe extern "C" fn(
+        *mut c_void,
+        target: *const GridCell,
+        input: *const ControlInput,
+    ) -> Status,
+    /// One tick.
+    pub step:
+        unsafe extern "C" fn(*mut c_void, input: *const ControlInput, out: *mut StrategyStep) -> Status,
+    /// The finished palpation's outcome.
+    pub outcome: unsafe extern "C" fn(*mut c_void, out: *mut Observation) -> Status,
+}
+
+/// Functions of a reconstructor.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct ReconstructorVtable {
+    /// Reconstructs; writes a view of the mesh to `out`.
+    pub reconstruct: unsafe extern "C" fn(
+        *mut c_void,
+        points: AbiSlice<Vec3>,
+        grid: *const GridInfo,
+        out: *mut AbiMesh,
+    ) -> Status,
+}
+
+impl AbiMesh {
+    /// Borrows a mesh.
+    pub fn new(mesh: &Mesh) -> Self {
+        Self {
+            vertices: AbiSlice::new(&mesh.vertices),
+            triangles: AbiSlice::new(&mesh.triangles),
+        }
+    }
+    /// Copies the viewed mesh.
+    ///
+    /// # Safety
+    /// Both slices must be valid (see [`AbiSlice::as_slice`]).
+    pub unsafe fn to_mesh(&self) -> Mesh {
+        // SAFETY: guaranteed by the caller.
+        unsafe {
+            Mesh {
+                vertices: self.vertices.as_slice().to_vec(),
+                triangles: self.triangles.as_slice().to_vec(),
+            }
+        }
+    }
+}
+
+impl AbiGrid {
+    /// Borrows a grid view.
+    pub fn new(grid: &GridView<'_>) -> Self {
+        Self {
+            info: grid.info,
+            cells: AbiSlice::new(grid.cells),
+        }
+    }
+}

@@ -1,0 +1,658 @@
+//! Plugin-side shims from the safe role traits to the C ABI, used by [`crate::export_plugins!`].
+//!
+//! Every shim catches panics, records errors in a thread-local for `last_error`, and keeps its
+//! output buffers inside the instance so that views handed to the host stay valid until the next
+//! call on that instance.
+
+use std::any::Any;
+use std::cell::RefCell;
+use std::ffi::c_void;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::Arc;
+
+use crate::abi::*;
+use crate::error::{ErrorKind, PluginError, PluginResult};
+use crate::roles::*;
+use crate::types::*;
+
+thread_local! {
+    static LAST_ERROR: RefCell<(u32, String, String)> = const { RefCell::new((0, String::new(), String::new())) };
+}
+
+fn set_error(err: &PluginError) {
+    LAST_ERROR.with(|e| {
+        let mut e = e.borrow_mut();
+        e.0 = err.kind as u32;
+        e.1.clear();
+        e.1.push_str(&err.message);
+        e.2.clear();
+        if let Some(k) = &err.key {
+            e.2.push_str(k);
+        }
+    });
+}
+
+/// `last_error` of every library: a view of this thread's last error.
+///
+/// # Safety
+/// The view is valid until the next failing call on this thread.
+pub unsafe extern "C" fn last_error() -> ErrorInfo {
+    LAST_ERROR.with(|e| {
+        let e = e.borrow();
+        ErrorInfo {
+            kind: e.0,
+            message: AbiStr::new(&e.1),
+            key: AbiStr::new(&e.2),
+        }
+    })
+}
+
+fn panic_message(payload: &(dyn Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "non-string panic payload".to_string()
+    }
+}
+
+/// Output buffers that back the views a plugin hands to the host.
+#[derive(Default)]
+struct Scratch {
+    points: Vec<Vec3>,
+    registration: RegistrationResult,
+    estimate: Vec<CellEstimate>,
+    mesh: Mesh,
+}
+
+/// The opaque state behind every instance pointer.
+struct Instance<T> {
+    plugin: T,
+    poisoned: bool,
+    scratch: Scratch,
+}
+
+/// A world as other plugins of its library see it.
+struct WorldSlot {
+    shared: Arc<dyn Any + Send + Sync>,
+    ground_truth: fn(&(dyn Any + Send + Sync)) -> PluginResult<Option<Mesh>>,
+}
+
+/// Runs `f` on the instance behind `inst`, catching panics and recording errors.
+///
+/// # Safety
+/// `inst` must be null or a pointer returned by `create` for an `Instance<T>`, not yet destroyed
+/// and not used concurrently.
+unsafe fn guard<T>(
+    inst: *mut c_void,
+    call: &str,
+    f: impl FnOnce(&mut T, &mut Scratch) -> PluginResult<()>,
+) -> Status {
+    if inst.is_null() {
+        set_error(&PluginError::input(format!("{call}: null instance")));
+        return STATUS_ERROR;
+    }
+    // SAFETY: guaranteed by the caller.
+    let inst = unsafe { &mut *(inst as *mut Instance<T>) };
+    if inst.poisoned {
+        set_error(&PluginError::new(format!(
+            "{call}: instance is poisoned by an earlier panic"
+        )));
+        return STATUS_ERROR;
+    }
+    match catch_unwind(AssertUnwindSafe(|| f(&mut inst.plugin, &mut inst.scratch))) {
+        Ok(Ok(())) => STATUS_OK,
+        Ok(Err(e)) => {
+            set_error(&e);
+            STATUS_ERROR
+        }
+        Err(payload) => {
+            inst.poisoned = true;
+            set_error(&PluginError {
+                kind: ErrorKind::Panic,
+                message: format!("panicked in {call}: {}", panic_message(payload.as_ref())),
+                key: None,
+            });
+            STATUS_PANIC
+        }
+    }
+}
+
+/// Writes `value` through `out`, failing on a null pointer.
+///
+/// # Safety
+/// `out` must be null or valid for writes.
+unsafe fn write_out<V>(out: *mut V, value: V) -> PluginResult<()> {
+    if out.is_null() {
+        return Err(PluginError::input("null output pointer"));
+    }
+    // SAFETY: guaranteed by the caller.
+    unsafe { out.write(value) };
+    Ok(())
+}
+
+/// Reads `*ptr`, failing on a null pointer.
+///
+/// # Safety
+/// `ptr` must be null or valid for reads.
+unsafe fn read_in<'a, V>(ptr: *const V) -> PluginResult<&'a V> {
+    // SAFETY: guaranteed by the caller.
+    unsafe { ptr.as_ref() }.ok_or_else(|| PluginError::input("null input pointer"))
+}
+
+/// Builds the safe [`Context`] from the ABI one.
+///
+/// # Safety
+/// `ctx` must be null or valid; its `world` must be null or a world instance of this library.
+unsafe fn context(ctx: *const CreateContext) -> Context {
+    // SAFETY: guaranteed by the caller.
+    let Some(ctx) = (unsafe { ctx.as_ref() }) else {
+        return Context::new(0, 0);
+    };
+    let world = if ctx.world.is_null() {
+        None
+    } else {
+        // SAFETY: the host only passes worlds created by this library's world `create`.
+        let slot = unsafe { &*(ctx.world as *const Instance<WorldSlot>) };
+        Some(slot.plugin.shared.clone())
+    };
+    Context {
+        seed: ctx.seed,
+        trial: ctx.trial,
+        // SAFETY: the host keeps the string alive for the call.
+        run_dir: unsafe { ctx.run_dir.as_str() }.into_owned(),
+        world,
+    }
+}
+
+/// Parses the config and constructs `T` behind a panic guard; boxes the state with `wrap`.
+///
+/// # Safety
+/// Pointers as in [`CreateFn`].
+unsafe fn create_with<T: Plugin, S>(
+    config: AbiStr,
+    ctx: *const CreateContext,
+    out: *mut *mut c_void,
+    wrap: impl FnOnce(T) -> S,
+) -> Status {
+    let result = catch_unwind(AssertUnwindSafe(|| -> PluginResult<*mut c_void> {
+        // SAFETY: the host keeps the config text alive for the call.
+        let text = unsafe { config.as_str() };
+        let cfg: T::Config = crate::parse_config(&text)?;
+        // SAFETY: forwarded from the caller.
+        let context = unsafe { context(ctx) };
+        let plugin = T::new(cfg, &context)?;
+        let inst = Instance {
+            plugin: wrap(plugin),
+            poisoned: false,
+            scratch: Scratch::default(),
+        };
+        Ok(Box::into_raw(Box::new(inst)) as *mut c_void)
+    }));
+    match result {
+        Ok(Ok(ptr)) => {
+            // SAFETY: forwarded from the caller.
+            match unsafe { write_out(out, ptr) } {
+                Ok(()) => STATUS_OK,
+                Err(e) => {
+                    // SAFETY: `ptr` came from Box::into_raw just above.
+                    drop(unsafe { Box::from_raw(ptr as *mut Instance<S>) });
+                    set_error(&e);
+                    STATUS_ERROR
+                }
+            }
+        }
+        Ok(Err(e)) => {
+            set_error(&e);
+            STATUS_ERROR
+        }
+        Err(payload) => {
+            set_error(&PluginError {
+                kind: ErrorKind::Panic,
+                message: format!("panicked in create: {}", panic_message(payload.as_ref())),
+                key: None,
+            });
+            STATUS_PANIC
+        }
+    }
+}
+
+unsafe extern "C" fn create<T: Plugin>(
+    config: AbiStr,
+    ctx: *const CreateContext,
+    out: *mut *mut c_void,
+) -> Status {
+    // SAFETY: forwarded from the host.
+    unsafe { create_with::<T, T>(config, ctx, out, |p| p) }
+}
+
+unsafe extern "C" fn destroy<S>(inst: *mut c_void) {
+    if inst.is_null() {
+        return;
+    }
+    // A panicking Drop must not unwind into the host.
+    let _ = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: the host calls destroy once, with a pointer from this descriptor's create.
+        drop(unsafe { Box::from_raw(inst as *mut Instance<S>) });
+    }));
+}
+
+fn descriptor<T: Plugin>(
+    role: Role,
+    version: &'static str,
+    create: CreateFn,
+    destroy: DestroyFn,
+    vtable: *const c_void,
+) -> PluginDescriptor {
+    let default_config = toml::to_string(&T::Config::default()).unwrap_or_default();
+    let default_config: &'static str = Box::leak(default_config.into_boxed_str());
+    PluginDescriptor {
+        name: AbiStr::new(T::NAME),
+        role: role as u32,
+        version: AbiStr::new(version),
+        description: AbiStr::new(T::DESCRIPTION),
+        default_config: AbiStr::new(default_config),
+        create,
+        destroy,
+        vtable,
+    }
+}
+
+fn leak<V>(v: V) -> *const c_void {
+    Box::leak(Box::new(v)) as *const V as *const c_void
+}
+
+/// Shims for [`World`].
+pub mod world {
+    use super::*;
+
+    fn ground_truth_of<W: World>(any: &(dyn Any + Send + Sync)) -> PluginResult<Option<Mesh>> {
+        match any.downcast_ref::<W>() {
+            Some(w) => w.ground_truth(),
+            None => Err(PluginError::new("world type mismatch")),
+        }
+    }
+
+    unsafe extern "C" fn create<W: World>(
+        config: AbiStr,
+        ctx: *const CreateContext,
+        out: *mut *mut c_void,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe {
+            create_with::<W, WorldSlot>(config, ctx, out, |w| WorldSlot {
+                shared: Arc::new(w),
+                ground_truth: ground_truth_of::<W>,
+            })
+        }
+    }
+
+    unsafe extern "C" fn ground_truth(inst: *mut c_void, out: *mut AbiMesh, has: *mut u8) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe {
+            guard::<WorldSlot>(inst, "ground_truth", |slot, scratch| {
+                let mesh = (slot.ground_truth)(slot.shared.as_ref())?;
+                let found = mesh.is_some();
+                scratch.mesh = mesh.unwrap_or_default();
+                write_out(out, AbiMesh::new(&scratch.mesh))?;
+                write_out(has, found as u8)
+            })
+        }
+    }
+
+    /// The descriptor of world type `W`.
+    pub fn descriptor<W: World>(version: &'static str) -> PluginDescriptor {
+        super::descriptor::<W>(
+            Role::World,
+            version,
+            create::<W>,
+            destroy::<WorldSlot>,
+            leak(WorldVtable { ground_truth }),
+        )
+    }
+}
+
+/// Shims for [`SceneSource`].
+pub mod scene_source {
+    use super::*;
+
+    unsafe extern "C" fn capture<T: SceneSource>(
+        inst: *mut c_void,
+        out: *mut AbiSlice<Vec3>,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe {
+            guard::<T>(inst, "capture", |p, s| {
+                s.points = p.capture()?;
+                write_out(out, AbiSlice::new(&s.points))
+            })
+        }
+    }
+
+    /// The descriptor of scene source `T`.
+    pub fn descriptor<T: SceneSource>(version: &'static str) -> PluginDescriptor {
+        super::descriptor::<T>(
+            Role::SceneSource,
+            version,
+            create::<T>,
+            destroy::<T>,
+            leak(SceneSourceVtable {
+                capture: capture::<T>,
+            }),
+        )
+    }
+}
+
+/// Shims for [`ForceSensor`].
+pub mod force_sensor {
+    use super::*;
+
+    unsafe extern "C" fn read<T: ForceSensor>(
+        inst: *mut c_void,
+        t: f64,
+        out: *mut ForceSample,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "read", |p, _| write_out(out, p.read(t)?)) }
+    }
+
+    /// The descriptor of force sensor `T`.
+    pub fn descriptor<T: ForceSensor>(version: &'static str) -> PluginDescriptor {
+        super::descriptor::<T>(
+            Role::ForceSensor,
+            version,
+            create::<T>,
+            destroy::<T>,
+            leak(ForceSensorVtable { read: read::<T> }),
+        )
+    }
+}
+
+/// Shims for [`Robot`].
+pub mod robot {
+    use super::*;
+
+    unsafe extern "C" fn state<T: Robot>(inst: *mut c_void, out: *mut RobotState) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "state", |p, _| write_out(out, p.state()?)) }
+    }
+    unsafe extern "C" fn command<T: Robot>(inst: *mut c_void, cmd: *const RobotCommand) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "command", |p, _| p.command(read_in(cmd)?)) }
+    }
+    unsafe extern "C" fn step<T: Robot>(inst: *mut c_void, dt: f64, out: *mut RobotState) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "step", |p, _| write_out(out, p.step(dt)?)) }
+    }
+
+    /// The descriptor of robot `T`.
+    pub fn descriptor<T: Robot>(version: &'static str) -> PluginDescriptor {
+        super::descriptor::<T>(
+            Role::Robot,
+            version,
+            create::<T>,
+            destroy::<T>,
+            leak(RobotVtable {
+                state: state::<T>,
+                command: command::<T>,
+                step: step::<T>,
+            }),
+        )
+    }
+}
+
+/// Shims for [`Registration`].
+pub mod registration {
+    use super::*;
+
+    unsafe extern "C" fn register<T: Registration>(
+        inst: *mut c_void,
+        cloud: AbiSlice<Vec3>,
+        out: *mut AbiRegistration,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe {
+            guard::<T>(inst, "register", |p, s| {
+                s.registration = p.register(cloud.as_slice())?;
+                let r = &s.registration;
+                write_out(
+                    out,
+                    AbiRegistration {
+                        grid: AbiGrid::new(&r.grid.view()),
+                        surface_mesh: AbiMesh::new(&r.surface_mesh),
+                        roi_mesh: AbiMesh::new(&r.roi_mesh),
+                    },
+                )
+            })
+        }
+    }
+
+    /// The descriptor of registration plugin `T`.
+    pub fn descriptor<T: Registration>(version: &'static str) -> PluginDescriptor {
+        super::descriptor::<T>(
+            Role::Registration,
+            version,
+            create::<T>,
+            destroy::<T>,
+            leak(RegistrationVtable {
+                register: register::<T>,
+            }),
+        )
+    }
+}
+
+/// Shims for [`Sampler`].
+pub mod sampler {
+    use super::*;
+
+    /// # Safety
+    /// `grid` must be null or valid, with a valid cell slice.
+    unsafe fn grid_view<'a>(grid: *const AbiGrid) -> PluginResult<GridView<'a>> {
+        // SAFETY: guaranteed by the caller.
+        let g = unsafe { read_in(grid)? };
+        Ok(GridView {
+            info: g.info,
+            // SAFETY: guaranteed by the caller.
+            cells: unsafe { g.cells.as_slice() },
+        })
+    }
+
+    unsafe extern "C" fn propose<T: Sampler>(
+        inst: *mut c_void,
+        grid: *const AbiGrid,
+        history: AbiSlice<Observation>,
+        out: *mut AbiProposal,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe {
+            guard::<T>(inst, "propose", |p, _| {
+                let proposal = p.propose(&grid_view(grid)?, history.as_slice())?;
+                let abi = match proposal {
+                    Proposal::Cell(cell) => AbiProposal { exhausted: 0, cell },
+                    Proposal::Exhausted => AbiProposal {
+                        exhausted: 1,
+                        cell: 0,
+                    },
+                };
+                write_out(out, abi)
+            })
+        }
+    }
+    unsafe extern "C" fn observe<T: Sampler>(inst: *mut c_void, obs: *const Observation) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "observe", |p, _| p.observe(read_in(obs)?)) }
+    }
+    unsafe extern "C" fn estimate<T: Sampler>(
+        inst: *mut c_void,
+        grid: *const AbiGrid,
+        out: *mut AbiSlice<CellEstimate>,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe {
+            guard::<T>(inst, "estimate", |p, s| {
+                s.estimate = p.estimate(&grid_view(grid)?)?;
+                write_out(out, AbiSlice::new(&s.estimate))
+            })
+        }
+    }
+
+    /// The descriptor of sampler `T`.
+    pub fn descriptor<T: Sampler>(version: &'static str) -> PluginDescriptor {
+        super::descriptor::<T>(
+            Role::Sampler,
+            version,
+            create::<T>,
+            destroy::<T>,
+            leak(SamplerVtable {
+                propose: propose::<T>,
+                observe: observe::<T>,
+                estimate: estimate::<T>,
+            }),
+        )
+    }
+}
+
+/// Shims for [`PalpationStrategy`].
+pub mod strategy {
+    use super::*;
+
+    unsafe extern "C" fn begin<T: PalpationStrategy>(
+        inst: *mut c_void,
+        target: *const GridCell,
+        input: *const ControlInput,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "begin", |p, _| p.begin(read_in(target)?, read_in(input)?)) }
+    }
+    unsafe extern "C" fn step<T: PalpationStrategy>(
+        inst: *mut c_void,
+        input: *const ControlInput,
+        out: *mut StrategyStep,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "step", |p, _| write_out(out, p.step(read_in(input)?)?)) }
+    }
+    unsafe extern "C" fn outcome<T: PalpationStrategy>(
+        inst: *mut c_void,
+        out: *mut Observation,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "outcome", |p, _| write_out(out, p.outcome()?)) }
+    }
+
+    /// The descriptor of palpation strategy `T`.
+    pub fn descriptor<T: PalpationStrategy>(version: &'static str) -> PluginDescriptor {
+        super::descriptor::<T>(
+            Role::PalpationStrategy,
+            version,
+            create::<T>,
+            destroy::<T>,
+            leak(StrategyVtable {
+                begin: begin::<T>,
+                step: step::<T>,
+                outcome: outcome::<T>,
+            }),
+        )
+    }
+}
+
+/// Shims for [`Reconstructor`].
+pub mod reconstructor {
+    use super::*;
+
+    unsafe extern "C" fn reconstruct<T: Reconstructor>(
+        inst: *mut c_void,
+        points: AbiSlice<Vec3>,
+        grid: *const GridInfo,
+        out: *mut AbiMesh,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe {
+            guard::<T>(inst, "reconstruct", |p, s| {
+                s.mesh = p.reconstruct(points.as_slice(), read_in(grid)?)?;
+                write_out(out, AbiMesh::new(&s.mesh))
+            })
+        }
+    }
+
+    /// The descriptor of reconstructor `T`.
+    pub fn descriptor<T: Reconstructor>(version: &'static str) -> PluginDescriptor {
+        super::descriptor::<T>(
+            Role::Reconstructor,
+            version,
+            create::<T>,
+            destroy::<T>,
+            leak(ReconstructorVtable {
+                reconstruct: reconstruct::<T>,
+            }),
+        )
+    }
+}
+
+/// The library descriptor and the plugin descriptors it points to, built once per load.
+pub struct LibraryBox {
+    descriptor: LibraryDescriptor,
+    _plugins: Vec<PluginDescriptor>,
+}
+
+// SAFETY: the descriptor only holds pointers to leaked, immutable data and to functions.
+unsafe impl Send for LibraryBox {}
+// SAFETY: as above; nothing behind the pointers is ever mutated.
+unsafe impl Sync for LibraryBox {}
+
+impl LibraryBox {
+    /// Builds the descriptor for a library named `name` exporting `plugins`.
+    pub fn new(name: &'static str, plugins: Vec<PluginDescriptor>) -> Self {
+        let descriptor = LibraryDescriptor {
+            abi_version: ABI_VERSION,
+            sdk_version: AbiStr::new(SDK_VERSION),
+            library_name: AbiStr::new(name),
+            plugins: AbiSlice::new(&plugins),
+            set_host: crate::log::set_host,
+            last_error,
+        };
+        Self {
+            descriptor,
+            _plugins: plugins,
+        }
+    }
+    /// Pointer to the descriptor, valid for the life of the box.
+    pub fn as_ptr(&self) -> *const LibraryDescriptor {
+        &self.descriptor
+    }
+}
+
+/// Exports plugin types as a seebelow library.
+///
+/// ```ignore
+/// seebelow_sdk::export_plugins!(sampler: MySampler);
+/// seebelow_sdk::export_plugins!(world: SimWorld, robot: SimRobot, force_sensor: SimLoadCell);
+/// ```
+/// Roles: `world`, `scene_source`, `force_sensor`, `robot`, `registration`, `sampler`,
+/// `strategy`, `reconstructor`. Use it once per crate, in a `cdylib`.
+#[macro_export]
+macro_rules! export_plugins {
+    ($($role:ident : $ty:ty),+ $(,)?) => {
+        /// The ABI version this library speaks.
+        #[unsafe(no_mangle)]
+        pub extern "C" fn seebelow_abi_version() -> u32 {
+            $crate::abi::ABI_VERSION
+        }
+
+        /// This library's descriptor.
+        #[unsafe(no_mangle)]
+        pub extern "C" fn seebelow_library() -> *const $crate::abi::LibraryDescriptor {
+            static LIBRARY: ::std::sync::OnceLock<$crate::export::LibraryBox> =
+                ::std::sync::OnceLock::new();
+            LIBRARY
+                .get_or_init(|| {
+                    $crate::export::LibraryBox::new(
+                        env!("CARGO_PKG_NAME"),
+                        vec![$($crate::export::$role::descriptor::<$ty>(env!("CARGO_PKG_VERSION"))),+],
+                    )
+                })
+                .as_ptr()
+        }
+    };
+}

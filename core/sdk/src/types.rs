@@ -1,0 +1,504 @@
+//! Plain data exchanged between the stages, all `#[repr(C)]` so it crosses the ABI as is.
+//!
+//! Units are SI everywhere: positions in metres, forces in newtons, times in seconds,
+//! angles in radians, stiffness in newtons per metre. Frames: unless a name says otherwise
+//! a vector is expressed in the robot's base frame (z up). The tool frame's z axis points
+//! along the probe, from the flange out through the tip, so pressing into tissue whose
+//! outward normal is `n` means the tool z axis is `-n`.
+
+use nalgebra::{Matrix3, Point3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A 3-vector (m, N, m/s, rad … as the field it sits in says).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vec3 {
+    /// x component.
+    pub x: f64,
+    /// y component.
+    pub y: f64,
+    /// z component.
+    pub z: f64,
+}
+
+impl Vec3 {
+    /// The zero vector.
+    pub const ZERO: Vec3 = Vec3::new(0.0, 0.0, 0.0);
+    /// The unit z vector.
+    pub const Z: Vec3 = Vec3::new(0.0, 0.0, 1.0);
+
+    /// Builds a vector from its components.
+    pub const fn new(x: f64, y: f64, z: f64) -> Self {
+        Self { x, y, z }
+    }
+    /// True when every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
+    }
+    /// As a nalgebra vector.
+    pub fn na(&self) -> Vector3<f64> {
+        Vector3::new(self.x, self.y, self.z)
+    }
+    /// As a nalgebra point.
+    pub fn point(&self) -> Point3<f64> {
+        Point3::new(self.x, self.y, self.z)
+    }
+    /// Euclidean norm.
+    pub fn norm(&self) -> f64 {
+        self.na().norm()
+    }
+}
+
+impl From<Vector3<f64>> for Vec3 {
+    fn from(v: Vector3<f64>) -> Self {
+        Vec3::new(v.x, v.y, v.z)
+    }
+}
+impl From<Point3<f64>> for Vec3 {
+    fn from(p: Point3<f64>) -> Self {
+        Vec3::new(p.x, p.y, p.z)
+    }
+}
+impl From<[f64; 3]> for Vec3 {
+    fn from(a: [f64; 3]) -> Self {
+        Vec3::new(a[0], a[1], a[2])
+    }
+}
+
+/// A unit quaternion `w + xi + yj + zk` (Hamilton convention).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Quat {
+    /// Scalar part.
+    pub w: f64,
+    /// i part.
+    pub x: f64,
+    /// j part.
+    pub y: f64,
+    /// k part.
+    pub z: f64,
+}
+
+impl Default for Quat {
+    fn default() -> Self {
+        Quat::IDENTITY
+    }
+}
+
+impl Quat {
+    /// The identity rotation.
+    pub const IDENTITY: Quat = Quat {
+        w: 1.0,
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+    };
+    /// True when every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.w.is_finite() && self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
+    }
+    /// As a nalgebra unit quaternion (renormalised).
+    pub fn na(&self) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(self.w, self.x, self.y, self.z))
+    }
+    /// The rotation matrix.
+    pub fn matrix(&self) -> Matrix3<f64> {
+        self.na().to_rotation_matrix().into_inner()
+    }
+}
+
+impl From<UnitQuaternion<f64>> for Quat {
+    fn from(q: UnitQuaternion<f64>) -> Self {
+        let q = q.into_inner();
+        Quat {
+            w: q.w,
+            x: q.i,
+            y: q.j,
+            z: q.k,
+        }
+    }
+}
+
+/// A rigid pose: position (m) and orientation of a frame in the base frame.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Origin of the frame (m).
+    pub position: Vec3,
+    /// Orientation of the frame.
+    pub orientation: Quat,
+}
+
+impl Pose {
+    /// True when position and orientation are finite.
+    pub fn is_finite(&self) -> bool {
+        self.position.is_finite() && self.orientation.is_finite()
+    }
+    /// The frame's z axis in the base frame (for the tool: the probe axis).
+    pub fn z_axis(&self) -> Vec3 {
+        Vec3::from(self.orientation.na() * Vector3::z())
+    }
+}
+
+/// Linear (m/s) and angular (rad/s) velocity.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Twist {
+    /// Linear velocity (m/s).
+    pub linear: Vec3,
+    /// Angular velocity (rad/s).
+    pub angular: Vec3,
+}
+
+/// Force (N) and torque (N·m).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Wrench {
+    /// Force (N).
+    pub force: Vec3,
+    /// Torque (N·m).
+    pub torque: Vec3,
+}
+
+impl Wrench {
+    /// True when force and torque are finite.
+    pub fn is_finite(&self) -> bool {
+        self.force.is_finite() && self.torque.is_finite()
+    }
+}
+
+/// The robot's state as it reports it.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RobotState {
+    /// Time of the state (s, on the experiment clock).
+    pub t: f64,
+    /// Tool-tip pose (the centre of the spherical tip) in the base frame.
+    pub pose: Pose,
+    /// Tool-tip twist in the base frame.
+    pub twist: Twist,
+    /// The robot's own estimate of the external wrench on the tool, base frame (N, N·m).
+    pub wrench_ext: Wrench,
+    /// Non-zero when the robot has tripped a fault (force limit, workspace …); see [`fault`].
+    pub fault: u32,
+}
+
+impl RobotState {
+    /// True when every number in the state is finite.
+    pub fn is_finite(&self) -> bool {
+        self.t.is_finite()
+            && self.pose.is_finite()
+            && self.twist.linear.is_finite()
+            && self.twist.angular.is_finite()
+            && self.wrench_ext.is_finite()
+    }
+}
+
+/// Robot fault codes ([`RobotState::fault`]); bits may combine.
+pub mod fault {
+    /// No fault.
+    pub const NONE: u32 = 0;
+    /// The contact force passed the robot's hard limit.
+    pub const FORCE_LIMIT: u32 = 1;
+    /// The tool left the robot's workspace.
+    pub const WORKSPACE: u32 = 2;
+    /// A command was not finite.
+    pub const BAD_COMMAND: u32 = 4;
+}
+
+/// How the robot should interpret a [`RobotCommand`].
+#[repr(u32)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum CommandMode {
+    /// Hold the current pose (the robot's own controller).
+    #[default]
+    Hold = 0,
+    /// Apply `wrench` at the tool (force/impedance control computed by the strategy),
+    /// while the robot's own controller keeps `target.orientation`.
+    Wrench = 1,
+    /// Track `target` with the robot's own Cartesian controller.
+    Pose = 2,
+}
+
+/// A command to the robot for one control tick.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RobotCommand {
+    /// How to read the rest of the command.
+    pub mode: CommandMode,
+    /// Commanded tool wrench in the base frame (N, N·m), for [`CommandMode::Wrench`].
+    pub wrench: Wrench,
+    /// Target pose; its orientation is used in every mode but `Hold`.
+    pub target: Pose,
+}
+
+impl RobotCommand {
+    /// A hold command.
+    pub fn hold() -> Self {
+        Self::default()
+    }
+    /// A pose-tracking command.
+    pub fn pose(target: Pose) -> Self {
+        Self {
+            mode: CommandMode::Pose,
+            wrench: Wrench::default(),
+            target,
+        }
+    }
+    /// A wrench command keeping `orientation`.
+    pub fn wrench(force: Vec3, orientation: Quat) -> Self {
+        Self {
+            mode: CommandMode::Wrench,
+            wrench: Wrench {
+                force,
+                torque: Vec3::ZERO,
+            },
+            target: Pose {
+                position: Vec3::ZERO,
+                orientation,
+            },
+        }
+    }
+    /// True when every number in the command is finite.
+    pub fn is_finite(&self) -> bool {
+        self.wrench.is_finite() && self.target.is_finite()
+    }
+}
+
+/// One reading of the tri-axial load cell and the IMU on the tool.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ForceSample {
+    /// Time of the reading (s).
+    pub t: f64,
+    /// Force in the load-cell (tool) frame (N). Raw from a sensor plugin; gravity
+    /// compensated once it has passed the core sensing stage.
+    pub force: Vec3,
+    /// IMU orientation of the tool as roll, pitch, yaw (rad, ZYX Euler).
+    pub rpy: Vec3,
+    /// 1 when the reading is fresh and valid, 0 for a dropout.
+    pub valid: u8,
+}
+
+/// The surface grid's geometry: a uniform (u, v) lattice in the ROI's plane frame.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GridInfo {
+    /// Number of cells along the frame's x axis (u).
+    pub nu: u32,
+    /// Number of cells along the frame's y axis (v).
+    pub nv: u32,
+    /// Cell spacing along u (m).
+    pub dx: f64,
+    /// Cell spacing along v (m).
+    pub dy: f64,
+    /// The plane frame: cell (u, v) sits above `origin + (u·dx, v·dy, 0)` in this frame.
+    pub frame: Pose,
+}
+
+impl GridInfo {
+    /// Total number of cells (`nu · nv`).
+    pub fn len(&self) -> usize {
+        self.nu as usize * self.nv as usize
+    }
+    /// True for a grid with no cells.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The linear index of (u, v) (row-major in v).
+    pub fn index(&self, u: u32, v: u32) -> Option<u32> {
+        (u < self.nu && v < self.nv).then(|| v * self.nu + u)
+    }
+    /// The (u, v) address of a linear index.
+    pub fn uv(&self, index: u32) -> (u32, u32) {
+        if self.nu == 0 {
+            return (0, 0);
+        }
+        (index % self.nu, index / self.nu)
+    }
+}
+
+/// One grid cell: its surface point and unit outward normal.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GridCell {
+    /// Column (along the frame's x axis).
+    pub u: u32,
+    /// Row (along the frame's y axis).
+    pub v: u32,
+    /// Surface point in the base frame (m).
+    pub point: Vec3,
+    /// Unit outward surface normal in the base frame.
+    pub normal: Vec3,
+    /// 1 when the cell lies on the surface, 0 when masked out (outside the footprint).
+    pub valid: u8,
+}
+
+/// A whole surface grid, owned.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Grid {
+    /// Lattice geometry.
+    pub info: GridInfo,
+    /// `info.len()` cells, row-major in v.
+    pub cells: Vec<GridCell>,
+}
+
+impl Grid {
+    /// A borrowed view.
+    pub fn view(&self) -> GridView<'_> {
+        GridView {
+            info: self.info,
+            cells: &self.cells,
+        }
+    }
+}
+
+/// A borrowed surface grid, as samplers and strategies see it.
+#[derive(Clone, Copy, Debug)]
+pub struct GridView<'a> {
+    /// Lattice geometry.
+    pub info: GridInfo,
+    /// `info.len()` cells, row-major in v.
+    pub cells: &'a [GridCell],
+}
+
+impl<'a> GridView<'a> {
+    /// The cell at a linear index.
+    pub fn cell(&self, index: u32) -> Option<&'a GridCell> {
+        self.cells.get(index as usize)
+    }
+    /// Indices of the valid cells.
+    pub fn valid_indices(&self) -> impl Iterator<Item = u32> + 'a {
+        self.cells
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.valid != 0)
+            .map(|(i, _)| i as u32)
+    }
+    /// The cell's 2D coordinates in the plane frame (m): `(u·dx, v·dy)`.
+    pub fn plane_xy(&self, index: u32) -> (f64, f64) {
+        let (u, v) = self.info.uv(index);
+        (u as f64 * self.info.dx, v as f64 * self.info.dy)
+    }
+}
+
+/// What one palpation found at a cell: the sampler's observation.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    /// Linear index of the palpated cell.
+    pub cell: u32,
+    /// Stiffness estimate k = f_z / d_z (N/m).
+    pub stiffness: f64,
+    /// 1 when the palpation classified the cell as tumor.
+    pub hit: u8,
+    /// Tip position at first contact (m).
+    pub contact: Vec3,
+    /// Tip position at maximum indentation (m).
+    pub deepest: Vec3,
+    /// Largest force along the tool axis during indentation (N).
+    pub max_force: f64,
+    /// Indentation depth since first contact, d_z (m).
+    pub displacement: f64,
+    /// Duration of the palpation (s, on the experiment clock).
+    pub duration: f64,
+}
+
+impl Observation {
+    /// True when all numeric fields are finite.
+    pub fn is_finite(&self) -> bool {
+        self.stiffness.is_finite()
+            && self.contact.is_finite()
+            && self.deepest.is_finite()
+            && self.max_force.is_finite()
+            && self.displacement.is_finite()
+            && self.duration.is_finite()
+    }
+}
+
+/// A sampler's answer to `propose`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Proposal {
+    /// Palpate this cell next (linear index).
+    Cell(u32),
+    /// No cell is left to palpate; the runtime ends the experiment.
+    Exhausted,
+}
+
+/// A sampler's current belief about one cell, for plots and the recorder.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CellEstimate {
+    /// Posterior mean of stiffness (N/m).
+    pub mean: f64,
+    /// Posterior standard deviation of stiffness (N/m).
+    pub std: f64,
+    /// Probability that the cell is tumor, in [0, 1].
+    pub p_tumor: f64,
+}
+
+/// What the control loop hands the palpation strategy each tick.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ControlInput {
+    /// Time (s).
+    pub t: f64,
+    /// Control period (s).
+    pub dt: f64,
+    /// Robot state.
+    pub robot: RobotState,
+    /// Gravity-compensated load-cell reading (tool frame).
+    pub force: ForceSample,
+}
+
+/// A strategy's state after a tick.
+#[repr(u32)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StrategyStatus {
+    /// Keep ticking.
+    #[default]
+    Running = 0,
+    /// The palpation is over; its outcome is ready.
+    Done = 1,
+}
+
+/// What a strategy returns from one tick.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StrategyStep {
+    /// Command for the robot (it passes the safety stage first).
+    pub command: RobotCommand,
+    /// Whether the palpation goes on.
+    pub status: StrategyStatus,
+    /// 1 when `waypoint` is a new trajectory waypoint to record.
+    pub emit_waypoint: u8,
+    /// Waypoint (tip position, m) when `emit_waypoint` is 1.
+    pub waypoint: Vec3,
+}
+
+/// A triangle mesh, owned.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Mesh {
+    /// Vertex positions (m).
+    pub vertices: Vec<Vec3>,
+    /// Triangles as vertex indices (counter-clockwise seen from outside).
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl Mesh {
+    /// True when the mesh has neither vertices nor triangles.
+    pub fn is_empty(&self) -> bool {
+        self.vertices.is_empty() && self.triangles.is_empty()
+    }
+}
+
+/// What a registration plugin produces from one scan.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RegistrationResult {
+    /// The surface grid the samplers search over.
+    pub grid: Grid,
+    /// The smooth surface mesh of the whole scan.
+    pub surface_mesh: Mesh,
+    /// The surface mesh cropped to the ROI.
+    pub roi_mesh: Mesh,
+}
