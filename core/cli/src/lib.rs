@@ -1,0 +1,1 @@
+//! seebelow cli.

@@ -1,0 +1,1 @@
+//! Control laws and sensing for seebelow: gravity compensation, probing, impedance control.

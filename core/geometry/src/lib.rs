@@ -1,0 +1,1 @@
+//! Geometry for seebelow: point clouds, PLY I/O, meshes, registration and evaluation.

@@ -1,0 +1,1 @@
+//! Gaussian-process regression for seebelow's samplers.
