@@ -1,1 +1,21 @@
-//! seebelow runtime.
+//! The seebelow runtime: experiment config, plugin loading, the actor graph of one trial,
+//! the fixed-step control loop with its safety stage, the clock and the recorder.
+//!
+//! The entry points are [`config::Experiment::load`], [`experiment::run`] and
+//! [`experiment::check`]; `docs/architecture.md` explains how the pieces fit.
+
+pub mod actors;
+pub mod clock;
+pub mod config;
+pub mod control;
+pub mod error;
+pub mod experiment;
+pub mod loader;
+pub mod plugin;
+pub mod recorder;
+pub mod safety;
+pub mod sensing;
+
+pub use config::Experiment;
+pub use error::{CallError, ConfigError, LoadError, RuntimeError};
+pub use experiment::{RunOptions, RunSummary, check, run};

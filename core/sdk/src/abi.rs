@@ -152,7 +152,7 @@ pub struct AbiMesh {
 
 /// A borrowed surface grid.
 #[repr(C)]
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub struct AbiGrid {
     /// Lattice geometry.
     pub info: GridInfo,
@@ -172,7 +172,7 @@ pub struct AbiProposal {
 
 /// A registration result: views into the plugin's buffers.
 #[repr(C)]
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub struct AbiRegistration {
     /// The surface grid.
     pub grid: AbiGrid,

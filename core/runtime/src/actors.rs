@@ -1,0 +1,154 @@
+//! The stage actors. Each owns one plugin handle and answers at the palpation rate; the trial
+//! driver ([`crate::experiment`]) sends them the messages of one palpation cycle in order:
+//! capture → register → (propose → palpate → observe)* → estimate → reconstruct.
+
+use std::sync::Arc;
+
+use actix::prelude::*;
+use crossbeam::channel::Sender;
+use seebelow_sdk::*;
+
+use crate::control::{Job, PalpationReport, PalpationRequest};
+use crate::error::RuntimeError;
+use crate::plugin::{ReconstructorHandle, RegistrationHandle, SamplerHandle, SceneHandle};
+
+/// Captures a point cloud.
+#[derive(Message)]
+#[rtype(result = "Result<Vec<Vec3>, RuntimeError>")]
+pub struct Capture;
+
+/// The sensing stage: the scene source.
+pub struct SensingActor(pub SceneHandle);
+
+impl Actor for SensingActor {
+    type Context = actix::Context<Self>;
+}
+
+impl Handler<Capture> for SensingActor {
+    type Result = Result<Vec<Vec3>, RuntimeError>;
+    fn handle(&mut self, _: Capture, _: &mut Self::Context) -> Self::Result {
+        Ok(self.0.capture()?)
+    }
+}
+
+/// Registers a cloud.
+#[derive(Message)]
+#[rtype(result = "Result<RegistrationResult, RuntimeError>")]
+pub struct Register(pub Vec<Vec3>);
+
+/// The registration stage.
+pub struct RegistrationActor(pub RegistrationHandle);
+
+impl Actor for RegistrationActor {
+    type Context = actix::Context<Self>;
+}
+
+impl Handler<Register> for RegistrationActor {
+    type Result = Result<RegistrationResult, RuntimeError>;
+    fn handle(&mut self, msg: Register, _: &mut Self::Context) -> Self::Result {
+        Ok(self.0.register(&msg.0)?)
+    }
+}
+
+/// Asks for the next cell.
+#[derive(Message)]
+#[rtype(result = "Result<Proposal, RuntimeError>")]
+pub struct Propose;
+
+/// Hands an observation to the sampler.
+#[derive(Message)]
+#[rtype(result = "Result<(), RuntimeError>")]
+pub struct Observe(pub Observation);
+
+/// Asks for the sampler's estimate.
+#[derive(Message)]
+#[rtype(result = "Result<Vec<CellEstimate>, RuntimeError>")]
+pub struct Estimate;
+
+/// The search stage: the sampler, the grid and the history of observations.
+pub struct SearchActor {
+    /// The sampler.
+    pub sampler: SamplerHandle,
+    /// The surface grid.
+    pub grid: Arc<Grid>,
+    /// Every observation so far, in order.
+    pub history: Vec<Observation>,
+}
+
+impl Actor for SearchActor {
+    type Context = actix::Context<Self>;
+}
+
+impl Handler<Propose> for SearchActor {
+    type Result = Result<Proposal, RuntimeError>;
+    fn handle(&mut self, _: Propose, _: &mut Self::Context) -> Self::Result {
+        Ok(self.sampler.propose(&self.grid.view(), &self.history)?)
+    }
+}
+
+impl Handler<Observe> for SearchActor {
+    type Result = Result<(), RuntimeError>;
+    fn handle(&mut self, msg: Observe, _: &mut Self::Context) -> Self::Result {
+        self.history.push(msg.0);
+        Ok(self.sampler.observe(&msg.0)?)
+    }
+}
+
+impl Handler<Estimate> for SearchActor {
+    type Result = Result<Vec<CellEstimate>, RuntimeError>;
+    fn handle(&mut self, _: Estimate, _: &mut Self::Context) -> Self::Result {
+        Ok(self.sampler.estimate(&self.grid.view())?)
+    }
+}
+
+/// Runs one palpation on the control thread.
+#[derive(Message)]
+#[rtype(result = "Result<PalpationReport, RuntimeError>")]
+pub struct Palpate(pub PalpationRequest);
+
+/// The control stage: a front for the control thread.
+pub struct ControlActor {
+    /// Job channel of the control thread.
+    pub jobs: Sender<Job>,
+}
+
+impl Actor for ControlActor {
+    type Context = actix::Context<Self>;
+}
+
+impl Handler<Palpate> for ControlActor {
+    type Result = ResponseFuture<Result<PalpationReport, RuntimeError>>;
+    fn handle(&mut self, msg: Palpate, _: &mut Self::Context) -> Self::Result {
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        let sent = self.jobs.send((msg.0, tx));
+        Box::pin(async move {
+            sent.map_err(|_| RuntimeError::Internal("the control thread has stopped".into()))?;
+            rx.await
+                .map_err(|_| RuntimeError::Internal("the control thread died".into()))?
+        })
+    }
+}
+
+/// Reconstructs the tumor surface.
+#[derive(Message)]
+#[rtype(result = "Result<Mesh, RuntimeError>")]
+pub struct Reconstruct {
+    /// Palpation points (m).
+    pub points: Vec<Vec3>,
+    /// The grid's geometry.
+    pub grid: GridInfo,
+}
+
+/// The reconstruction stage.
+pub struct ReconstructionActor(pub ReconstructorHandle);
+
+impl Actor for ReconstructionActor {
+    type Context = actix::Context<Self>;
+}
+
+impl Handler<Reconstruct> for ReconstructionActor {
+    type Result = Result<Mesh, RuntimeError>;
+    fn handle(&mut self, msg: Reconstruct, _: &mut Self::Context) -> Self::Result {
+        Ok(self.0.reconstruct(&msg.points, &msg.grid)?)
+    }
+}

@@ -1,0 +1,690 @@
+//! Experiment files: loading with `extends`, `--set` overrides, validation with file/line/column
+//! errors, and the typed core sections.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use schemars::JsonSchema;
+use seebelow_sdk::Role;
+use serde::{Deserialize, Serialize};
+use toml::{Table, Value};
+
+use crate::error::{ConfigError, Location};
+
+/// How the experiment clock runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClockMode {
+    /// Simulated time, advanced as fast as the CPU allows; deterministic.
+    #[default]
+    Virtual,
+    /// Paced to the wall clock; tick overruns are recorded.
+    Realtime,
+}
+
+/// `[experiment]`: what to run.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentSection {
+    /// Name of the experiment (used for the default run directory).
+    pub name: String,
+    /// Free-text description.
+    #[serde(default)]
+    pub description: String,
+    /// Experiment seed; trial and plugin seeds derive from it.
+    #[serde(default)]
+    pub seed: u64,
+    /// Number of seeded trials.
+    #[serde(default = "one")]
+    pub trials: u32,
+    /// Palpation budget per trial.
+    pub palpations: u32,
+    /// Clock mode.
+    #[serde(default)]
+    pub clock: ClockMode,
+}
+
+fn one() -> u32 {
+    1
+}
+
+/// `[plugins]`: where to look for plugin libraries.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PluginsSection {
+    /// Directories searched for plugin libraries, relative to the config file.
+    #[serde(default)]
+    pub paths: Vec<String>,
+}
+
+/// `[control]`: the fixed-step control loop.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlSection {
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// Longest a palpation may take before the runtime ends it (s, experiment clock).
+    pub max_palpation_s: f64,
+}
+
+impl Default for ControlSection {
+    fn default() -> Self {
+        Self {
+            rate_hz: 1000.0,
+            max_palpation_s: 30.0,
+        }
+    }
+}
+
+/// `[safety]`: limits the runtime's safety stage enforces on every command.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetySection {
+    /// Largest commanded force (N), the admissible force f_adm.
+    pub max_command_force_n: f64,
+    /// Measured contact force above which the robot is retracted at once (N).
+    pub hard_force_limit_n: f64,
+    /// Largest tip speed (m/s); faster commands are scaled down.
+    pub max_speed_m_s: f64,
+    /// Distance the tip backs off along the tool axis when retracting (m).
+    pub retract_distance_m: f64,
+    /// Margin added around the ROI box to form the allowed workspace (m).
+    pub workspace_margin_m: f64,
+    /// Longest a force-sensor dropout may last before the robot is retracted (s).
+    pub sensor_timeout_s: f64,
+}
+
+impl Default for SafetySection {
+    fn default() -> Self {
+        Self {
+            max_command_force_n: 10.0,
+            hard_force_limit_n: 15.0,
+            max_speed_m_s: 0.1,
+            retract_distance_m: 0.02,
+            workspace_margin_m: 0.03,
+            sensor_timeout_s: 0.05,
+        }
+    }
+}
+
+/// `[sensing]`: the load-cell calibration applied before the strategy sees the force.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensingSection {
+    /// Apply gravity compensation.
+    pub gravity_compensation: bool,
+    /// Load-cell offset to remove (N, sensor frame).
+    pub offset_n: [f64; 3],
+    /// Mass of the tip hanging on the load cell (kg).
+    pub tip_mass_kg: f64,
+    /// Gravitational acceleration (m/s²).
+    pub gravity_m_s2: f64,
+}
+
+impl Default for SensingSection {
+    fn default() -> Self {
+        Self {
+            gravity_compensation: false,
+            offset_n: [0.0; 3],
+            tip_mass_kg: 0.0,
+            gravity_m_s2: 9.81,
+        }
+    }
+}
+
+/// `[recorder]`: what the recorder writes.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecorderSection {
+    /// Record contour/probing waypoints.
+    pub waypoints: bool,
+    /// Write the sampler's estimate after every palpation (`estimates.csv`), not only at the end.
+    pub estimate_every_palpation: bool,
+}
+
+impl Default for RecorderSection {
+    fn default() -> Self {
+        Self {
+            waypoints: true,
+            estimate_every_palpation: false,
+        }
+    }
+}
+
+/// A role table: the plugin's name, optionally its library, and the plugin's own config.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RoleTable {
+    /// Plugin name (`plugin = "…"`).
+    pub plugin: String,
+    /// Explicit library file (`library = "…"`), resolved against the config file.
+    pub library: Option<PathBuf>,
+    /// Everything else in the table, handed to the plugin as TOML text.
+    pub config: Table,
+}
+
+/// Schema-only mirror of a role table (for `seebelow schema`).
+#[derive(JsonSchema)]
+#[allow(dead_code)]
+struct RoleTableSchema {
+    /// Plugin name, as listed by `seebelow plugins`.
+    plugin: String,
+    /// Explicit library file, instead of searching the plugin paths.
+    library: Option<String>,
+    /// The plugin's own config keys (see the plugin's default config).
+    #[serde(flatten)]
+    config: BTreeMap<String, serde_json::Value>,
+}
+
+/// Schema-only mirror of a whole experiment file.
+#[derive(JsonSchema)]
+#[allow(dead_code)]
+struct ExperimentSchema {
+    /// Path of a base file whose keys this one overrides.
+    extends: Option<String>,
+    experiment: ExperimentSection,
+    plugins: Option<PluginsSection>,
+    control: Option<ControlSection>,
+    safety: Option<SafetySection>,
+    sensing: Option<SensingSection>,
+    recorder: Option<RecorderSection>,
+    world: Option<RoleTableSchema>,
+    scene: RoleTableSchema,
+    force_sensor: RoleTableSchema,
+    robot: RoleTableSchema,
+    registration: RoleTableSchema,
+    sampler: RoleTableSchema,
+    strategy: RoleTableSchema,
+    reconstructor: RoleTableSchema,
+}
+
+/// The JSON Schema of an experiment file, pretty-printed.
+pub fn json_schema() -> String {
+    let schema = schemars::schema_for!(ExperimentSchema);
+    serde_json::to_string_pretty(&schema).unwrap_or_default()
+}
+
+/// Where each key of the merged config was written.
+#[derive(Clone, Debug, Default)]
+pub struct SourceMap {
+    keys: BTreeMap<String, Location>,
+    files: Vec<PathBuf>,
+}
+
+impl SourceMap {
+    /// The location of a dotted key, or of its closest written parent.
+    pub fn locate(&self, key: &str) -> Option<Location> {
+        let mut k = key;
+        loop {
+            if let Some(loc) = self.keys.get(k) {
+                return Some(loc.clone());
+            }
+            k = &k[..k.rfind('.')?];
+        }
+    }
+    /// The files read, base first.
+    pub fn files(&self) -> &[PathBuf] {
+        &self.files
+    }
+}
+
+/// A loaded, merged and validated experiment.
+#[derive(Clone, Debug)]
+pub struct Experiment {
+    /// The file the experiment was loaded from.
+    pub path: PathBuf,
+    /// The merged table (after `extends` and `--set`), as written to `config.resolved.toml`.
+    pub table: Table,
+    /// `[experiment]`.
+    pub experiment: ExperimentSection,
+    /// `[plugins]`.
+    pub plugins: PluginsSection,
+    /// `[control]`.
+    pub control: ControlSection,
+    /// `[safety]`.
+    pub safety: SafetySection,
+    /// `[sensing]`.
+    pub sensing: SensingSection,
+    /// `[recorder]`.
+    pub recorder: RecorderSection,
+    /// One table per role that the experiment names (world is optional).
+    pub roles: BTreeMap<Role, RoleTable>,
+    /// Where each key came from.
+    pub sources: SourceMap,
+}
+
+const CORE_SECTIONS: [&str; 7] = [
+    "experiment",
+    "plugins",
+    "control",
+    "safety",
+    "sensing",
+    "recorder",
+    "extends",
+];
+
+impl Experiment {
+    /// Loads an experiment file, following `extends`, then applies `--set` overrides.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Self, ConfigError> {
+        let mut sources = SourceMap::default();
+        let mut table = load_chain(path, &mut sources, 0)?;
+        for o in overrides {
+            apply_override(&mut table, o, &mut sources)?;
+        }
+        Self::from_table(path, table, sources)
+    }
+
+    /// Validates a merged table.
+    pub fn from_table(path: &Path, table: Table, sources: SourceMap) -> Result<Self, ConfigError> {
+        let err_at = |key: &str, message: String| ConfigError::Invalid {
+            location: sources.locate(key).unwrap_or_else(|| Location::file(path)),
+            key: key.to_string(),
+            message,
+        };
+        let role_tables: Vec<&str> = Role::ALL.iter().map(|r| r.table()).collect();
+        for key in table.keys() {
+            if !CORE_SECTIONS.contains(&key.as_str()) && !role_tables.contains(&key.as_str()) {
+                let mut known: Vec<&str> = CORE_SECTIONS.to_vec();
+                known.extend(&role_tables);
+                return Err(err_at(
+                    key,
+                    format!("unknown key `{key}`; expected one of: {}", known.join(", ")),
+                ));
+            }
+        }
+        fn section<T: serde::de::DeserializeOwned + Default>(
+            table: &Table,
+            name: &str,
+            err_at: &dyn Fn(&str, String) -> ConfigError,
+        ) -> Result<T, ConfigError> {
+            match table.get(name) {
+                None => Ok(T::default()),
+                Some(Value::Table(t)) => T::deserialize(Value::Table(t.clone())).map_err(|e| {
+                    let msg = e.message().trim().to_string();
+                    let key = quoted(&msg)
+                        .map(|k| format!("{name}.{k}"))
+                        .unwrap_or(name.to_string());
+                    err_at(&key, msg)
+                }),
+                Some(_) => Err(err_at(name, format!("`{name}` must be a table"))),
+            }
+        }
+        let experiment_value = table
+            .get("experiment")
+            .ok_or_else(|| err_at("experiment", "missing the [experiment] table".into()))?;
+        let experiment = ExperimentSection::deserialize(experiment_value.clone()).map_err(|e| {
+            let msg = e.message().trim().to_string();
+            let key = quoted(&msg)
+                .map(|k| format!("experiment.{k}"))
+                .unwrap_or("experiment".into());
+            err_at(&key, msg)
+        })?;
+        if experiment.trials == 0 {
+            return Err(err_at("experiment.trials", "trials must be at least 1".into()));
+        }
+        let plugins: PluginsSection = section(&table, "plugins", &err_at)?;
+        let control: ControlSection = section(&table, "control", &err_at)?;
+        if !(control.rate_hz.is_finite() && control.rate_hz > 0.0) {
+            return Err(err_at("control.rate_hz", "rate_hz must be positive".into()));
+        }
+        if !(control.max_palpation_s.is_finite() && control.max_palpation_s > 0.0) {
+            return Err(err_at(
+                "control.max_palpation_s",
+                "max_palpation_s must be positive".into(),
+            ));
+        }
+        let safety: SafetySection = section(&table, "safety", &err_at)?;
+        let sensing: SensingSection = section(&table, "sensing", &err_at)?;
+        let recorder: RecorderSection = section(&table, "recorder", &err_at)?;
+
+        let base_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        let mut roles = BTreeMap::new();
+        for role in Role::ALL {
+            let name = role.table();
+            let Some(value) = table.get(name) else {
+                if role == Role::World {
+                    continue;
+                }
+                return Err(err_at(
+                    name,
+                    format!("missing the [{name}] table naming the {role} plugin"),
+                ));
+            };
+            let Value::Table(t) = value else {
+                return Err(err_at(name, format!("`{name}` must be a table")));
+            };
+            let mut config = t.clone();
+            let plugin = match config.remove("plugin") {
+                Some(Value::String(s)) => s,
+                Some(_) => {
+                    return Err(err_at(
+                        &format!("{name}.plugin"),
+                        "`plugin` must be a string".into(),
+                    ));
+                }
+                None => {
+                    return Err(err_at(
+                        name,
+                        format!("[{name}] needs `plugin = \"NAME\"` (see `seebelow plugins`)"),
+                    ));
+                }
+            };
+            let library = match config.remove("library") {
+                Some(Value::String(s)) => {
+                    let file = sources
+                        .locate(&format!("{name}.library"))
+                        .map(|l| l.file)
+                        .unwrap_or_else(|| path.to_path_buf());
+                    Some(file.parent().unwrap_or(&base_dir).join(s))
+                }
+                Some(_) => {
+                    return Err(err_at(
+                        &format!("{name}.library"),
+                        "`library` must be a string".into(),
+                    ));
+                }
+                None => None,
+            };
+            roles.insert(
+                role,
+                RoleTable {
+                    plugin,
+                    library,
+                    config,
+                },
+            );
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            table,
+            experiment,
+            plugins,
+            control,
+            safety,
+            sensing,
+            recorder,
+            roles,
+            sources,
+        })
+    }
+
+    /// Plugin search directories named by the config, resolved against the file that set them.
+    pub fn plugin_dirs(&self) -> Vec<PathBuf> {
+        let file = self
+            .sources
+            .locate("plugins.paths")
+            .map(|l| l.file)
+            .unwrap_or_else(|| self.path.clone());
+        let base = file.parent().unwrap_or(Path::new(".")).to_path_buf();
+        self.plugins.paths.iter().map(|p| base.join(p)).collect()
+    }
+
+    /// The merged config as TOML text.
+    pub fn resolved_toml(&self) -> String {
+        toml::to_string(&self.table).unwrap_or_default()
+    }
+
+    /// Maps a plugin's config error on `key` (relative to its role table) to a located error.
+    pub fn plugin_config_error(&self, role: Role, key: Option<&str>, message: &str) -> ConfigError {
+        let full = match key {
+            Some(k) => format!("{}.{}", role.table(), k),
+            None => role.table().to_string(),
+        };
+        ConfigError::Invalid {
+            location: self
+                .sources
+                .locate(&full)
+                .unwrap_or_else(|| Location::file(&self.path)),
+            key: full,
+            message: message.to_string(),
+        }
+    }
+}
+
+fn quoted(message: &str) -> Option<String> {
+    let start = message.find('`')? + 1;
+    let len = message[start..].find('`')?;
+    Some(message[start..start + len].to_string())
+}
+
+/// Reads one file and everything it extends, merged (base first).
+fn load_chain(path: &Path, sources: &mut SourceMap, depth: usize) -> Result<Table, ConfigError> {
+    if depth > 16 {
+        return Err(ConfigError::Invalid {
+            location: Location::file(path),
+            key: "extends".into(),
+            message: "`extends` chain is deeper than 16 files (a cycle?)".into(),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut table: Table = toml::from_str(&text).map_err(|e| ConfigError::Syntax {
+        location: Location::at(path, &text, e.span().map(|s| s.start).unwrap_or(0)),
+        message: e.message().trim().to_string(),
+    })?;
+    let mut own = BTreeMap::new();
+    if let Ok(spanned) = toml::de::DeTable::parse(&text) {
+        collect_spans(path, &text, "", spanned.get_ref(), &mut own);
+    }
+    let base = match table.remove("extends") {
+        None => None,
+        Some(Value::String(rel)) => {
+            let base_path = path.parent().unwrap_or(Path::new(".")).join(&rel);
+            if !base_path.exists() {
+                return Err(ConfigError::Invalid {
+                    location: own
+                        .get("extends")
+                        .cloned()
+                        .unwrap_or_else(|| Location::file(path)),
+                    key: "extends".into(),
+                    message: format!("extended file `{}` does not exist", base_path.display()),
+                });
+            }
+            Some(load_chain(&base_path, sources, depth + 1)?)
+        }
+        Some(_) => {
+            return Err(ConfigError::Invalid {
+                location: own
+                    .get("extends")
+                    .cloned()
+                    .unwrap_or_else(|| Location::file(path)),
+                key: "extends".into(),
+                message: "`extends` must be a path string".into(),
+            });
+        }
+    };
+    sources.files.push(path.to_path_buf());
+    sources.keys.extend(own);
+    Ok(match base {
+        Some(mut base) => {
+            merge(&mut base, table);
+            base
+        }
+        None => table,
+    })
+}
+
+fn collect_spans(
+    path: &Path,
+    text: &str,
+    prefix: &str,
+    table: &toml::de::DeTable<'_>,
+    out: &mut BTreeMap<String, Location>,
+) {
+    for (key, value) in table.iter() {
+        let name = if prefix.is_empty() {
+            key.get_ref().to_string()
+        } else {
+            format!("{prefix}.{}", key.get_ref())
+        };
+        out.insert(name.clone(), Location::at(path, text, key.span().start));
+        if let toml::de::DeValue::Table(t) = value.get_ref() {
+            collect_spans(path, text, &name, t, out);
+        }
+    }
+}
+
+/// Deep-merges `over` into `base`: tables merge, everything else is replaced.
+pub fn merge(base: &mut Table, over: Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(Value::Table(b)), Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+/// Applies one `key.path=value` override; the value is TOML, or a bare string.
+fn apply_override(table: &mut Table, spec: &str, sources: &mut SourceMap) -> Result<(), ConfigError> {
+    let bad = |message: String| ConfigError::Override {
+        spec: spec.to_string(),
+        message,
+    };
+    let (key, raw) = spec
+        .split_once('=')
+        .ok_or_else(|| bad("expected KEY.PATH=VALUE".into()))?;
+    let key = key.trim();
+    if key.is_empty() || key.split('.').any(|p| p.is_empty()) {
+        return Err(bad("empty key".into()));
+    }
+    let raw = raw.trim();
+    let value = toml::from_str::<Table>(&format!("v = {raw}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| Value::String(raw.to_string()));
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut cur = table;
+    for (i, part) in parts[..parts.len() - 1].iter().enumerate() {
+        let entry = cur
+            .entry(part.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
+        cur = match entry {
+            Value::Table(t) => t,
+            _ => {
+                return Err(bad(format!(
+                    "`{}` is not a table",
+                    parts[..=i].join(".")
+                )));
+            }
+        };
+    }
+    cur.insert(parts[parts.len() - 1].to_string(), value);
+    sources.keys.insert(
+        key.to_string(),
+        Location {
+            file: PathBuf::from(format!("--set {spec}")),
+            line: 0,
+            column: 0,
+        },
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    const ROLES: &str = r#"
+[scene]
+plugin = "s"
+[force_sensor]
+plugin = "f"
+[robot]
+plugin = "r"
+[registration]
+plugin = "g"
+[sampler]
+plugin = "a"
+x = 1
+[strategy]
+plugin = "t"
+[reconstructor]
+plugin = "c"
+"#;
+
+    #[test]
+    fn extends_and_set_override_in_order() {
+        let dir = tempfile::tempdir().unwrap();
+        write(
+            dir.path(),
+            "base.toml",
+            &format!("[experiment]\nname = \"b\"\npalpations = 5\n{ROLES}"),
+        );
+        let child = write(
+            dir.path(),
+            "child.toml",
+            "extends = \"base.toml\"\n[experiment]\nname = \"c\"\n[sampler]\nplugin = \"z\"\n",
+        );
+        let e = Experiment::load(&child, &["experiment.palpations=7".into()]).unwrap();
+        assert_eq!(e.experiment.name, "c");
+        assert_eq!(e.experiment.palpations, 7);
+        let s = &e.roles[&Role::Sampler];
+        assert_eq!(s.plugin, "z");
+        assert_eq!(s.config.get("x"), Some(&Value::Integer(1)), "base keys survive");
+        assert_eq!(e.sources.files().len(), 2);
+    }
+
+    #[test]
+    fn unknown_core_key_names_file_line_and_column() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "x.toml",
+            &format!("[experiment]\nname = \"b\"\npalpations = 5\n  bogus = 1\n{ROLES}"),
+        );
+        let err = Experiment::load(&p, &[]).unwrap_err();
+        let ConfigError::Invalid { location, key, .. } = &err else {
+            panic!("{err}")
+        };
+        assert_eq!(key, "experiment.bogus");
+        assert_eq!((location.line, location.column), (4, 3));
+        assert!(err.to_string().contains("x.toml:4:3"), "{err}");
+    }
+
+    #[test]
+    fn unknown_top_level_table_is_rejected() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "x.toml",
+            &format!("[experiment]\nname = \"b\"\npalpations = 5\n{ROLES}\n[samplr]\nplugin = \"a\"\n"),
+        );
+        let err = Experiment::load(&p, &[]).unwrap_err();
+        assert!(err.to_string().contains("unknown key `samplr`"), "{err}");
+        assert!(err.to_string().contains("x.toml:20:2"), "{err}");
+    }
+
+    #[test]
+    fn bad_override_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            "x.toml",
+            &format!("[experiment]\nname = \"b\"\npalpations = 5\n{ROLES}"),
+        );
+        assert!(Experiment::load(&p, &["nothing".into()]).is_err());
+        assert!(Experiment::load(&p, &["experiment.name.x=1".into()]).is_err());
+        let e = Experiment::load(&p, &["sampler.mode=fast".into()]).unwrap();
+        assert_eq!(
+            e.roles[&Role::Sampler].config.get("mode"),
+            Some(&Value::String("fast".into()))
+        );
+    }
+
+    #[test]
+    fn schema_mentions_every_section() {
+        let s = json_schema();
+        for k in ["experiment", "sampler", "safety", "palpations"] {
+            assert!(s.contains(k), "{k}");
+        }
+    }
+}

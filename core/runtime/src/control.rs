@@ -1,0 +1,209 @@
+//! The fixed-step control loop: robot + force sensor + palpation strategy + safety stage.
+//!
+//! It runs on its own thread. The control actor hands it one palpation at a time over a
+//! channel and gets one report back when the palpation is over; nothing crosses a mailbox per
+//! tick.
+
+use std::thread::JoinHandle;
+
+use crossbeam::channel::{Receiver, Sender};
+use seebelow_sdk::*;
+use serde::Serialize;
+
+use crate::clock::Clock;
+use crate::error::{CallError, RuntimeError};
+use crate::plugin::{ForceSensorHandle, RobotHandle, StrategyHandle};
+use crate::safety::{Cause, SafetyEvent, SafetyStage, Verdict};
+use crate::sensing::Sensing;
+
+/// A recorded trajectory waypoint.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Waypoint {
+    /// Time (s).
+    pub t: f64,
+    /// Tip position (m).
+    pub p: Vec3,
+}
+
+/// One palpation to run.
+#[derive(Clone, Copy, Debug)]
+pub struct PalpationRequest {
+    /// The palpation's number in the trial (0-based).
+    pub number: u32,
+    /// Linear index of the target cell.
+    pub cell_index: u32,
+    /// The target cell.
+    pub cell: GridCell,
+}
+
+/// What one palpation produced.
+#[derive(Clone, Debug)]
+pub struct PalpationReport {
+    /// The outcome, with `cell` filled in.
+    pub observation: Observation,
+    /// Waypoints emitted by the strategy.
+    pub waypoints: Vec<Waypoint>,
+    /// Safety interventions.
+    pub safety: Vec<SafetyEvent>,
+    /// Control ticks run.
+    pub ticks: u64,
+    /// Clock overruns during the palpation (real-time clock only).
+    pub overruns: u64,
+    /// True when the runtime ended the palpation (safety retract or timeout).
+    pub aborted: bool,
+    /// True when the palpation hit `max_palpation_s`.
+    pub timed_out: bool,
+}
+
+/// The devices and the strategy the loop drives.
+pub struct ControlLoop {
+    /// The robot.
+    pub robot: RobotHandle,
+    /// The load cell.
+    pub sensor: ForceSensorHandle,
+    /// The palpation strategy.
+    pub strategy: StrategyHandle,
+    /// The clock.
+    pub clock: Box<dyn Clock>,
+    /// The safety stage.
+    pub safety: SafetyStage,
+    /// Load-cell calibration.
+    pub sensing: Sensing,
+    /// Longest palpation (s).
+    pub max_palpation_s: f64,
+    /// Longest retract (s).
+    pub max_retract_s: f64,
+}
+
+impl ControlLoop {
+    fn input(&mut self, robot: RobotState) -> Result<ControlInput, CallError> {
+        let t = self.clock.now();
+        let raw = self.sensor.read(t)?;
+        Ok(ControlInput {
+            t,
+            dt: self.clock.dt(),
+            robot,
+            force: self.sensing.apply(&raw),
+        })
+    }
+
+    /// One tick of the devices: command, step, read.
+    fn advance(&mut self, command: &RobotCommand) -> Result<ControlInput, CallError> {
+        self.robot.command(command)?;
+        let state = self.robot.step(self.clock.dt())?;
+        self.clock.tick();
+        self.input(state)
+    }
+
+    /// Backs the tip off along the tool axis until it has moved the retract distance.
+    fn retract(&mut self, mut input: ControlInput) -> Result<u64, CallError> {
+        let cmd = self.safety.retract_command(&input.robot.pose);
+        let start = input.robot.pose.position.na();
+        let goal = self.safety.retract_distance() * 0.95;
+        let end = input.t + self.max_retract_s;
+        let mut ticks = 0;
+        while (input.robot.pose.position.na() - start).norm() < goal && input.t < end {
+            input = self.advance(&cmd)?;
+            ticks += 1;
+        }
+        self.robot.command(&RobotCommand::hold())?;
+        Ok(ticks)
+    }
+
+    /// Runs one palpation to its end.
+    pub fn palpate(&mut self, req: &PalpationRequest) -> Result<PalpationReport, RuntimeError> {
+        let overruns0 = self.clock.overruns();
+        let state = self.robot.state()?;
+        let mut input = self.input(state)?;
+        let t0 = input.t;
+        self.safety.begin_palpation(t0);
+        self.strategy.begin(&req.cell, &input)?;
+        let mut waypoints = Vec::new();
+        let mut ticks = 0u64;
+        let mut aborted = false;
+        let mut timed_out = false;
+        loop {
+            let step = self.strategy.step(&input)?;
+            if step.emit_waypoint != 0 {
+                waypoints.push(Waypoint {
+                    t: input.t,
+                    p: step.waypoint,
+                });
+            }
+            let cmd = match self.safety.filter(&step.command, &input) {
+                Verdict::Pass(cmd) => cmd,
+                Verdict::Retract => {
+                    aborted = true;
+                    ticks += self.retract(input)?;
+                    break;
+                }
+            };
+            if step.status == StrategyStatus::Done {
+                break;
+            }
+            input = self.advance(&cmd)?;
+            ticks += 1;
+            if input.t - t0 >= self.max_palpation_s {
+                timed_out = true;
+                aborted = true;
+                ticks += self.retract(input)?;
+                break;
+            }
+        }
+        let events = std::mem::take(&mut self.safety.events);
+        if events.iter().any(|e| e.cause == Cause::NonFiniteCommand) {
+            return Err(RuntimeError::Call(CallError {
+                plugin: self.strategy.name().to_string(),
+                role: Role::PalpationStrategy,
+                call: "step",
+                failure: crate::error::Failure::NonFinite,
+                message: "command is not finite; the safety stage retracted the robot".into(),
+                key: None,
+            }));
+        }
+        let mut observation = self.strategy.outcome()?;
+        observation.cell = req.cell_index;
+        Ok(PalpationReport {
+            observation,
+            waypoints,
+            safety: events,
+            ticks,
+            overruns: self.clock.overruns() - overruns0,
+            aborted,
+            timed_out,
+        })
+    }
+}
+
+/// A palpation request with its reply channel.
+pub type Job = (
+    PalpationRequest,
+    tokio::sync::oneshot::Sender<Result<PalpationReport, RuntimeError>>,
+);
+
+/// The control thread: send jobs, drop the sender to stop it.
+pub struct ControlThread {
+    /// Where to send jobs.
+    pub jobs: Sender<Job>,
+    /// The thread.
+    pub handle: JoinHandle<()>,
+}
+
+/// Starts the control loop on its own thread.
+pub fn spawn(mut control: ControlLoop, name: String) -> Result<ControlThread, RuntimeError> {
+    let (tx, rx): (Sender<Job>, Receiver<Job>) = crossbeam::channel::bounded(1);
+    let handle = std::thread::Builder::new()
+        .name(name)
+        .spawn(move || {
+            while let Ok((req, reply)) = rx.recv() {
+                let result = control.palpate(&req);
+                let failed = result.is_err();
+                let _ = reply.send(result);
+                if failed {
+                    break;
+                }
+            }
+        })
+        .map_err(|e| RuntimeError::Internal(format!("cannot start the control thread: {e}")))?;
+    Ok(ControlThread { jobs: tx, handle })
+}

@@ -1,0 +1,258 @@
+//! The runtime's typed errors.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use seebelow_sdk::{ErrorKind, Role};
+use thiserror::Error;
+
+/// A position in a config file (1-based line and column; 0 when unknown).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Location {
+    /// The file (or `--set …` for a command-line override).
+    pub file: PathBuf,
+    /// Line, 1-based.
+    pub line: usize,
+    /// Column, 1-based (in characters).
+    pub column: usize,
+}
+
+impl Location {
+    /// A location naming only a file.
+    pub fn file(path: &Path) -> Self {
+        Self {
+            file: path.to_path_buf(),
+            line: 0,
+            column: 0,
+        }
+    }
+    /// The location of byte `offset` in `text`, read from `path`.
+    pub fn at(path: &Path, text: &str, offset: usize) -> Self {
+        let offset = offset.min(text.len());
+        let before = &text[..text.floor_char_boundary(offset)];
+        let line = before.matches('\n').count() + 1;
+        let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        Self {
+            file: path.to_path_buf(),
+            line,
+            column,
+        }
+    }
+}
+
+impl fmt::Display for Location {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.line == 0 {
+            write!(f, "{}", self.file.display())
+        } else {
+            write!(f, "{}:{}:{}", self.file.display(), self.line, self.column)
+        }
+    }
+}
+
+/// A config problem, located.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML.
+    #[error("{location}: invalid TOML: {message}")]
+    Syntax {
+        /// Where.
+        location: Location,
+        /// The parser's message.
+        message: String,
+    },
+    /// A key is unknown or its value is invalid.
+    #[error("{location}: key `{key}`: {message}")]
+    Invalid {
+        /// Where the key was written.
+        location: Location,
+        /// The dotted key.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A `--set` override is malformed.
+    #[error("--set {spec}: {message}")]
+    Override {
+        /// The override as given.
+        spec: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// A problem loading a plugin library or finding a plugin.
+#[derive(Debug, Error)]
+pub enum LoadError {
+    /// The library could not be opened.
+    #[error("cannot load plugin library {}: {message}", path.display())]
+    Open {
+        /// The library.
+        path: PathBuf,
+        /// The loader's message.
+        message: String,
+    },
+    /// A required symbol is missing.
+    #[error("{} is not a seebelow plugin library: missing symbol `{symbol}`", path.display())]
+    NotAPlugin {
+        /// The library.
+        path: PathBuf,
+        /// The missing symbol.
+        symbol: &'static str,
+    },
+    /// The library speaks another ABI version.
+    #[error(
+        "{} was built for plugin ABI version {found}, but this host speaks ABI version {expected}; rebuild the plugin against seebelow-sdk with ABI {expected}",
+        path.display()
+    )]
+    AbiMismatch {
+        /// The library.
+        path: PathBuf,
+        /// Its ABI version.
+        found: u32,
+        /// The host's ABI version.
+        expected: u32,
+    },
+    /// The library's descriptor is malformed.
+    #[error("{}: malformed plugin descriptor: {message}", path.display())]
+    Malformed {
+        /// The library.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// No plugin of that name and role was found.
+    #[error("{}", not_found_message(name, *role, available, skipped))]
+    NotFound {
+        /// The name asked for.
+        name: String,
+        /// The role asked for.
+        role: Role,
+        /// Names of the plugins of that role that are available.
+        available: Vec<String>,
+        /// Libraries that were skipped while scanning, with the reason.
+        skipped: Vec<String>,
+    },
+    /// The plugin exists but plays another role.
+    #[error("plugin `{name}` is a {actual} plugin, but [{}] needs a {expected} plugin", expected.table())]
+    WrongRole {
+        /// The plugin.
+        name: String,
+        /// The role the table needs.
+        expected: Role,
+        /// The role it plays.
+        actual: Role,
+    },
+    /// Two libraries export the same plugin name.
+    #[error("plugin `{name}` is exported by two libraries: {} and {}", first.display(), second.display())]
+    Duplicate {
+        /// The plugin name.
+        name: String,
+        /// One library.
+        first: PathBuf,
+        /// The other.
+        second: PathBuf,
+    },
+}
+
+fn not_found_message(name: &str, role: Role, available: &[String], skipped: &[String]) -> String {
+    let mut s = format!("no {role} plugin named `{name}`");
+    if available.is_empty() {
+        s.push_str(&format!("; no {role} plugins were found (check [plugins] paths)"));
+    } else {
+        s.push_str(&format!("; available {role} plugins: {}", available.join(", ")));
+    }
+    for k in skipped {
+        s.push_str(&format!("\n  skipped: {k}"));
+    }
+    s
+}
+
+/// How a plugin call failed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Failure {
+    /// The plugin returned an error (or panicked, `ErrorKind::Panic`).
+    Plugin(ErrorKind),
+    /// The plugin returned a non-finite number.
+    NonFinite,
+    /// The plugin returned something inconsistent (an invalid cell, a wrong length …).
+    Invalid,
+}
+
+/// A failed call into a plugin, naming the plugin and the call.
+#[derive(Clone, Debug, Error, PartialEq)]
+#[error("plugin `{plugin}` ({role}) failed in `{call}`: {}{message}", failure_prefix(failure))]
+pub struct CallError {
+    /// The plugin's name.
+    pub plugin: String,
+    /// Its role.
+    pub role: Role,
+    /// The call that failed.
+    pub call: &'static str,
+    /// How it failed.
+    pub failure: Failure,
+    /// The message.
+    pub message: String,
+    /// For config errors: the offending key, relative to the plugin's table.
+    pub key: Option<String>,
+}
+
+fn failure_prefix(f: &Failure) -> &'static str {
+    match f {
+        Failure::Plugin(ErrorKind::Panic) => "",
+        Failure::Plugin(_) => "",
+        Failure::NonFinite => "returned a non-finite value: ",
+        Failure::Invalid => "returned an invalid value: ",
+    }
+}
+
+/// Anything that stops an experiment.
+#[derive(Debug, Error)]
+pub enum RuntimeError {
+    /// A config problem.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A plugin library problem.
+    #[error(transparent)]
+    Load(#[from] LoadError),
+    /// A plugin call failed.
+    #[error(transparent)]
+    Call(#[from] CallError),
+    /// The safety stage stopped the experiment.
+    #[error("safety stop during palpation {palpation}: {cause}")]
+    Safety {
+        /// The palpation's number.
+        palpation: u32,
+        /// Why.
+        cause: String,
+    },
+    /// Writing the run directory failed.
+    #[error("cannot write {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// An actor or thread stopped unexpectedly.
+    #[error("runtime failure: {0}")]
+    Internal(String),
+}
+
+impl RuntimeError {
+    /// Wraps an I/O error with its path.
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
+        RuntimeError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}

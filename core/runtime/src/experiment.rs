@@ -1,0 +1,576 @@
+//! Running an experiment: resolve plugins, then run each trial's actor graph, writing the run
+//! directory as it goes.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use actix::prelude::*;
+use seebelow_sdk::*;
+use serde_json::json;
+
+use crate::actors::*;
+use crate::clock::{Clock, RealTimeClock, VirtualClock};
+use crate::config::{ClockMode, Experiment};
+use crate::control::{self, ControlLoop, PalpationRequest};
+use crate::error::{CallError, Failure, RuntimeError};
+use crate::loader::{self, Library, PluginInfo, Registry};
+use crate::plugin::*;
+use crate::recorder::{Record, Recorder};
+use crate::safety::{SafetyStage, Workspace};
+use crate::sensing::Sensing;
+
+/// Progress of a running experiment, reported after every palpation.
+#[derive(Clone, Debug)]
+pub struct Progress {
+    /// Trial number.
+    pub trial: u32,
+    /// Palpations done in this trial.
+    pub palpations: u32,
+    /// Palpation budget per trial.
+    pub budget: u32,
+}
+
+/// A progress callback.
+pub type ProgressFn = Arc<dyn Fn(&Progress) + Send + Sync>;
+
+/// How to run an experiment.
+#[derive(Clone, Default)]
+pub struct RunOptions {
+    /// The run directory.
+    pub out_dir: PathBuf,
+    /// Extra plugin directories (searched before the config's and the defaults).
+    pub plugin_dirs: Vec<PathBuf>,
+    /// Progress callback.
+    pub progress: Option<ProgressFn>,
+}
+
+/// The result of one trial.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct TrialSummary {
+    /// Trial number.
+    pub trial: u32,
+    /// Trial seed.
+    pub seed: u64,
+    /// Trial directory.
+    pub dir: PathBuf,
+    /// Palpations run.
+    pub palpations: u32,
+    /// Palpations classified as tumor.
+    pub hits: u32,
+    /// Reconstruction points.
+    pub reconstruction_points: usize,
+    /// Triangles in the reconstruction.
+    pub reconstruction_triangles: usize,
+    /// Control ticks run.
+    pub ticks: u64,
+    /// Simulated (or real) time spent palpating (s).
+    pub palpation_time_s: f64,
+    /// Clock overruns (real-time clock).
+    pub overruns: u64,
+    /// Safety interventions.
+    pub safety_events: usize,
+}
+
+/// The result of an experiment.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// One entry per trial.
+    pub trials: Vec<TrialSummary>,
+    /// Wall time (s).
+    pub wall_s: f64,
+}
+
+/// The plugins an experiment uses, resolved once.
+pub struct Resolved {
+    /// Per role: plugin and library.
+    pub plugins: BTreeMap<Role, (PluginInfo, Arc<Library>)>,
+}
+
+/// The search directories for an experiment.
+pub fn plugin_dirs(exp: &Experiment, extra: &[PathBuf]) -> Vec<PathBuf> {
+    let mut dirs = extra.to_vec();
+    dirs.extend(exp.plugin_dirs());
+    dirs.extend(loader::default_dirs());
+    dirs
+}
+
+/// Finds every plugin the experiment names; fails on the first one missing.
+pub fn resolve(exp: &Experiment, extra_dirs: &[PathBuf]) -> Result<Resolved, RuntimeError> {
+    let needs_scan = exp.roles.values().any(|t| t.library.is_none());
+    let registry = if needs_scan {
+        Registry::scan(&plugin_dirs(exp, extra_dirs))
+    } else {
+        Registry::default()
+    };
+    let mut plugins = BTreeMap::new();
+    for (role, table) in &exp.roles {
+        let found = registry.resolve(*role, &table.plugin, table.library.as_deref())?;
+        plugins.insert(*role, found);
+    }
+    Ok(Resolved { plugins })
+}
+
+/// Checks an experiment without running it: resolves and creates every plugin once.
+pub fn check(exp: &Experiment, extra_dirs: &[PathBuf]) -> Result<Resolved, RuntimeError> {
+    let resolved = resolve(exp, extra_dirs)?;
+    let dir = std::env::temp_dir();
+    let plugins = create_plugins(exp, &resolved, 0, exp.experiment.seed, &dir)?;
+    drop(plugins);
+    Ok(resolved)
+}
+
+/// SplitMix64: derives independent seeds from one.
+pub fn derive_seed(seed: u64, stream: u64) -> u64 {
+    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of trial `trial`.
+pub fn trial_seed(experiment_seed: u64, trial: u32) -> u64 {
+    derive_seed(experiment_seed, 1 + trial as u64)
+}
+
+/// One trial's plugin instances.
+struct Plugins {
+    world: Option<WorldHandle>,
+    scene: SceneHandle,
+    sensor: ForceSensorHandle,
+    robot: RobotHandle,
+    registration: RegistrationHandle,
+    sampler: SamplerHandle,
+    strategy: StrategyHandle,
+    reconstructor: ReconstructorHandle,
+}
+
+fn create_plugins(
+    exp: &Experiment,
+    resolved: &Resolved,
+    trial: u32,
+    seed: u64,
+    dir: &Path,
+) -> Result<Plugins, RuntimeError> {
+    let run_dir = dir.to_string_lossy().into_owned();
+    let make = |role: Role, world: Option<&WorldHandle>| -> Result<Instance, RuntimeError> {
+        let missing = || RuntimeError::Internal(format!("no plugin resolved for {role}"));
+        let (info, lib) = resolved.plugins.get(&role).ok_or_else(missing)?;
+        let table = exp.roles.get(&role).ok_or_else(missing)?;
+        let text = toml::to_string(&table.config).unwrap_or_default();
+        let spec = CreateSpec {
+            seed: derive_seed(seed, role as u64),
+            trial,
+            run_dir: &run_dir,
+            world,
+        };
+        Instance::create(info, lib.clone(), &text, &spec).map_err(|e| config_or_call(exp, e))
+    };
+    let world = match resolved.plugins.contains_key(&Role::World) {
+        true => Some(WorldHandle::new(make(Role::World, None)?)),
+        false => None,
+    };
+    let w = world.as_ref();
+    Ok(Plugins {
+        scene: SceneHandle::new(make(Role::SceneSource, w)?),
+        sensor: ForceSensorHandle::new(make(Role::ForceSensor, w)?),
+        robot: RobotHandle::new(make(Role::Robot, w)?),
+        registration: RegistrationHandle::new(make(Role::Registration, w)?),
+        sampler: SamplerHandle::new(make(Role::Sampler, w)?),
+        strategy: StrategyHandle::new(make(Role::PalpationStrategy, w)?),
+        reconstructor: ReconstructorHandle::new(make(Role::Reconstructor, w)?),
+        world,
+    })
+}
+
+/// A plugin's config error becomes a located config error; anything else stays a call error.
+fn config_or_call(exp: &Experiment, e: CallError) -> RuntimeError {
+    match e.failure {
+        Failure::Plugin(ErrorKind::Config) => RuntimeError::Config(exp.plugin_config_error(
+            e.role,
+            e.key.as_deref(),
+            &format!("plugin `{}`: {}", e.plugin, e.message),
+        )),
+        _ => RuntimeError::Call(e),
+    }
+}
+
+/// Provenance of a run: seeds, plugins and their libraries, the code version.
+pub fn provenance(exp: &Experiment, resolved: &Resolved) -> serde_json::Value {
+    let plugins: Vec<_> = resolved
+        .plugins
+        .iter()
+        .map(|(role, (info, lib))| {
+            json!({
+                "role": role.table(),
+                "plugin": info.name,
+                "version": info.version,
+                "library": lib.name,
+                "library_file": lib.path.file_name().map(|n| n.to_string_lossy().into_owned()),
+                "library_sha256": lib.sha256,
+                "library_sdk_version": lib.sdk_version,
+            })
+        })
+        .collect();
+    let dir = exp.path.parent().unwrap_or(Path::new("."));
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .current_dir(if dir.as_os_str().is_empty() { Path::new(".") } else { dir })
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    let files: Vec<String> = exp
+        .sources
+        .files()
+        .iter()
+        .map(|f| f.display().to_string())
+        .collect();
+    json!({
+        "experiment": exp.experiment.name,
+        "seed": exp.experiment.seed,
+        "trials": exp.experiment.trials,
+        "trial_seeds": (0..exp.experiment.trials).map(|t| trial_seed(exp.experiment.seed, t)).collect::<Vec<_>>(),
+        "abi_version": seebelow_sdk::abi::ABI_VERSION,
+        "seebelow_version": env!("CARGO_PKG_VERSION"),
+        "config_files": files,
+        "git_commit": git(&["rev-parse", "HEAD"]),
+        "git_dirty": git(&["status", "--porcelain"]).map(|s| !s.is_empty()),
+        "plugins": plugins,
+    })
+}
+
+fn write(path: &Path, text: &str) -> Result<(), RuntimeError> {
+    std::fs::write(path, text).map_err(|e| RuntimeError::io(path, e))
+}
+
+/// Runs an experiment: every trial, in parallel across cores, into `opts.out_dir`.
+pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeError> {
+    let start = Instant::now();
+    let resolved = resolve(exp, &opts.plugin_dirs)?;
+    let dir = &opts.out_dir;
+    std::fs::create_dir_all(dir).map_err(|e| RuntimeError::io(dir, e))?;
+    write(&dir.join("config.resolved.toml"), &exp.resolved_toml())?;
+    let prov = serde_json::to_string_pretty(&provenance(exp, &resolved)).unwrap_or_default();
+    write(&dir.join("provenance.json"), &format!("{prov}\n"))?;
+
+    let n = exp.experiment.trials;
+    let trial_dir = |t: u32| {
+        if n == 1 {
+            dir.clone()
+        } else {
+            dir.join(format!("trial-{t:03}"))
+        }
+    };
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |p| p.get())
+        .min(n as usize)
+        .max(1);
+    let next = std::sync::atomic::AtomicU32::new(0);
+    let mut results: Vec<(u32, Result<TrialSummary, RuntimeError>, f64)> = Vec::new();
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..workers)
+            .map(|w| {
+                let next = &next;
+                let resolved = &resolved;
+                let trial_dir = &trial_dir;
+                std::thread::Builder::new()
+                    .name(format!("trial-worker-{w}"))
+                    .spawn_scoped(s, move || {
+                        let mut out = Vec::new();
+                        loop {
+                            let t = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                            if t >= n {
+                                break;
+                            }
+                            let t0 = Instant::now();
+                            let r = run_trial(exp, resolved, t, &trial_dir(t), opts.progress.clone());
+                            out.push((t, r, t0.elapsed().as_secs_f64()));
+                        }
+                        out
+                    })
+            })
+            .collect();
+        for h in handles {
+            match h {
+                Ok(h) => match h.join() {
+                    Ok(r) => results.extend(r),
+                    Err(_) => results.push((
+                        u32::MAX,
+                        Err(RuntimeError::Internal("a trial thread panicked".into())),
+                        0.0,
+                    )),
+                },
+                Err(e) => results.push((
+                    u32::MAX,
+                    Err(RuntimeError::Internal(format!("cannot start a trial thread: {e}"))),
+                    0.0,
+                )),
+            }
+        }
+    });
+    results.sort_by_key(|r| r.0);
+    let wall_s = start.elapsed().as_secs_f64();
+    let timing = json!({
+        "wall_s": wall_s,
+        "workers": workers,
+        "trials": results.iter().map(|(t, _, s)| json!({"trial": t, "wall_s": s})).collect::<Vec<_>>(),
+    });
+    write(
+        &dir.join("timing.json"),
+        &format!("{}\n", serde_json::to_string_pretty(&timing).unwrap_or_default()),
+    )?;
+    let mut trials = Vec::new();
+    for (_, r, _) in results {
+        trials.push(r?);
+    }
+    Ok(RunSummary {
+        dir: dir.clone(),
+        trials,
+        wall_s,
+    })
+}
+
+/// Runs one trial on its own actor system.
+pub fn run_trial(
+    exp: &Experiment,
+    resolved: &Resolved,
+    trial: u32,
+    dir: &Path,
+    progress: Option<ProgressFn>,
+) -> Result<TrialSummary, RuntimeError> {
+    let seed = trial_seed(exp.experiment.seed, trial);
+    let system = System::new();
+    system.block_on(async {
+        let recorder = Recorder::new(dir)?.start();
+        let result = drive(exp, resolved, trial, seed, dir, &recorder, progress).await;
+        let summary = match &result {
+            Ok(s) => json!({"status": "ok", "trial": s}),
+            Err(e) => json!({"status": "failed", "error": e.to_string(), "trial": trial, "seed": seed}),
+        };
+        let flushed = recorder.send(Record::Summary(summary)).await;
+        let result = result?;
+        flushed.map_err(|e| RuntimeError::Internal(format!("recorder: {e}")))??;
+        Ok(result)
+    })
+}
+
+async fn ask<A, M, T>(addr: &Addr<A>, msg: M) -> Result<T, RuntimeError>
+where
+    A: Actor<Context = actix::Context<A>> + Handler<M>,
+    M: Message<Result = Result<T, RuntimeError>> + Send + 'static,
+    T: Send + 'static,
+{
+    addr.send(msg)
+        .await
+        .map_err(|e| RuntimeError::Internal(format!("actor mailbox: {e}")))?
+}
+
+async fn drive(
+    exp: &Experiment,
+    resolved: &Resolved,
+    trial: u32,
+    seed: u64,
+    dir: &Path,
+    recorder: &Addr<Recorder>,
+    progress: Option<ProgressFn>,
+) -> Result<TrialSummary, RuntimeError> {
+    let event = |v: serde_json::Value| Record::Event(v);
+    let mut plugins = create_plugins(exp, resolved, trial, seed, dir)?;
+    if let Some(world) = plugins.world.as_mut()
+        && let Some(gt) = world.ground_truth()?
+    {
+        ask(recorder, Record::Mesh {
+            name: "ground_truth",
+            mesh: gt,
+        })
+        .await?;
+    }
+    let Plugins {
+        world,
+        scene,
+        sensor,
+        robot,
+        registration,
+        sampler,
+        strategy,
+        reconstructor,
+    } = plugins;
+
+    let sensing = SensingActor(scene).start();
+    let cloud = ask(&sensing, Capture).await?;
+    ask(recorder, event(json!({"event": "capture", "points": cloud.len()}))).await?;
+    ask(recorder, Record::Points {
+        name: "scan",
+        points: cloud.clone(),
+    })
+    .await?;
+
+    let reg = RegistrationActor(registration).start();
+    let registered = ask(&reg, Register(cloud)).await?;
+    let grid = Arc::new(registered.grid);
+    let valid = grid.cells.iter().filter(|c| c.valid != 0).count();
+    ask(recorder, event(json!({"event": "register", "cells": grid.cells.len(), "valid_cells": valid}))).await?;
+    ask(recorder, Record::Grid((*grid).clone())).await?;
+    ask(recorder, Record::Mesh {
+        name: "surface_mesh",
+        mesh: registered.surface_mesh,
+    })
+    .await?;
+    ask(recorder, Record::Mesh {
+        name: "roi_mesh",
+        mesh: registered.roi_mesh,
+    })
+    .await?;
+
+    let dt = 1.0 / exp.control.rate_hz;
+    let clock: Box<dyn Clock> = match exp.experiment.clock {
+        ClockMode::Virtual => Box::new(VirtualClock::new(dt)),
+        ClockMode::Realtime => Box::new(RealTimeClock::new(dt)),
+    };
+    let workspace = Workspace::around_grid(
+        &grid.view(),
+        exp.safety.workspace_margin_m,
+        exp.safety.retract_distance_m * 2.0,
+    );
+    let control = ControlLoop {
+        robot,
+        sensor,
+        strategy,
+        clock,
+        safety: SafetyStage::new(exp.safety.clone(), workspace),
+        sensing: Sensing::new(exp.sensing.clone()),
+        max_palpation_s: exp.control.max_palpation_s,
+        max_retract_s: 2.0,
+    };
+    let thread = control::spawn(control, format!("control-{trial}"))?;
+    let control_addr = ControlActor {
+        jobs: thread.jobs.clone(),
+    }
+    .start();
+    let search = SearchActor {
+        sampler,
+        grid: grid.clone(),
+        history: Vec::new(),
+    }
+    .start();
+
+    let mut summary = TrialSummary {
+        trial,
+        seed,
+        dir: dir.to_path_buf(),
+        palpations: 0,
+        hits: 0,
+        reconstruction_points: 0,
+        reconstruction_triangles: 0,
+        ticks: 0,
+        palpation_time_s: 0.0,
+        overruns: 0,
+        safety_events: 0,
+    };
+    let mut points = Vec::new();
+    let budget = exp.experiment.palpations;
+    let result: Result<(), RuntimeError> = async {
+        for number in 0..budget {
+            let proposal = ask(&search, Propose).await?;
+            let Proposal::Cell(cell_index) = proposal else {
+                ask(recorder, event(json!({"event": "exhausted", "palpation": number}))).await?;
+                break;
+            };
+            let cell = grid.cells[cell_index as usize];
+            ask(recorder, event(json!({"event": "propose", "palpation": number, "cell": cell_index, "u": cell.u, "v": cell.v}))).await?;
+            let report = ask(&control_addr, Palpate(PalpationRequest {
+                number,
+                cell_index,
+                cell,
+            }))
+            .await?;
+            let obs = report.observation;
+            ask(recorder, event(json!({
+                "event": "palpate", "palpation": number, "cell": cell_index,
+                "stiffness_n_per_m": obs.stiffness, "hit": obs.hit, "ticks": report.ticks,
+                "waypoints": report.waypoints.len(), "aborted": report.aborted,
+            })))
+            .await?;
+            summary.palpations += 1;
+            summary.hits += u32::from(obs.hit != 0);
+            summary.ticks += report.ticks;
+            summary.palpation_time_s += obs.duration;
+            summary.overruns += report.overruns;
+            summary.safety_events += report.safety.len();
+            if obs.hit != 0 {
+                if report.waypoints.is_empty() {
+                    points.push(obs.deepest);
+                } else {
+                    points.extend(report.waypoints.iter().map(|w| w.p));
+                }
+            }
+            ask(recorder, Record::Palpation {
+                number,
+                cell,
+                report: Box::new(report),
+            })
+            .await?;
+            ask(&search, Observe(obs)).await?;
+            ask(recorder, event(json!({"event": "observe", "palpation": number, "cell": cell_index}))).await?;
+            if exp.recorder.estimate_every_palpation {
+                let estimate = ask(&search, Estimate).await?;
+                ask(recorder, Record::Estimate {
+                    palpations: number + 1,
+                    estimate,
+                    history: true,
+                })
+                .await?;
+            }
+            if let Some(p) = &progress {
+                p(&Progress {
+                    trial,
+                    palpations: number + 1,
+                    budget,
+                });
+            }
+        }
+        let estimate = ask(&search, Estimate).await?;
+        ask(recorder, event(json!({"event": "estimate", "cells": estimate.len()}))).await?;
+        ask(recorder, Record::Estimate {
+            palpations: summary.palpations,
+            estimate,
+            history: false,
+        })
+        .await?;
+        let rec = ReconstructionActor(reconstructor).start();
+        let mesh = ask(&rec, Reconstruct {
+            points: points.clone(),
+            grid: grid.info,
+        })
+        .await?;
+        summary.reconstruction_points = points.len();
+        summary.reconstruction_triangles = mesh.triangles.len();
+        ask(recorder, event(json!({"event": "reconstruct", "points": points.len(), "triangles": mesh.triangles.len()}))).await?;
+        ask(recorder, Record::Points {
+            name: "reconstruction_points",
+            points: points.clone(),
+        })
+        .await?;
+        ask(recorder, Record::Mesh {
+            name: "reconstruction",
+            mesh,
+        })
+        .await?;
+        Ok(())
+    }
+    .await;
+    // Stop the control thread before the plugins (and the world) go away.
+    drop(control_addr);
+    drop(thread.jobs);
+    let _ = thread.handle.join();
+    drop(search);
+    drop(world);
+    result.map(|()| summary)
+}

@@ -1,0 +1,461 @@
+//! Host-side handles on plugin instances: safe calls through the C ABI, with every output
+//! checked (finite numbers, consistent indices) before the runtime uses it.
+
+use std::ffi::c_void;
+use std::sync::Arc;
+
+use seebelow_sdk::abi::*;
+use seebelow_sdk::*;
+
+use crate::error::{CallError, Failure};
+use crate::loader::{Library, PluginInfo};
+
+/// One live plugin instance. Destroyed (by its own library) when dropped; holds its library.
+pub struct Instance {
+    name: String,
+    role: Role,
+    descriptor: PluginDescriptor,
+    ptr: *mut c_void,
+    lib: Arc<Library>,
+}
+
+// SAFETY: every role trait requires `Send`, so instances may move between threads; a handle is
+// used by one thread at a time (`&mut self` on every call).
+unsafe impl Send for Instance {}
+
+/// Per-instance creation parameters.
+pub struct CreateSpec<'a> {
+    /// Seed for the instance.
+    pub seed: u64,
+    /// Trial number.
+    pub trial: u32,
+    /// The trial's run directory.
+    pub run_dir: &'a str,
+    /// The trial's world, passed on only if it comes from the same library.
+    pub world: Option<&'a WorldHandle>,
+}
+
+impl Instance {
+    /// Creates an instance of `info` (from `lib`) with TOML config text.
+    pub fn create(
+        info: &PluginInfo,
+        lib: Arc<Library>,
+        config: &str,
+        spec: &CreateSpec<'_>,
+    ) -> Result<Self, CallError> {
+        let descriptor = *info.descriptor(&lib);
+        let world = spec
+            .world
+            .filter(|w| Arc::ptr_eq(&w.0.lib, &lib))
+            .map_or(std::ptr::null_mut(), |w| w.0.ptr);
+        let ctx = CreateContext {
+            seed: spec.seed,
+            trial: spec.trial,
+            run_dir: AbiStr::new(spec.run_dir),
+            world,
+        };
+        let mut ptr: *mut c_void = std::ptr::null_mut();
+        // SAFETY: config and ctx outlive the call; `ptr` is a valid out pointer.
+        let status = unsafe { (descriptor.create)(AbiStr::new(config), &ctx, &mut ptr) };
+        let mut inst = Self {
+            name: info.name.clone(),
+            role: info.role,
+            descriptor,
+            ptr,
+            lib,
+        };
+        inst.check("create", status)?;
+        if inst.ptr.is_null() {
+            return Err(inst.invalid("create", "null instance".into()));
+        }
+        Ok(inst)
+    }
+
+    /// The plugin's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The library this instance comes from.
+    pub fn library(&self) -> &Arc<Library> {
+        &self.lib
+    }
+
+    fn check(&mut self, call: &'static str, status: Status) -> Result<(), CallError> {
+        if status == STATUS_OK {
+            return Ok(());
+        }
+        // SAFETY: read on the same thread right after the failing call.
+        let info = unsafe { (self.lib.descriptor().last_error)() };
+        // SAFETY: the view is valid until the next failing call on this thread.
+        let (message, key) = unsafe { (info.message.as_str().into_owned(), info.key.as_str()) };
+        let kind = if status == STATUS_PANIC {
+            ErrorKind::Panic
+        } else {
+            ErrorKind::from_code(info.kind)
+        };
+        Err(CallError {
+            plugin: self.name.clone(),
+            role: self.role,
+            call,
+            failure: Failure::Plugin(kind),
+            message,
+            key: (!key.is_empty()).then(|| key.into_owned()),
+        })
+    }
+
+    fn invalid(&self, call: &'static str, message: String) -> CallError {
+        CallError {
+            plugin: self.name.clone(),
+            role: self.role,
+            call,
+            failure: Failure::Invalid,
+            message,
+            key: None,
+        }
+    }
+
+    fn non_finite(&self, call: &'static str, what: &str) -> CallError {
+        CallError {
+            plugin: self.name.clone(),
+            role: self.role,
+            call,
+            failure: Failure::NonFinite,
+            message: what.to_string(),
+            key: None,
+        }
+    }
+
+    fn vtable<V: Copy>(&self) -> V {
+        // SAFETY: the loader checked the role, and each role's descriptor points to its table.
+        unsafe { *(self.descriptor.vtable as *const V) }
+    }
+}
+
+impl Drop for Instance {
+    fn drop(&mut self) {
+        if !self.ptr.is_null() {
+            // SAFETY: created by this descriptor's `create`, destroyed once.
+            unsafe { (self.descriptor.destroy)(self.ptr) };
+            self.ptr = std::ptr::null_mut();
+        }
+    }
+}
+
+fn check_mesh(inst: &Instance, call: &'static str, mesh: &Mesh) -> Result<(), CallError> {
+    if let Some(i) = mesh.vertices.iter().position(|v| !v.is_finite()) {
+        return Err(inst.non_finite(call, &format!("mesh vertex {i} is {:?}", mesh.vertices[i])));
+    }
+    let n = mesh.vertices.len() as u32;
+    if let Some(t) = mesh.triangles.iter().find(|t| t.iter().any(|&i| i >= n)) {
+        return Err(inst.invalid(
+            call,
+            format!("triangle {t:?} indexes past {n} vertices"),
+        ));
+    }
+    Ok(())
+}
+
+/// A world instance.
+pub struct WorldHandle(Instance, WorldVtable);
+
+impl WorldHandle {
+    /// Wraps a world instance.
+    pub fn new(inst: Instance) -> Self {
+        let vt = inst.vtable();
+        Self(inst, vt)
+    }
+    /// The ground-truth tumor surface, if the world knows it.
+    pub fn ground_truth(&mut self) -> Result<Option<Mesh>, CallError> {
+        let mut out = AbiMesh::default();
+        let mut has = 0u8;
+        // SAFETY: valid instance and out pointers.
+        let st = unsafe { (self.1.ground_truth)(self.0.ptr, &mut out, &mut has) };
+        self.0.check("ground_truth", st)?;
+        if has == 0 {
+            return Ok(None);
+        }
+        // SAFETY: the view is valid until the next call on this instance.
+        let mesh = unsafe { out.to_mesh() };
+        check_mesh(&self.0, "ground_truth", &mesh)?;
+        Ok(Some(mesh))
+    }
+}
+
+/// A scene-source instance.
+pub struct SceneHandle(Instance, SceneSourceVtable);
+
+impl SceneHandle {
+    /// Wraps a scene-source instance.
+    pub fn new(inst: Instance) -> Self {
+        let vt = inst.vtable();
+        Self(inst, vt)
+    }
+    /// Captures a point cloud (non-finite points are errors).
+    pub fn capture(&mut self) -> Result<Vec<Vec3>, CallError> {
+        let mut out = AbiSlice::EMPTY;
+        // SAFETY: valid instance and out pointers.
+        let st = unsafe { (self.1.capture)(self.0.ptr, &mut out) };
+        self.0.check("capture", st)?;
+        // SAFETY: the view is valid until the next call on this instance.
+        let points = unsafe { out.as_slice() }.to_vec();
+        if let Some(i) = points.iter().position(|p| !p.is_finite()) {
+            return Err(self.0.non_finite("capture", &format!("point {i} is {:?}", points[i])));
+        }
+        Ok(points)
+    }
+}
+
+/// A force-sensor instance.
+pub struct ForceSensorHandle(Instance, ForceSensorVtable);
+
+impl ForceSensorHandle {
+    /// Wraps a force-sensor instance.
+    pub fn new(inst: Instance) -> Self {
+        let vt = inst.vtable();
+        Self(inst, vt)
+    }
+    /// Reads a sample at `t` (s); a valid sample must be finite.
+    pub fn read(&mut self, t: f64) -> Result<ForceSample, CallError> {
+        let mut out = ForceSample::default();
+        // SAFETY: valid instance and out pointers.
+        let st = unsafe { (self.1.read)(self.0.ptr, t, &mut out) };
+        self.0.check("read", st)?;
+        if out.valid != 0 && !(out.force.is_finite() && out.rpy.is_finite() && out.t.is_finite()) {
+            return Err(self.0.non_finite("read", &format!("sample {out:?}")));
+        }
+        Ok(out)
+    }
+}
+
+/// A robot instance.
+pub struct RobotHandle(Instance, RobotVtable);
+
+impl RobotHandle {
+    /// Wraps a robot instance.
+    pub fn new(inst: Instance) -> Self {
+        let vt = inst.vtable();
+        Self(inst, vt)
+    }
+    fn checked(&self, call: &'static str, s: RobotState) -> Result<RobotState, CallError> {
+        if s.is_finite() {
+            Ok(s)
+        } else {
+            Err(self.0.non_finite(call, &format!("robot state {s:?}")))
+        }
+    }
+    /// The current state.
+    pub fn state(&mut self) -> Result<RobotState, CallError> {
+        let mut out = RobotState::default();
+        // SAFETY: valid instance and out pointers.
+        let st = unsafe { (self.1.state)(self.0.ptr, &mut out) };
+        self.0.check("state", st)?;
+        self.checked("state", out)
+    }
+    /// Sends a command.
+    pub fn command(&mut self, command: &RobotCommand) -> Result<(), CallError> {
+        // SAFETY: valid instance and input pointers.
+        let st = unsafe { (self.1.command)(self.0.ptr, command) };
+        self.0.check("command", st)
+    }
+    /// Advances by `dt` (s).
+    pub fn step(&mut self, dt: f64) -> Result<RobotState, CallError> {
+        let mut out = RobotState::default();
+        // SAFETY: valid instance and out pointers.
+        let st = unsafe { (self.1.step)(self.0.ptr, dt, &mut out) };
+        self.0.check("step", st)?;
+        self.checked("step", out)
+    }
+}
+
+/// A registration instance.
+pub struct RegistrationHandle(Instance, RegistrationVtable);
+
+impl RegistrationHandle {
+    /// Wraps a registration instance.
+    pub fn new(inst: Instance) -> Self {
+        let vt = inst.vtable();
+        Self(inst, vt)
+    }
+    /// Registers a cloud; the grid must be consistent and finite.
+    pub fn register(&mut self, cloud: &[Vec3]) -> Result<RegistrationResult, CallError> {
+        let mut r = AbiRegistration::default();
+        // SAFETY: valid instance; the cloud outlives the call.
+        let st = unsafe { (self.1.register)(self.0.ptr, AbiSlice::new(cloud), &mut r) };
+        self.0.check("register", st)?;
+        // SAFETY: views valid until the next call on this instance.
+        let result = unsafe {
+            RegistrationResult {
+                grid: Grid {
+                    info: r.grid.info,
+                    cells: r.grid.cells.as_slice().to_vec(),
+                },
+                surface_mesh: r.surface_mesh.to_mesh(),
+                roi_mesh: r.roi_mesh.to_mesh(),
+            }
+        };
+        let g = &result.grid;
+        if g.cells.len() != g.info.len() {
+            return Err(self.0.invalid(
+                "register",
+                format!(
+                    "grid has {} cells but its info says {}×{}",
+                    g.cells.len(),
+                    g.info.nu,
+                    g.info.nv
+                ),
+            ));
+        }
+        if !(g.info.dx.is_finite() && g.info.dy.is_finite() && g.info.frame.is_finite()) {
+            return Err(self.0.non_finite("register", "grid spacing or frame"));
+        }
+        for (i, c) in g.cells.iter().enumerate() {
+            if g.info.index(c.u, c.v) != Some(i as u32) {
+                return Err(self.0.invalid(
+                    "register",
+                    format!("cell {i} has address ({}, {})", c.u, c.v),
+                ));
+            }
+            if c.valid != 0 && !(c.point.is_finite() && c.normal.is_finite()) {
+                return Err(self.0.non_finite("register", &format!("cell {i}: {c:?}")));
+            }
+        }
+        check_mesh(&self.0, "register", &result.surface_mesh)?;
+        check_mesh(&self.0, "register", &result.roi_mesh)?;
+        Ok(result)
+    }
+}
+
+/// A sampler instance.
+pub struct SamplerHandle(Instance, SamplerVtable);
+
+impl SamplerHandle {
+    /// Wraps a sampler instance.
+    pub fn new(inst: Instance) -> Self {
+        let vt = inst.vtable();
+        Self(inst, vt)
+    }
+    /// The plugin's name.
+    pub fn name(&self) -> &str {
+        self.0.name()
+    }
+    /// The next cell; it must be a valid cell of the grid.
+    pub fn propose(
+        &mut self,
+        grid: &GridView<'_>,
+        history: &[Observation],
+    ) -> Result<Proposal, CallError> {
+        let abi_grid = AbiGrid::new(grid);
+        let mut out = AbiProposal::default();
+        // SAFETY: valid instance; inputs outlive the call.
+        let st = unsafe { (self.1.propose)(self.0.ptr, &abi_grid, AbiSlice::new(history), &mut out) };
+        self.0.check("propose", st)?;
+        if out.exhausted != 0 {
+            return Ok(Proposal::Exhausted);
+        }
+        match grid.cell(out.cell) {
+            Some(c) if c.valid != 0 => Ok(Proposal::Cell(out.cell)),
+            Some(_) => Err(self
+                .0
+                .invalid("propose", format!("cell {} is masked out", out.cell))),
+            None => Err(self.0.invalid(
+                "propose",
+                format!("cell {} is outside the {}-cell grid", out.cell, grid.cells.len()),
+            )),
+        }
+    }
+    /// Hands over an observation.
+    pub fn observe(&mut self, observation: &Observation) -> Result<(), CallError> {
+        // SAFETY: valid instance and input.
+        let st = unsafe { (self.1.observe)(self.0.ptr, observation) };
+        self.0.check("observe", st)
+    }
+    /// The per-cell estimate; one finite entry per cell.
+    pub fn estimate(&mut self, grid: &GridView<'_>) -> Result<Vec<CellEstimate>, CallError> {
+        let abi_grid = AbiGrid::new(grid);
+        let mut out = AbiSlice::EMPTY;
+        // SAFETY: valid instance; inputs outlive the call.
+        let st = unsafe { (self.1.estimate)(self.0.ptr, &abi_grid, &mut out) };
+        self.0.check("estimate", st)?;
+        // SAFETY: the view is valid until the next call on this instance.
+        let est = unsafe { out.as_slice() }.to_vec();
+        if est.len() != grid.cells.len() {
+            return Err(self.0.invalid(
+                "estimate",
+                format!("{} entries for {} cells", est.len(), grid.cells.len()),
+            ));
+        }
+        if let Some(i) = est
+            .iter()
+            .position(|e| !(e.mean.is_finite() && e.std.is_finite() && e.p_tumor.is_finite()))
+        {
+            return Err(self.0.non_finite("estimate", &format!("cell {i}: {:?}", est[i])));
+        }
+        Ok(est)
+    }
+}
+
+/// A palpation-strategy instance.
+pub struct StrategyHandle(Instance, StrategyVtable);
+
+impl StrategyHandle {
+    /// Wraps a strategy instance.
+    pub fn new(inst: Instance) -> Self {
+        let vt = inst.vtable();
+        Self(inst, vt)
+    }
+    /// The plugin's name.
+    pub fn name(&self) -> &str {
+        self.0.name()
+    }
+    /// Starts a palpation.
+    pub fn begin(&mut self, target: &GridCell, input: &ControlInput) -> Result<(), CallError> {
+        // SAFETY: valid instance and inputs.
+        let st = unsafe { (self.1.begin)(self.0.ptr, target, input) };
+        self.0.check("begin", st)
+    }
+    /// One tick. The command is not checked here: the safety stage does that.
+    pub fn step(&mut self, input: &ControlInput) -> Result<StrategyStep, CallError> {
+        let mut out = StrategyStep::default();
+        // SAFETY: valid instance, input and out pointers.
+        let st = unsafe { (self.1.step)(self.0.ptr, input, &mut out) };
+        self.0.check("step", st)?;
+        if out.emit_waypoint != 0 && !out.waypoint.is_finite() {
+            return Err(self.0.non_finite("step", &format!("waypoint {:?}", out.waypoint)));
+        }
+        Ok(out)
+    }
+    /// The finished palpation's outcome (all fields finite).
+    pub fn outcome(&mut self) -> Result<Observation, CallError> {
+        let mut out = Observation::default();
+        // SAFETY: valid instance and out pointer.
+        let st = unsafe { (self.1.outcome)(self.0.ptr, &mut out) };
+        self.0.check("outcome", st)?;
+        if !out.is_finite() {
+            return Err(self.0.non_finite("outcome", &format!("{out:?}")));
+        }
+        Ok(out)
+    }
+}
+
+/// A reconstructor instance.
+pub struct ReconstructorHandle(Instance, ReconstructorVtable);
+
+impl ReconstructorHandle {
+    /// Wraps a reconstructor instance.
+    pub fn new(inst: Instance) -> Self {
+        let vt = inst.vtable();
+        Self(inst, vt)
+    }
+    /// Reconstructs a mesh from points.
+    pub fn reconstruct(&mut self, points: &[Vec3], grid: &GridInfo) -> Result<Mesh, CallError> {
+        let mut out = AbiMesh::default();
+        // SAFETY: valid instance; inputs outlive the call.
+        let st = unsafe { (self.1.reconstruct)(self.0.ptr, AbiSlice::new(points), grid, &mut out) };
+        self.0.check("reconstruct", st)?;
+        // SAFETY: the view is valid until the next call on this instance.
+        let mesh = unsafe { out.to_mesh() };
+        check_mesh(&self.0, "reconstruct", &mesh)?;
+        Ok(mesh)
+    }
+}

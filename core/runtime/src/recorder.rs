@@ -1,0 +1,262 @@
+//! The recorder: writes a trial's run directory incrementally, flushing after every record,
+//! so that whatever happened before a failure is on disk.
+//!
+//! Files (all in the trial directory):
+//! * `events.jsonl`: one line per pipeline message, in order;
+//! * `palpations.csv`: one row per palpation;
+//! * `waypoints.csv`: every trajectory waypoint;
+//! * `safety.jsonl`: every safety intervention;
+//! * `grid.csv`, `estimate.csv`, `reconstruction_points.csv`, PLY files for clouds and meshes;
+//! * `summary.json`: written last, with the trial's status.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use actix::prelude::*;
+use seebelow_sdk::*;
+use serde::Serialize;
+
+use crate::control::PalpationReport;
+use crate::error::RuntimeError;
+
+/// One thing to record.
+#[derive(Message)]
+#[rtype(result = "Result<(), RuntimeError>")]
+pub enum Record {
+    /// A pipeline event (appended to `events.jsonl`).
+    Event(serde_json::Value),
+    /// A finished palpation.
+    Palpation {
+        /// Its number.
+        number: u32,
+        /// The target cell.
+        cell: GridCell,
+        /// The report.
+        report: Box<PalpationReport>,
+    },
+    /// A point cloud, to `<name>.ply`.
+    Points {
+        /// File stem.
+        name: &'static str,
+        /// The points.
+        points: Vec<Vec3>,
+    },
+    /// A mesh, to `<name>.ply`.
+    Mesh {
+        /// File stem.
+        name: &'static str,
+        /// The mesh.
+        mesh: Mesh,
+    },
+    /// The surface grid, to `grid.csv` and `grid.ply`.
+    Grid(Grid),
+    /// The sampler's estimate, to `estimate.csv` (and `estimates.csv` when `history` is set).
+    Estimate {
+        /// After this many palpations.
+        palpations: u32,
+        /// One entry per cell.
+        estimate: Vec<CellEstimate>,
+        /// Also append to `estimates.csv`.
+        history: bool,
+    },
+    /// The trial's summary, to `summary.json` (last).
+    Summary(serde_json::Value),
+}
+
+/// The recorder actor for one trial directory.
+pub struct Recorder {
+    dir: PathBuf,
+    files: HashMap<&'static str, BufWriter<File>>,
+    seq: u64,
+    grid: Option<GridInfo>,
+}
+
+impl Recorder {
+    /// A recorder writing into `dir` (created if needed).
+    pub fn new(dir: &Path) -> Result<Self, RuntimeError> {
+        std::fs::create_dir_all(dir).map_err(|e| RuntimeError::io(dir, e))?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            files: HashMap::new(),
+            seq: 0,
+            grid: None,
+        })
+    }
+
+    fn append(&mut self, name: &'static str, header: &str, text: &str) -> Result<(), RuntimeError> {
+        let path = self.dir.join(name);
+        if !self.files.contains_key(name) {
+            let f = File::create(&path).map_err(|e| RuntimeError::io(&path, e))?;
+            let mut w = BufWriter::new(f);
+            w.write_all(header.as_bytes())
+                .map_err(|e| RuntimeError::io(&path, e))?;
+            self.files.insert(name, w);
+        }
+        if let Some(w) = self.files.get_mut(name) {
+            w.write_all(text.as_bytes())
+                .and_then(|_| w.flush())
+                .map_err(|e| RuntimeError::io(&path, e))?;
+        }
+        Ok(())
+    }
+
+    fn write_file(&self, name: &str, text: &str) -> Result<(), RuntimeError> {
+        let path = self.dir.join(name);
+        std::fs::write(&path, text).map_err(|e| RuntimeError::io(&path, e))
+    }
+
+    fn json_line(v: &impl Serialize) -> String {
+        let mut s = serde_json::to_string(v).unwrap_or_default();
+        s.push('\n');
+        s
+    }
+
+    fn record(&mut self, msg: Record) -> Result<(), RuntimeError> {
+        match msg {
+            Record::Event(mut v) => {
+                if let Some(o) = v.as_object_mut() {
+                    o.insert("seq".into(), self.seq.into());
+                }
+                self.seq += 1;
+                self.append("events.jsonl", "", &Self::json_line(&v))
+            }
+            Record::Palpation {
+                number,
+                cell,
+                report,
+            } => {
+                let o = &report.observation;
+                let row = format!(
+                    "{number},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                    o.cell,
+                    cell.u,
+                    cell.v,
+                    o.stiffness,
+                    o.hit,
+                    o.contact.x,
+                    o.contact.y,
+                    o.contact.z,
+                    o.deepest.x,
+                    o.deepest.y,
+                    o.deepest.z,
+                    o.max_force,
+                    o.displacement,
+                    o.duration,
+                    report.ticks,
+                    report.aborted as u8,
+                    report.timed_out as u8,
+                    report.safety.len()
+                );
+                self.append(
+                    "palpations.csv",
+                    "palpation,cell,u,v,stiffness_n_per_m,hit,contact_x_m,contact_y_m,contact_z_m,deepest_x_m,deepest_y_m,deepest_z_m,max_force_n,displacement_m,duration_s,ticks,aborted,timed_out,safety_events\n",
+                    &row,
+                )?;
+                let mut w = String::new();
+                for p in &report.waypoints {
+                    w.push_str(&format!("{number},{},{},{},{}\n", p.t, p.p.x, p.p.y, p.p.z));
+                }
+                self.append("waypoints.csv", "palpation,t_s,x_m,y_m,z_m\n", &w)?;
+                let mut s = String::new();
+                for e in &report.safety {
+                    let mut v = serde_json::to_value(e).unwrap_or_default();
+                    if let Some(o) = v.as_object_mut() {
+                        o.insert("palpation".into(), number.into());
+                    }
+                    s.push_str(&Self::json_line(&v));
+                }
+                self.append("safety.jsonl", "", &s)
+            }
+            Record::Points { name, points } => {
+                self.write_file(&format!("{name}.ply"), &ply_ascii(&points, &[], None))
+            }
+            Record::Mesh { name, mesh } => {
+                self.write_file(&format!("{name}.ply"), &ply_ascii(&mesh.vertices, &mesh.triangles, None))
+            }
+            Record::Grid(grid) => {
+                self.grid = Some(grid.info);
+                let mut s = String::from("cell,u,v,valid,x_m,y_m,z_m,nx,ny,nz\n");
+                for (i, c) in grid.cells.iter().enumerate() {
+                    s.push_str(&format!(
+                        "{i},{},{},{},{},{},{},{},{},{}\n",
+                        c.u, c.v, c.valid, c.point.x, c.point.y, c.point.z, c.normal.x, c.normal.y, c.normal.z
+                    ));
+                }
+                self.write_file("grid.csv", &s)?;
+                let valid: Vec<&GridCell> = grid.cells.iter().filter(|c| c.valid != 0).collect();
+                let pts: Vec<Vec3> = valid.iter().map(|c| c.point).collect();
+                let nrm: Vec<Vec3> = valid.iter().map(|c| c.normal).collect();
+                self.write_file("grid.ply", &ply_ascii(&pts, &[], Some(&nrm)))
+            }
+            Record::Estimate {
+                palpations,
+                estimate,
+                history,
+            } => {
+                let nu = self.grid.map_or(1, |g| g.nu.max(1));
+                let mut s = String::new();
+                for (i, e) in estimate.iter().enumerate() {
+                    let (u, v) = (i as u32 % nu, i as u32 / nu);
+                    s.push_str(&format!("{i},{u},{v},{},{},{}\n", e.mean, e.std, e.p_tumor));
+                }
+                let header = "cell,u,v,mean_n_per_m,std_n_per_m,p_tumor\n";
+                self.write_file("estimate.csv", &format!("{header}{s}"))?;
+                if history {
+                    let rows: String = s
+                        .lines()
+                        .map(|l| format!("{palpations},{l}\n"))
+                        .collect();
+                    self.append(
+                        "estimates.csv",
+                        "palpations,cell,u,v,mean_n_per_m,std_n_per_m,p_tumor\n",
+                        &rows,
+                    )?;
+                }
+                Ok(())
+            }
+            Record::Summary(v) => {
+                let text = serde_json::to_string_pretty(&v).unwrap_or_default();
+                self.write_file("summary.json", &format!("{text}\n"))
+            }
+        }
+    }
+}
+
+impl Actor for Recorder {
+    type Context = actix::Context<Self>;
+}
+
+impl Handler<Record> for Recorder {
+    type Result = Result<(), RuntimeError>;
+    fn handle(&mut self, msg: Record, _: &mut Self::Context) -> Self::Result {
+        self.record(msg)
+    }
+}
+
+/// An ASCII PLY file of points (with optional normals) and triangles.
+pub fn ply_ascii(points: &[Vec3], triangles: &[[u32; 3]], normals: Option<&[Vec3]>) -> String {
+    let mut s = String::from("ply\nformat ascii 1.0\ncomment seebelow, units: metres\n");
+    s.push_str(&format!(
+        "element vertex {}\nproperty double x\nproperty double y\nproperty double z\n",
+        points.len()
+    ));
+    if normals.is_some() {
+        s.push_str("property double nx\nproperty double ny\nproperty double nz\n");
+    }
+    s.push_str(&format!(
+        "element face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        triangles.len()
+    ));
+    for (i, p) in points.iter().enumerate() {
+        match normals.and_then(|n| n.get(i)) {
+            Some(n) => s.push_str(&format!("{} {} {} {} {} {}\n", p.x, p.y, p.z, n.x, n.y, n.z)),
+            None => s.push_str(&format!("{} {} {}\n", p.x, p.y, p.z)),
+        }
+    }
+    for t in triangles {
+        s.push_str(&format!("3 {} {} {}\n", t[0], t[1], t[2]));
+    }
+    s
+}

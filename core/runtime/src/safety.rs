@@ -1,0 +1,372 @@
+//! The safety stage: every command from a strategy passes through it before the robot sees it.
+//!
+//! Rules, in order:
+//! 1. a robot fault, a measured force above the hard limit, the tip outside the workspace, or a
+//!    force-sensor dropout longer than the timeout → retract at once;
+//! 2. a non-finite command (the watchdog) → retract, and the experiment stops;
+//! 3. a commanded force above `max_command_force_n` (f_adm) is scaled down to it;
+//! 4. a pose target outside the workspace is clamped into it; a pose target further than
+//!    `max_speed · dt` ahead of the tip is pulled in so the commanded motion respects the speed
+//!    limit.
+
+use seebelow_sdk::*;
+use serde::Serialize;
+
+use crate::config::SafetySection;
+
+/// Why the safety stage stepped in.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "cause", rename_all = "kebab-case")]
+pub enum Cause {
+    /// The robot reported a fault.
+    RobotFault {
+        /// Fault bits.
+        code: u32,
+    },
+    /// Measured force above the hard limit.
+    ForceLimit {
+        /// Measured force (N).
+        force_n: f64,
+    },
+    /// The tip left the workspace.
+    Workspace {
+        /// Tip position (m).
+        position: [f64; 3],
+    },
+    /// The force sensor gave no valid sample for too long.
+    SensorDropout {
+        /// Length of the dropout (s).
+        seconds: f64,
+    },
+    /// The strategy produced a non-finite command.
+    NonFiniteCommand,
+    /// The commanded force was clamped to f_adm.
+    ForceClamped {
+        /// Commanded force before clamping (N).
+        commanded_n: f64,
+    },
+    /// A pose target was pulled into the workspace or within the speed limit.
+    TargetLimited,
+}
+
+impl Cause {
+    /// True when the cause forces a retract.
+    pub fn retracts(&self) -> bool {
+        matches!(
+            self,
+            Cause::RobotFault { .. }
+                | Cause::ForceLimit { .. }
+                | Cause::Workspace { .. }
+                | Cause::SensorDropout { .. }
+                | Cause::NonFiniteCommand
+        )
+    }
+}
+
+/// One intervention.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SafetyEvent {
+    /// Time (s).
+    pub t: f64,
+    /// What happened.
+    #[serde(flatten)]
+    pub cause: Cause,
+}
+
+/// An axis-aligned box in the base frame (m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Workspace {
+    /// Lower corner.
+    pub min: Vec3,
+    /// Upper corner.
+    pub max: Vec3,
+}
+
+impl Workspace {
+    /// True when `p` lies inside.
+    pub fn contains(&self, p: &Vec3) -> bool {
+        p.x >= self.min.x
+            && p.x <= self.max.x
+            && p.y >= self.min.y
+            && p.y <= self.max.y
+            && p.z >= self.min.z
+            && p.z <= self.max.z
+    }
+    /// The closest point inside.
+    pub fn clamp(&self, p: &Vec3) -> Vec3 {
+        Vec3::new(
+            p.x.clamp(self.min.x, self.max.x),
+            p.y.clamp(self.min.y, self.max.y),
+            p.z.clamp(self.min.z, self.max.z),
+        )
+    }
+    /// The box around the grid's valid cells, grown by `margin` (m) and by `above` upward.
+    pub fn around_grid(grid: &GridView<'_>, margin: f64, above: f64) -> Option<Self> {
+        let mut it = grid.cells.iter().filter(|c| c.valid != 0).map(|c| c.point);
+        let first = it.next()?;
+        let (mut min, mut max) = (first, first);
+        for p in it {
+            min = Vec3::new(min.x.min(p.x), min.y.min(p.y), min.z.min(p.z));
+            max = Vec3::new(max.x.max(p.x), max.y.max(p.y), max.z.max(p.z));
+        }
+        Some(Self {
+            min: Vec3::new(min.x - margin, min.y - margin, min.z - margin),
+            max: Vec3::new(max.x + margin, max.y + margin, max.z + margin + above),
+        })
+    }
+}
+
+/// What the stage decided for one tick.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Verdict {
+    /// Send this (possibly limited) command.
+    Pass(RobotCommand),
+    /// Stop the strategy and retract.
+    Retract,
+}
+
+/// The safety stage's state for one trial.
+pub struct SafetyStage {
+    cfg: SafetySection,
+    workspace: Option<Workspace>,
+    last_valid_force_t: Option<f64>,
+    /// Every intervention so far in the current palpation.
+    pub events: Vec<SafetyEvent>,
+}
+
+impl SafetyStage {
+    /// A stage with limits from config and an optional workspace box.
+    pub fn new(cfg: SafetySection, workspace: Option<Workspace>) -> Self {
+        Self {
+            cfg,
+            workspace,
+            last_valid_force_t: None,
+            events: Vec::new(),
+        }
+    }
+
+    /// The admissible force (N).
+    pub fn max_command_force(&self) -> f64 {
+        self.cfg.max_command_force_n
+    }
+
+    /// The retract distance (m).
+    pub fn retract_distance(&self) -> f64 {
+        self.cfg.retract_distance_m
+    }
+
+    /// The workspace box, if any.
+    pub fn workspace(&self) -> Option<Workspace> {
+        self.workspace
+    }
+
+    /// Clears per-palpation state.
+    pub fn begin_palpation(&mut self, t: f64) {
+        self.events.clear();
+        self.last_valid_force_t = Some(t);
+    }
+
+    fn record(&mut self, t: f64, cause: Cause) {
+        self.events.push(SafetyEvent { t, cause });
+    }
+
+    /// Checks the measured state alone (run every tick, also while retracting).
+    pub fn check_state(&mut self, input: &ControlInput) -> Option<Cause> {
+        let t = input.t;
+        if input.robot.fault != fault::NONE {
+            return Some(Cause::RobotFault {
+                code: input.robot.fault,
+            });
+        }
+        if input.force.valid != 0 {
+            self.last_valid_force_t = Some(t);
+            let f = input.force.force.norm();
+            if f > self.cfg.hard_force_limit_n {
+                return Some(Cause::ForceLimit { force_n: f });
+            }
+        } else if let Some(last) = self.last_valid_force_t
+            && t - last > self.cfg.sensor_timeout_s
+        {
+            return Some(Cause::SensorDropout { seconds: t - last });
+        }
+        let p = input.robot.pose.position;
+        if let Some(ws) = &self.workspace
+            && !ws.contains(&p)
+        {
+            return Some(Cause::Workspace {
+                position: [p.x, p.y, p.z],
+            });
+        }
+        None
+    }
+
+    /// Filters one strategy command.
+    pub fn filter(&mut self, command: &RobotCommand, input: &ControlInput) -> Verdict {
+        if let Some(cause) = self.check_state(input) {
+            self.record(input.t, cause);
+            return Verdict::Retract;
+        }
+        if !command.is_finite() {
+            self.record(input.t, Cause::NonFiniteCommand);
+            return Verdict::Retract;
+        }
+        let mut cmd = *command;
+        match cmd.mode {
+            CommandMode::Wrench => {
+                let f = cmd.wrench.force.norm();
+                let limit = self.cfg.max_command_force_n;
+                if f > limit {
+                    let s = limit / f;
+                    let w = cmd.wrench.force;
+                    cmd.wrench.force = Vec3::new(w.x * s, w.y * s, w.z * s);
+                    self.record(input.t, Cause::ForceClamped { commanded_n: f });
+                }
+            }
+            CommandMode::Pose => {
+                let mut target = cmd.target.position;
+                if let Some(ws) = &self.workspace {
+                    target = ws.clamp(&target);
+                }
+                let p = input.robot.pose.position.na();
+                let d = target.na() - p;
+                // A pose target within `max_speed · τ` (τ = 50 ms, a typical servo horizon)
+                // keeps the robot's own controller under the speed limit.
+                let reach = self.cfg.max_speed_m_s * 0.05;
+                if d.norm() > reach {
+                    target = Vec3::from(p + d * (reach / d.norm()));
+                }
+                if target != cmd.target.position {
+                    cmd.target.position = target;
+                    if self
+                        .events
+                        .last()
+                        .is_none_or(|e| e.cause != Cause::TargetLimited)
+                    {
+                        self.record(input.t, Cause::TargetLimited);
+                    }
+                }
+            }
+            CommandMode::Hold => {}
+        }
+        Verdict::Pass(cmd)
+    }
+
+    /// The command that backs the tip off along the tool axis from `from`.
+    pub fn retract_command(&self, from: &Pose) -> RobotCommand {
+        let axis = from.z_axis();
+        let p = from.position;
+        let d = self.cfg.retract_distance_m;
+        RobotCommand::pose(Pose {
+            position: Vec3::new(p.x - axis.x * d, p.y - axis.y * d, p.z - axis.z * d),
+            orientation: from.orientation,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input(force: Vec3, pos: Vec3) -> ControlInput {
+        ControlInput {
+            t: 1.0,
+            dt: 0.001,
+            robot: RobotState {
+                pose: Pose {
+                    position: pos,
+                    orientation: Quat::IDENTITY,
+                },
+                ..Default::default()
+            },
+            force: ForceSample {
+                t: 1.0,
+                force,
+                rpy: Vec3::ZERO,
+                valid: 1,
+            },
+        }
+    }
+
+    fn stage() -> SafetyStage {
+        SafetyStage::new(
+            SafetySection::default(),
+            Some(Workspace {
+                min: Vec3::new(-0.1, -0.1, -0.1),
+                max: Vec3::new(0.1, 0.1, 0.1),
+            }),
+        )
+    }
+
+    #[test]
+    fn commanded_force_is_clamped_to_the_admissible_force() {
+        let mut s = stage();
+        let cmd = RobotCommand::wrench(Vec3::new(0.0, 30.0, -40.0), Quat::IDENTITY);
+        let Verdict::Pass(out) = s.filter(&cmd, &input(Vec3::ZERO, Vec3::ZERO)) else {
+            panic!()
+        };
+        assert!((out.wrench.force.norm() - 10.0).abs() < 1e-9);
+        // direction kept: (0, 0.6, -0.8) · 10 N
+        assert!((out.wrench.force.y - 6.0).abs() < 1e-9);
+        assert!((out.wrench.force.z + 8.0).abs() < 1e-9);
+        assert!(matches!(s.events[0].cause, Cause::ForceClamped { .. }));
+    }
+
+    #[test]
+    fn hard_force_limit_and_nan_and_workspace_retract() {
+        let mut s = stage();
+        let ok = RobotCommand::hold();
+        assert_eq!(
+            s.filter(&ok, &input(Vec3::new(0.0, 0.0, 16.0), Vec3::ZERO)),
+            Verdict::Retract
+        );
+        let nan = RobotCommand::wrench(Vec3::new(f64::NAN, 0.0, 0.0), Quat::IDENTITY);
+        assert_eq!(s.filter(&nan, &input(Vec3::ZERO, Vec3::ZERO)), Verdict::Retract);
+        assert_eq!(
+            s.filter(&ok, &input(Vec3::ZERO, Vec3::new(0.2, 0.0, 0.0))),
+            Verdict::Retract
+        );
+        let causes: Vec<_> = s.events.iter().map(|e| e.cause.clone()).collect();
+        assert!(matches!(causes[0], Cause::ForceLimit { force_n } if force_n == 16.0));
+        assert_eq!(causes[1], Cause::NonFiniteCommand);
+        assert!(matches!(causes[2], Cause::Workspace { .. }));
+    }
+
+    #[test]
+    fn pose_targets_are_kept_in_the_workspace_and_under_the_speed_limit() {
+        let mut s = stage();
+        let cmd = RobotCommand::pose(Pose {
+            position: Vec3::new(5.0, 0.0, 0.0),
+            orientation: Quat::IDENTITY,
+        });
+        let Verdict::Pass(out) = s.filter(&cmd, &input(Vec3::ZERO, Vec3::ZERO)) else {
+            panic!()
+        };
+        // 0.1 m/s · 50 ms = 5 mm along +x
+        assert!((out.target.position.x - 0.005).abs() < 1e-12);
+    }
+
+    #[test]
+    fn dropout_longer_than_the_timeout_retracts() {
+        let mut s = stage();
+        s.begin_palpation(0.0);
+        let mut i = input(Vec3::ZERO, Vec3::ZERO);
+        i.force.valid = 0;
+        i.t = 0.04;
+        assert!(s.check_state(&i).is_none());
+        i.t = 0.06;
+        assert!(matches!(s.check_state(&i), Some(Cause::SensorDropout { .. })));
+    }
+
+    #[test]
+    fn retract_backs_off_along_the_tool_axis() {
+        let s = stage();
+        // tool z = −x (rotation of +90° about y maps z to +x; −90° maps z to −x)
+        let q = nalgebra::UnitQuaternion::from_euler_angles(0.0, -std::f64::consts::FRAC_PI_2, 0.0);
+        let from = Pose {
+            position: Vec3::ZERO,
+            orientation: q.into(),
+        };
+        let c = s.retract_command(&from);
+        assert!((c.target.position.x - 0.02).abs() < 1e-12);
+    }
+}
