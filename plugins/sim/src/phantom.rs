@@ -1,0 +1,937 @@
+//! The phantom: its geometry (top surface, layers, rigid tumors) and the contact model.
+//!
+//! Everything geometric is computed in the phantom frame (origin at the top surface's centre,
+//! z up, rotated by `pose.yaw` about the base z axis) and converted at the boundary.
+
+use nalgebra::{Point3, Vector3};
+use seebelow_sdk::{Mesh, PluginError, PluginResult, Vec3};
+
+use crate::config::{SurfaceKind, TumorConfig, TumorShape, WorldConfig};
+use crate::meshio::{self, TriMesh};
+use crate::tissue::{Column, ColumnResponse};
+
+/// Half-width of the smoothed corners of the layer-thickness clamps (m).
+const SOFT_CORNER: f64 = 0.25e-3;
+/// Indentation over which the normal damping ramps in (m).
+const DAMPING_RAMP: f64 = 1e-3;
+
+/// The top surface as a height function of the phantom frame's (x, y).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Surface {
+    kind: SurfaceKind,
+    radius: f64,
+    /// (cx, cy, amplitude, width) per bump.
+    bumps: Vec<[f64; 4]>,
+}
+
+impl Surface {
+    /// Height S and its gradient (∂S/∂x, ∂S/∂y) at (x, y) (m, m/m).
+    #[inline]
+    pub fn eval(&self, x: f64, y: f64) -> (f64, f64, f64) {
+        match self.kind {
+            SurfaceKind::Flat => (0.0, 0.0, 0.0),
+            SurfaceKind::Cylinder => {
+                let r = self.radius;
+                let c = (r * r - y * y).max(1e-12).sqrt();
+                (c - r, 0.0, -y / c)
+            }
+            SurfaceKind::Bumps => {
+                let (mut s, mut sx, mut sy) = (0.0, 0.0, 0.0);
+                for &[cx, cy, a, w] in &self.bumps {
+                    let dx = x - cx;
+                    let dy = y - cy;
+                    let inv = 1.0 / (w * w);
+                    let e = a * (-0.5 * (dx * dx + dy * dy) * inv).exp();
+                    s += e;
+                    sx -= e * dx * inv;
+                    sy -= e * dy * inv;
+                }
+                (s, sx, sy)
+            }
+        }
+    }
+
+    /// An upper bound of S over the plane (m).
+    pub fn max_height(&self) -> f64 {
+        match self.kind {
+            SurfaceKind::Bumps => self.bumps.iter().map(|b| b[2].max(0.0)).sum(),
+            _ => 0.0,
+        }
+    }
+
+    /// A lower bound of S over |y| ≤ `half_y` (m).
+    pub fn min_height(&self, half_y: f64) -> f64 {
+        match self.kind {
+            SurfaceKind::Flat => 0.0,
+            SurfaceKind::Cylinder => self.eval(0.0, half_y).0,
+            SurfaceKind::Bumps => self.bumps.iter().map(|b| b[2].min(0.0)).sum(),
+        }
+    }
+
+    /// A bound on |∇S| over |y| ≤ `half_y` (m/m).
+    pub fn slope_bound(&self, half_y: f64) -> f64 {
+        match self.kind {
+            SurfaceKind::Flat => 0.0,
+            SurfaceKind::Cylinder => {
+                let (_, _, sy) = self.eval(0.0, half_y);
+                sy.abs()
+            }
+            SurfaceKind::Bumps => self
+                .bumps
+                .iter()
+                .map(|b| b[2].abs() / b[3] * (-0.5f64).exp())
+                .sum(),
+        }
+    }
+}
+
+/// A tumor's geometry in its own frame (origin at the base centre on the muscle top).
+#[derive(Clone, Debug, PartialEq)]
+enum Shape {
+    Ellipsoid { a: f64, b: f64, c: f64 },
+    Crescent { r: f64, rc: f64, off: f64, h: f64, fillet: f64 },
+    Mesh(TriMesh),
+}
+
+impl Shape {
+    /// Height of the top surface above the base at local (x, y), `None` outside (analytic only).
+    #[inline]
+    fn height(&self, x: f64, y: f64) -> Option<f64> {
+        match *self {
+            Shape::Ellipsoid { a, b, c } => {
+                let q = 1.0 - (x / a).powi(2) - (y / b).powi(2);
+                (q > 0.0).then(|| c * q.sqrt())
+            }
+            Shape::Crescent {
+                r,
+                rc,
+                off,
+                h,
+                fillet,
+            } => {
+                let d = crescent_sdf(x, y, r, rc, off);
+                if d <= 0.0 {
+                    None
+                } else if d >= fillet {
+                    Some(h)
+                } else {
+                    let e = fillet - d;
+                    Some(h - fillet + (fillet * fillet - e * e).max(0.0).sqrt())
+                }
+            }
+            Shape::Mesh(_) => None,
+        }
+    }
+
+    /// Local bounding box [xmin, xmax, ymin, ymax] (m).
+    fn bbox(&self) -> [f64; 4] {
+        match self {
+            Shape::Ellipsoid { a, b, .. } => [-a, *a, -b, *b],
+            Shape::Crescent { r, .. } => [-r, *r, -r, *r],
+            Shape::Mesh(m) => {
+                let mut bb = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+                for v in &m.vertices {
+                    bb[0] = bb[0].min(v.x);
+                    bb[1] = bb[1].max(v.x);
+                    bb[2] = bb[2].min(v.y);
+                    bb[3] = bb[3].max(v.y);
+                }
+                bb
+            }
+        }
+    }
+
+    /// Highest point above the base (m).
+    fn max_height(&self) -> f64 {
+        match self {
+            Shape::Ellipsoid { c, .. } => *c,
+            Shape::Crescent { h, .. } => *h,
+            Shape::Mesh(m) => m.vertices.iter().map(|v| v.z).fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+
+    /// The exposed surface (above the base plane) in the local frame.
+    fn exposed(&self) -> TriMesh {
+        match self {
+            Shape::Ellipsoid { a, b, c } => dome(*a, *b, *c, 24, 72),
+            Shape::Crescent { r, .. } => {
+                let step = 0.25e-3;
+                height_field_mesh(self, [-r, *r, -r, *r], step)
+            }
+            Shape::Mesh(m) => meshio::clip_above(m, 0.0),
+        }
+    }
+}
+
+/// Signed distance (positive inside) to a crescent: a disk of radius `r` minus a disk of
+/// radius `rc` centred at (`off`, 0).
+#[inline]
+fn crescent_sdf(x: f64, y: f64, r: f64, rc: f64, off: f64) -> f64 {
+    let outer = r - (x * x + y * y).sqrt();
+    let cut = ((x - off).powi(2) + y * y).sqrt() - rc;
+    outer.min(cut)
+}
+
+/// A half-ellipsoid dome as a latitude–longitude mesh, outward oriented, base ring at z = 0.
+fn dome(a: f64, b: f64, c: f64, n_lat: usize, n_lon: usize) -> TriMesh {
+    let mut m = TriMesh::default();
+    for i in 0..n_lat {
+        let phi = std::f64::consts::FRAC_PI_2 * i as f64 / n_lat as f64;
+        for j in 0..n_lon {
+            let th = std::f64::consts::TAU * j as f64 / n_lon as f64;
+            m.vertices.push(Point3::new(
+                a * phi.cos() * th.cos(),
+                b * phi.cos() * th.sin(),
+                c * phi.sin(),
+            ));
+        }
+    }
+    m.vertices.push(Point3::new(0.0, 0.0, c));
+    let apex = (m.vertices.len() - 1) as u32;
+    let id = |i: usize, j: usize| (i * n_lon + j % n_lon) as u32;
+    for i in 0..n_lat {
+        for j in 0..n_lon {
+            if i + 1 < n_lat {
+                m.triangles.push([id(i, j), id(i, j + 1), id(i + 1, j + 1)]);
+                m.triangles.push([id(i, j), id(i + 1, j + 1), id(i + 1, j)]);
+            } else {
+                m.triangles.push([id(i, j), id(i, j + 1), apex]);
+            }
+        }
+    }
+    m
+}
+
+/// The exposed top of an analytic shape as a height-field mesh over `bb` with spacing `step`.
+///
+/// Cells with at least one corner inside the footprint are kept; outside corners sit on the
+/// base plane (z = 0), so the mesh meets the muscle within one cell of the true edge.
+fn height_field_mesh(shape: &Shape, bb: [f64; 4], step: f64) -> TriMesh {
+    let nx = ((bb[1] - bb[0]) / step).ceil() as usize + 1;
+    let ny = ((bb[3] - bb[2]) / step).ceil() as usize + 1;
+    let h: Vec<Option<f64>> = (0..ny)
+        .flat_map(|j| {
+            (0..nx).map(move |i| (bb[0] + i as f64 * step, bb[2] + j as f64 * step))
+        })
+        .map(|(x, y)| shape.height(x, y))
+        .collect();
+    let mut m = TriMesh::default();
+    let mut index = vec![u32::MAX; nx * ny];
+    let mut vid = |i: usize, j: usize, m: &mut TriMesh| {
+        let k = j * nx + i;
+        if index[k] == u32::MAX {
+            let z = h[k].unwrap_or(0.0);
+            m.vertices.push(Point3::new(
+                bb[0] + i as f64 * step,
+                bb[2] + j as f64 * step,
+                z,
+            ));
+            index[k] = (m.vertices.len() - 1) as u32;
+        }
+        index[k]
+    };
+    for j in 0..ny - 1 {
+        for i in 0..nx - 1 {
+            let corners = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+            if corners.iter().all(|&(a, b)| h[b * nx + a].is_none()) {
+                continue;
+            }
+            let [c0, c1, c2, c3] = corners.map(|(a, b)| vid(a, b, &mut m));
+            m.triangles.push([c0, c1, c2]);
+            m.triangles.push([c0, c2, c3]);
+        }
+    }
+    m
+}
+
+/// One rigid tumor placed in the phantom.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tumor {
+    shape: Shape,
+    /// Centre in the phantom frame (m).
+    center: [f64; 2],
+    cos: f64,
+    sin: f64,
+    /// Height of the base plane (the muscle top at the centre), phantom frame (m).
+    base_z: f64,
+}
+
+impl Tumor {
+    /// Phantom-frame (x, y) → local.
+    #[inline]
+    fn local(&self, x: f64, y: f64) -> (f64, f64) {
+        let dx = x - self.center[0];
+        let dy = y - self.center[1];
+        (self.cos * dx + self.sin * dy, -self.sin * dx + self.cos * dy)
+    }
+
+    /// Local point → phantom frame.
+    fn to_phantom(&self, p: &Point3<f64>) -> Point3<f64> {
+        Point3::new(
+            self.center[0] + self.cos * p.x - self.sin * p.y,
+            self.center[1] + self.sin * p.x + self.cos * p.y,
+            self.base_z + p.z,
+        )
+    }
+
+    /// Phantom-frame bounding box [xmin, xmax, ymin, ymax] (m).
+    fn bbox(&self) -> [f64; 4] {
+        let b = self.shape.bbox();
+        let mut out = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+        for (x, y) in [(b[0], b[2]), (b[1], b[2]), (b[0], b[3]), (b[1], b[3])] {
+            let p = self.to_phantom(&Point3::new(x, y, 0.0));
+            out[0] = out[0].min(p.x);
+            out[1] = out[1].max(p.x);
+            out[2] = out[2].min(p.y);
+            out[3] = out[3].max(p.y);
+        }
+        out
+    }
+
+    /// Writes the tumor's top height (phantom-frame z) into `top`, keeping the maximum.
+    fn rasterize(&self, g: &GridSpec, top: &mut [f64]) {
+        match &self.shape {
+            Shape::Mesh(m) => {
+                let pts: Vec<Point3<f64>> = m.vertices.iter().map(|v| self.to_phantom(v)).collect();
+                for t in &m.triangles {
+                    let [a, b, c] = t.map(|i| pts[i as usize]);
+                    let det = (b.x - a.x) * (c.y - a.y) - (c.x - a.x) * (b.y - a.y);
+                    if det.abs() < 1e-18 {
+                        continue;
+                    }
+                    let (i0, i1, j0, j1) = g.node_range([
+                        a.x.min(b.x).min(c.x),
+                        a.x.max(b.x).max(c.x),
+                        a.y.min(b.y).min(c.y),
+                        a.y.max(b.y).max(c.y),
+                    ]);
+                    for j in j0..=j1 {
+                        for i in i0..=i1 {
+                            let (x, y) = g.node(i, j);
+                            let l1 = ((b.x - x) * (c.y - y) - (c.x - x) * (b.y - y)) / det;
+                            let l2 = ((c.x - x) * (a.y - y) - (a.x - x) * (c.y - y)) / det;
+                            let l3 = 1.0 - l1 - l2;
+                            let eps = -1e-9;
+                            if l1 >= eps && l2 >= eps && l3 >= eps {
+                                let z = l1 * a.z + l2 * b.z + l3 * c.z;
+                                let k = j * g.nx + i;
+                                top[k] = top[k].max(z);
+                            }
+                        }
+                    }
+                }
+            }
+            shape => {
+                let (i0, i1, j0, j1) = g.node_range(self.bbox());
+                for j in j0..=j1 {
+                    for i in i0..=i1 {
+                        let (x, y) = g.node(i, j);
+                        let (lx, ly) = self.local(x, y);
+                        if let Some(h) = shape.height(lx, ly) {
+                            let k = j * g.nx + i;
+                            top[k] = top[k].max(self.base_z + h);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A uniform node lattice in the phantom frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct GridSpec {
+    x0: f64,
+    y0: f64,
+    res: f64,
+    nx: usize,
+    ny: usize,
+}
+
+impl GridSpec {
+    #[inline]
+    fn node(&self, i: usize, j: usize) -> (f64, f64) {
+        (self.x0 + i as f64 * self.res, self.y0 + j as f64 * self.res)
+    }
+    /// Inclusive node index ranges covering a bounding box.
+    fn node_range(&self, bb: [f64; 4]) -> (usize, usize, usize, usize) {
+        let clampi = |v: f64, n: usize| (v.max(0.0) as usize).min(n - 1);
+        (
+            clampi(((bb[0] - self.x0) / self.res).floor(), self.nx),
+            clampi(((bb[1] - self.x0) / self.res).ceil(), self.nx),
+            clampi(((bb[2] - self.y0) / self.res).floor(), self.ny),
+            clampi(((bb[3] - self.y0) / self.res).ceil(), self.ny),
+        )
+    }
+}
+
+/// The effective depth of the rigid boundary below the top surface, smoothed, with gradient.
+#[derive(Clone, Debug, PartialEq)]
+struct DepthGrid {
+    spec: GridSpec,
+    /// Per node: [depth D (m), ∂D/∂x, ∂D/∂y].
+    values: Vec<[f64; 3]>,
+}
+
+impl DepthGrid {
+    /// Bilinear sample of [D, ∂D/∂x, ∂D/∂y] at (x, y); `None` outside the lattice.
+    #[inline]
+    fn sample(&self, x: f64, y: f64) -> Option<[f64; 3]> {
+        let g = &self.spec;
+        let fx = (x - g.x0) / g.res;
+        let fy = (y - g.y0) / g.res;
+        if !(fx >= 0.0 && fy >= 0.0) {
+            return None;
+        }
+        let i = fx as usize;
+        let j = fy as usize;
+        if i + 1 >= g.nx || j + 1 >= g.ny {
+            return None;
+        }
+        let tx = fx - i as f64;
+        let ty = fy - j as f64;
+        let k = j * g.nx + i;
+        let (a, b, c, d) = (
+            self.values[k],
+            self.values[k + 1],
+            self.values[k + g.nx],
+            self.values[k + g.nx + 1],
+        );
+        let mut out = [0.0; 3];
+        for m in 0..3 {
+            let lo = a[m] + (b[m] - a[m]) * tx;
+            let hi = c[m] + (d[m] - c[m]) * tx;
+            out[m] = lo + (hi - lo) * ty;
+        }
+        Some(out)
+    }
+}
+
+/// The contact of the tip with the phantom at one instant.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Contact {
+    /// Force the phantom exerts on the tip, base frame (N).
+    pub force: Vector3<f64>,
+    /// Tangent stiffness of the tissue column along the normal (N/m).
+    pub stiffness: f64,
+    /// Elastic column force along the surface normal, before damping (N).
+    pub column_force: f64,
+    /// Indentation along the surface normal (m); ≤ 0 out of contact.
+    pub indentation: f64,
+    /// Depth of the rigid boundary below the surface under the tip (m).
+    pub rigid_depth: f64,
+}
+
+/// The phantom: geometry, tissue parameters, precomputed rigid-depth field.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Phantom {
+    position: Vector3<f64>,
+    cos: f64,
+    sin: f64,
+    half: [f64; 2],
+    tip_radius: f64,
+    skin: f64,
+    fat: f64,
+    muscle: f64,
+    base: f64,
+    k: [f64; 3],
+    strain_limit: f64,
+    force_cap: f64,
+    damping: f64,
+    surface: Surface,
+    tumors: Vec<Tumor>,
+    grid: Option<DepthGrid>,
+}
+
+fn positive(key: &str, v: f64) -> PluginResult<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(PluginError::config(
+            key,
+            format!("must be a finite value > 0, got {v}"),
+        ))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> PluginResult<f64> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(PluginError::config(
+            key,
+            format!("must be a finite value ≥ 0, got {v}"),
+        ))
+    }
+}
+
+fn finite(key: &str, v: &[f64]) -> PluginResult<()> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(PluginError::config(key, "must be finite"))
+    }
+}
+
+/// The C¹ ramp max(x, 0) with a rounded corner, and its derivative.
+#[inline]
+fn ramp(x: f64) -> (f64, f64) {
+    let e = SOFT_CORNER;
+    if x <= -e {
+        (0.0, 0.0)
+    } else if x >= e {
+        (x, 1.0)
+    } else {
+        ((x + e) * (x + e) / (4.0 * e), (x + e) / (2.0 * e))
+    }
+}
+
+impl Phantom {
+    /// Builds and validates the phantom from the world config.
+    pub fn build(cfg: &WorldConfig) -> PluginResult<Self> {
+        positive("tip_radius", cfg.tip_radius)?;
+        positive("size", cfg.size[0])?;
+        positive("size", cfg.size[1])?;
+        let res = positive("grid_resolution", cfg.grid_resolution)?;
+        if !(1e-5..=2e-3).contains(&res) {
+            return Err(PluginError::config(
+                "grid_resolution",
+                format!("must lie in [1e-5, 2e-3] m, got {res}"),
+            ));
+        }
+        finite("pose.position", &cfg.pose.position)?;
+        finite("pose.yaw", &[cfg.pose.yaw])?;
+        let half = [cfg.size[0] / 2.0, cfg.size[1] / 2.0];
+
+        let surface = Surface {
+            kind: cfg.surface.kind,
+            radius: cfg.surface.radius,
+            bumps: cfg.surface.bumps.iter().map(|b| [b.center[0], b.center[1], b.amplitude, b.width]).collect(),
+        };
+        match cfg.surface.kind {
+            SurfaceKind::Cylinder => {
+                positive("surface.radius", cfg.surface.radius)?;
+                if cfg.surface.radius <= half[1] * 1.05 {
+                    return Err(PluginError::config(
+                        "surface.radius",
+                        format!(
+                            "the cylinder radius {} m must exceed the phantom's half-width {} m (with 5 % margin)",
+                            cfg.surface.radius, half[1]
+                        ),
+                    ));
+                }
+            }
+            SurfaceKind::Bumps => {
+                for (i, b) in cfg.surface.bumps.iter().enumerate() {
+                    finite(&format!("surface.bumps[{i}].center"), &b.center)?;
+                    finite(&format!("surface.bumps[{i}].amplitude"), &[b.amplitude])?;
+                    positive(&format!("surface.bumps[{i}].width"), b.width)?;
+                }
+            }
+            SurfaceKind::Flat => {}
+        }
+
+        let skin = positive("layers.skin", cfg.layers.skin)?;
+        let fat = positive("layers.fat", cfg.layers.fat)?;
+        let muscle = positive("layers.muscle", cfg.layers.muscle)?;
+        let base = non_negative("layers.base", cfg.layers.base)?;
+
+        let t = &cfg.tissue;
+        let e = [
+            positive("tissue.skin_modulus", t.skin_modulus)?,
+            positive("tissue.fat_modulus", t.fat_modulus)?,
+            positive("tissue.muscle_modulus", t.muscle_modulus)?,
+        ];
+        let rc = positive("tissue.column_radius", t.column_radius)?;
+        let area = std::f64::consts::PI * rc * rc;
+        let strain_limit = positive("tissue.strain_limit", t.strain_limit)?;
+        if strain_limit >= 1.0 {
+            return Err(PluginError::config(
+                "tissue.strain_limit",
+                format!("must lie in (0, 1), got {strain_limit}"),
+            ));
+        }
+        let damping = non_negative("tissue.damping", t.damping)?;
+        let sigma = non_negative("tissue.footprint_sigma", t.footprint_sigma)?;
+        let force_cap = positive("tissue.force_cap", t.force_cap)?;
+
+        let mut phantom = Phantom {
+            position: Vector3::from(cfg.pose.position),
+            cos: cfg.pose.yaw.cos(),
+            sin: cfg.pose.yaw.sin(),
+            half,
+            tip_radius: cfg.tip_radius,
+            skin,
+            fat,
+            muscle,
+            base,
+            k: e.map(|ei| ei * area),
+            strain_limit,
+            force_cap,
+            damping,
+            surface,
+            tumors: Vec::new(),
+            grid: None,
+        };
+        for (i, tc) in cfg.tumors.iter().enumerate() {
+            let tumor = phantom.make_tumor(i, tc)?;
+            phantom.tumors.push(tumor);
+        }
+        phantom.grid = phantom.build_grid(res, sigma)?;
+        Ok(phantom)
+    }
+
+    fn make_tumor(&self, i: usize, tc: &TumorConfig) -> PluginResult<Tumor> {
+        let key = |k: &str| format!("tumors[{i}].{k}");
+        finite(&key("position"), &tc.position)?;
+        finite(&key("yaw"), &[tc.yaw])?;
+        let shape = match tc.shape {
+            TumorShape::Hemisphere => {
+                let r = positive(&key("radius"), tc.radius)?;
+                Shape::Ellipsoid { a: r, b: r, c: r }
+            }
+            TumorShape::Ellipsoid => Shape::Ellipsoid {
+                a: positive(&key("semi_axes"), tc.semi_axes[0])?,
+                b: positive(&key("semi_axes"), tc.semi_axes[1])?,
+                c: positive(&key("semi_axes"), tc.semi_axes[2])?,
+            },
+            TumorShape::Crescent => {
+                let r = positive(&key("radius"), tc.radius)?;
+                let rc = positive(&key("cut_radius"), tc.cut_radius)?;
+                let off = non_negative(&key("cut_offset"), tc.cut_offset)?;
+                let h = positive(&key("height"), tc.height)?;
+                let fillet = positive(&key("fillet"), tc.fillet)?;
+                if fillet > h {
+                    return Err(PluginError::config(
+                        key("fillet"),
+                        format!("the fillet {fillet} m cannot exceed the height {h} m"),
+                    ));
+                }
+                if off + rc <= r {
+                    // The cut disk lies inside: the shape would be a ring, not a crescent.
+                    return Err(PluginError::config(
+                        key("cut_offset"),
+                        format!(
+                            "cut_offset + cut_radius ({} m) must exceed radius ({r} m), otherwise the cut makes a ring",
+                            off + rc
+                        ),
+                    ));
+                }
+                if off >= r + rc {
+                    return Err(PluginError::config(
+                        key("cut_offset"),
+                        "the cut disk misses the crescent's disk entirely",
+                    ));
+                }
+                Shape::Crescent {
+                    r,
+                    rc,
+                    off,
+                    h,
+                    fillet,
+                }
+            }
+            TumorShape::Mesh => {
+                if tc.path.is_empty() {
+                    return Err(PluginError::config(key("path"), "a mesh tumor needs a `path`"));
+                }
+                let scale = positive(&key("scale"), tc.scale)?;
+                let mut mesh = meshio::load(&tc.path).map_err(|m| PluginError::config(key("path"), m))?;
+                meshio::check_closed(&mesh)
+                    .map_err(|m| PluginError::config(key("path"), format!("`{}`: {m}", tc.path)))?;
+                for v in &mut mesh.vertices {
+                    *v = Point3::from(v.coords * scale);
+                }
+                if mesh.vertices.iter().all(|v| v.z <= 0.0) {
+                    return Err(PluginError::config(
+                        key("path"),
+                        "the mesh lies entirely below its z = 0 plane, which sits on the muscle top: nothing would be exposed",
+                    ));
+                }
+                Shape::Mesh(mesh)
+            }
+        };
+        let (s, _, _) = self.surface.eval(tc.position[0], tc.position[1]);
+        let tumor = Tumor {
+            shape,
+            center: tc.position,
+            cos: tc.yaw.cos(),
+            sin: tc.yaw.sin(),
+            base_z: s - self.skin - self.fat,
+        };
+        let bb = tumor.bbox();
+        if bb[0] < -self.half[0] || bb[1] > self.half[0] || bb[2] < -self.half[1] || bb[3] > self.half[1] {
+            return Err(PluginError::config(
+                key("position"),
+                format!(
+                    "tumor {i} reaches outside the phantom's footprint ({} × {} m centred on the phantom origin)",
+                    2.0 * self.half[0],
+                    2.0 * self.half[1]
+                ),
+            ));
+        }
+        Ok(tumor)
+    }
+
+    /// The nominal depth of the rigid base below the surface (skin + fat + muscle, m).
+    pub fn nominal_depth(&self) -> f64 {
+        self.skin + self.fat + self.muscle
+    }
+
+    fn build_grid(&self, res: f64, sigma: f64) -> PluginResult<Option<DepthGrid>> {
+        if self.tumors.is_empty() {
+            return Ok(None);
+        }
+        let mut bb = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+        for t in &self.tumors {
+            let b = t.bbox();
+            bb = [bb[0].min(b[0]), bb[1].max(b[1]), bb[2].min(b[2]), bb[3].max(b[3])];
+        }
+        let margin = 4.0 * sigma + 3.0 * res;
+        let x0 = bb[0] - margin;
+        let y0 = bb[2] - margin;
+        let mut nx = ((bb[1] + margin - x0) / res).ceil() as usize + 1;
+        let mut ny = ((bb[3] + margin - y0) / res).ceil() as usize + 1;
+        let mut res = res;
+        // Keep the lattice to a few million nodes even for widely spread tumors.
+        while nx * ny > 4_000_000 {
+            res *= 1.5;
+            nx = ((bb[1] + margin - x0) / res).ceil() as usize + 1;
+            ny = ((bb[3] + margin - y0) / res).ceil() as usize + 1;
+        }
+        let spec = GridSpec { x0, y0, res, nx, ny };
+        let nominal = self.nominal_depth();
+        let surf: Vec<f64> = (0..ny)
+            .flat_map(|j| (0..nx).map(move |i| (i, j)))
+            .map(|(i, j)| {
+                let (x, y) = spec.node(i, j);
+                self.surface.eval(x, y).0
+            })
+            .collect();
+        let mut depth = vec![nominal; nx * ny];
+        for (ti, tumor) in self.tumors.iter().enumerate() {
+            let mut top = vec![f64::NEG_INFINITY; nx * ny];
+            tumor.rasterize(&spec, &mut top);
+            for k in 0..nx * ny {
+                if top[k] == f64::NEG_INFINITY {
+                    continue;
+                }
+                let d = surf[k] - top[k];
+                if d < self.skin - 1e-9 {
+                    let (x, y) = spec.node(k % nx, k / nx);
+                    return Err(PluginError::config(
+                        format!("tumors[{ti}]"),
+                        format!(
+                            "tumor {ti} reaches {:.2} mm above the skin's underside at ({x:.4}, {y:.4}) m: it must stay under the fat (skin {} m, fat {} m thick); lower, shrink or move it",
+                            (self.skin - d) * 1e3,
+                            self.skin,
+                            self.fat
+                        ),
+                    ));
+                }
+                depth[k] = depth[k].min(d);
+            }
+        }
+        let depth = gaussian_blur(&depth, nx, ny, sigma / res);
+        let mut values = vec![[0.0; 3]; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let k = j * nx + i;
+                let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
+                let (jl, jr) = (j.saturating_sub(1), (j + 1).min(ny - 1));
+                let gx = (depth[j * nx + ir] - depth[j * nx + il]) / ((ir - il) as f64 * res);
+                let gy = (depth[jr * nx + i] - depth[jl * nx + i]) / ((jr - jl) as f64 * res);
+                values[k] = [depth[k], gx, gy];
+            }
+        }
+        Ok(Some(DepthGrid { spec, values }))
+    }
+
+    /// Base-frame point → phantom frame.
+    #[inline]
+    pub fn to_phantom(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let d = p - self.position;
+        Vector3::new(self.cos * d.x + self.sin * d.y, -self.sin * d.x + self.cos * d.y, d.z)
+    }
+
+    /// Phantom-frame vector → base frame (rotation only).
+    #[inline]
+    pub fn rotate_to_base(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::new(self.cos * v.x - self.sin * v.y, self.sin * v.x + self.cos * v.y, v.z)
+    }
+
+    /// Phantom-frame point → base frame.
+    #[inline]
+    pub fn to_base(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.rotate_to_base(p) + self.position
+    }
+
+    /// The top surface.
+    pub fn surface(&self) -> &Surface {
+        &self.surface
+    }
+
+    /// Half-extents of the footprint along the phantom's x and y (m).
+    pub fn half_size(&self) -> [f64; 2] {
+        self.half
+    }
+
+    /// Radius of the spherical tip (m).
+    pub fn tip_radius(&self) -> f64 {
+        self.tip_radius
+    }
+
+    /// Total thickness from the lowest surface point to the bottom of the base plate (m).
+    pub fn table_z(&self) -> f64 {
+        self.surface.min_height(self.half[1]) - self.nominal_depth() - self.base
+    }
+
+    /// The skin surface point above base-frame (x, y) and its outward unit normal, base
+    /// frame; `None` outside the footprint.
+    pub fn surface_at(&self, x: f64, y: f64) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let q = self.to_phantom(&Vector3::new(x, y, self.position.z));
+        if q.x.abs() > self.half[0] || q.y.abs() > self.half[1] {
+            return None;
+        }
+        let (s, sx, sy) = self.surface.eval(q.x, q.y);
+        let n = Vector3::new(-sx, -sy, 1.0).normalize();
+        Some((self.to_base(&Vector3::new(q.x, q.y, s)), self.rotate_to_base(&n)))
+    }
+
+    /// Base-frame position of tumor `i`'s highest point, for analytic shapes at its centre
+    /// (m); `None` for a missing tumor.
+    pub fn tumor_top(&self, i: usize) -> Option<Vector3<f64>> {
+        let t = self.tumors.get(i)?;
+        let local = match &t.shape {
+            Shape::Mesh(m) => m
+                .vertices
+                .iter()
+                .copied()
+                .max_by(|a, b| a.z.total_cmp(&b.z))
+                .unwrap_or(Point3::origin()),
+            Shape::Crescent { r, rc, off, h, .. } => {
+                // Centre of the crescent's widest part, on the −x side.
+                let x = 0.5 * (-r + (off - rc).max(-r));
+                Point3::new(x, 0.0, *h)
+            }
+            s => Point3::new(0.0, 0.0, s.max_height()),
+        };
+        Some(self.to_base(&t.to_phantom(&local).coords))
+    }
+
+    /// Base-frame height of tumor `i`'s base plane (the muscle top at its centre, m).
+    pub fn tumor_base_z(&self, i: usize) -> Option<f64> {
+        Some(self.tumors.get(i)?.base_z + self.position.z)
+    }
+
+    /// The contact force on a tip centred at `p` moving at `v` (base frame, m and m/s).
+    ///
+    /// `hint` is a guess of the column force (N), e.g. the previous call's, for speed.
+    #[inline]
+    pub fn contact(&self, p: &Vector3<f64>, v: &Vector3<f64>, hint: f64) -> Contact {
+        let q = self.to_phantom(p);
+        if q.x.abs() > self.half[0] || q.y.abs() > self.half[1] {
+            return Contact::default();
+        }
+        let (s, sx, sy) = self.surface.eval(q.x, q.y);
+        let inv = 1.0 / (1.0 + sx * sx + sy * sy).sqrt();
+        let n = Vector3::new(-sx * inv, -sy * inv, inv);
+        let delta = (s - q.z) * inv + self.tip_radius;
+        let nominal = self.nominal_depth();
+        if delta <= 0.0 {
+            return Contact {
+                indentation: delta,
+                rigid_depth: nominal,
+                ..Contact::default()
+            };
+        }
+        let [d, gx, gy] = self
+            .grid
+            .as_ref()
+            .and_then(|g| g.sample(q.x, q.y))
+            .unwrap_or([nominal, 0.0, 0.0]);
+        let rest = d - self.skin;
+        let (r0, dr0) = ramp(rest);
+        let (r1, dr1) = ramp(rest - self.fat);
+        let column = Column {
+            t: [self.skin, (r0 - r1).max(0.0), r1],
+            k: self.k,
+            strain_limit: self.strain_limit,
+            force_cap: self.force_cap,
+        };
+        let ColumnResponse {
+            force,
+            stiffness,
+            du_dt,
+        } = column.respond(delta, hint);
+        // Lateral force −∂U/∂D·∇D: toward deeper rigid boundary, i.e. down the tumor's slope.
+        let lateral = -(du_dt[1] * (dr0 - dr1) + du_dt[2] * dr1);
+        let vq = Vector3::new(
+            self.cos * v.x + self.sin * v.y,
+            -self.sin * v.x + self.cos * v.y,
+            v.z,
+        );
+        let b = self.damping * (delta / DAMPING_RAMP).min(1.0);
+        let normal = (force - b * vq.dot(&n)).max(0.0);
+        let f = n * normal + Vector3::new(gx, gy, 0.0) * lateral;
+        Contact {
+            force: self.rotate_to_base(&f),
+            stiffness,
+            column_force: force,
+            indentation: delta,
+            rigid_depth: d,
+        }
+    }
+
+    /// The tumors' exposed surfaces (above the muscle), base frame.
+    pub fn ground_truth(&self) -> Mesh {
+        let mut mesh = Mesh::default();
+        for t in &self.tumors {
+            let local = t.shape.exposed();
+            let offset = mesh.vertices.len() as u32;
+            mesh.vertices.extend(
+                local
+                    .vertices
+                    .iter()
+                    .map(|v| Vec3::from(self.to_base(&t.to_phantom(v).coords))),
+            );
+            mesh.triangles
+                .extend(local.triangles.iter().map(|tri| tri.map(|i| i + offset)));
+        }
+        mesh
+    }
+}
+
+/// Separable Gaussian blur with standard deviation `sigma` nodes, edges clamped.
+fn gaussian_blur(src: &[f64], nx: usize, ny: usize, sigma: f64) -> Vec<f64> {
+    if sigma < 1e-3 {
+        return src.to_vec();
+    }
+    let r = (3.0 * sigma).ceil() as isize;
+    let mut w: Vec<f64> = (-r..=r).map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp()).collect();
+    let sum: f64 = w.iter().sum();
+    w.iter_mut().for_each(|x| *x /= sum);
+    let mut tmp = vec![0.0; src.len()];
+    for j in 0..ny {
+        for i in 0..nx {
+            let mut acc = 0.0;
+            for (m, wk) in w.iter().enumerate() {
+                let ii = (i as isize + m as isize - r).clamp(0, nx as isize - 1) as usize;
+                acc += wk * src[j * nx + ii];
+            }
+            tmp[j * nx + i] = acc;
+        }
+    }
+    let mut out = vec![0.0; src.len()];
+    for j in 0..ny {
+        for i in 0..nx {
+            let mut acc = 0.0;
+            for (m, wk) in w.iter().enumerate() {
+                let jj = (j as isize + m as isize - r).clamp(0, ny as isize - 1) as usize;
+                acc += wk * tmp[jj * nx + i];
+            }
+            out[j * nx + i] = acc;
+        }
+    }
+    out
+}
