@@ -398,7 +398,7 @@ impl Default for CameraConfig {
             dropout: 0.02,
             outlier: 0.001,
             outlier_range: 0.05,
-            table_size: [0.6, 0.5],
+            table_size: [1.0, 1.0],
         }
     }
 }

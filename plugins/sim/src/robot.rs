@@ -172,19 +172,42 @@ impl Robot for SimRobot {
         let h_min = dt / self.cfg.max_substeps as f64;
         let mut remaining = dt;
         let mut contact = s.contact;
+        let tissue_damping = self.world.config().tissue.damping;
+        // Stable sub-step for stiffness k and damping c: semi-implicit Euler needs h·ω < 2 and
+        // h·c/m < 2; keep a wide margin.
+        let stable = |k: f64, c: f64| {
+            let h_k = if k > 0.0 { 0.3 / (k / m).sqrt() } else { f64::INFINITY };
+            let h_c = if c > 0.0 { 0.5 * m / c } else { f64::INFINITY };
+            h_k.min(h_c)
+        };
         while remaining > 1e-12 {
             let (fc, k_ctrl, b_ctrl) = self.control_force(&s.position, &s.velocity);
-            let k = k_ctrl + contact.stiffness.max(0.0);
-            let bb = b + b_ctrl + phantom_damping(contact.indentation, self.world.config().tissue.damping);
-            // Semi-implicit Euler is stable for h·ω < 2 and h·b/m < 2; keep a wide margin.
-            let h_k = if k > 0.0 { 0.3 / (k / m).sqrt() } else { f64::INFINITY };
-            let h_b = if bb > 0.0 { 0.5 * m / bb } else { f64::INFINITY };
-            let h = h_k.min(h_b).max(h_min).min(remaining);
+            let c_tot = |c: &crate::phantom::Contact| {
+                b + b_ctrl + phantom_damping(c.indentation, tissue_damping)
+            };
+            let mut h = stable(k_ctrl + contact.stiffness.max(0.0), c_tot(&contact));
+            // Near or in contact, move at most 20 µm per sub-step so that stiffening is seen.
+            let speed = s.velocity.norm();
+            if contact.indentation > -2e-3 && speed > 0.0 {
+                h = h.min(2e-5 / speed);
+            }
+            h = h.max(h_min).min(remaining);
             let force = fc + contact.force - b * s.velocity;
-            s.velocity += force * (h / m);
-            s.position += s.velocity * h;
-            contact = phantom.contact(&s.position, &s.velocity, contact.column_force);
-            remaining -= h;
+            loop {
+                let v1 = s.velocity + force * (h / m);
+                let p1 = s.position + v1 * h;
+                let c1 = phantom.contact(&p1, &v1, contact.column_force);
+                let h_new = stable(k_ctrl + c1.stiffness.max(0.0), c_tot(&c1));
+                // Reject a step that lands where the tissue is much stiffer than assumed.
+                if h_new >= 0.7 * h || h <= h_min * (1.0 + 1e-9) {
+                    s.velocity = v1;
+                    s.position = p1;
+                    contact = c1;
+                    remaining -= h;
+                    break;
+                }
+                h = h_new.max(h_min).min(remaining);
+            }
         }
         // Orientation: rate-limited slerp toward the target.
         let target = if self.fault != fault::NONE || self.command.mode == CommandMode::Hold {
