@@ -106,10 +106,23 @@ impl Handler<Estimate> for SearchActor {
 #[rtype(result = "Result<PalpationReport, RuntimeError>")]
 pub struct Palpate(pub PalpationRequest);
 
+/// Closes the control thread's job channel, so the thread ends, and stops the actor.
+#[derive(Message)]
+#[rtype(result = "()")]
+pub struct Shutdown;
+
 /// The control stage: a front for the control thread.
 pub struct ControlActor {
-    /// Job channel of the control thread.
-    pub jobs: Sender<Job>,
+    /// Job channel of the control thread (`None` once shut down).
+    pub jobs: Option<Sender<Job>>,
+}
+
+impl Handler<Shutdown> for ControlActor {
+    type Result = ();
+    fn handle(&mut self, _: Shutdown, ctx: &mut Self::Context) {
+        self.jobs = None;
+        ctx.stop();
+    }
 }
 
 impl Actor for ControlActor {
@@ -120,9 +133,14 @@ impl Handler<Palpate> for ControlActor {
     type Result = ResponseFuture<Result<PalpationReport, RuntimeError>>;
     fn handle(&mut self, msg: Palpate, _: &mut Self::Context) -> Self::Result {
         let (tx, rx) = tokio::sync::oneshot::channel();
-        let sent = self.jobs.send((msg.0, tx));
+        let sent = match &self.jobs {
+            Some(jobs) => jobs.send((msg.0, tx)).is_ok(),
+            None => false,
+        };
         Box::pin(async move {
-            sent.map_err(|_| RuntimeError::Internal("the control thread has stopped".into()))?;
+            if !sent {
+                return Err(RuntimeError::Internal("the control thread has stopped".into()));
+            }
             rx.await
                 .map_err(|_| RuntimeError::Internal("the control thread died".into()))?
         })

@@ -53,7 +53,8 @@ pub struct TrialSummary {
     pub trial: u32,
     /// Trial seed.
     pub seed: u64,
-    /// Trial directory.
+    /// Trial directory (not serialised, so that summaries of identical runs are identical).
+    #[serde(skip)]
     pub dir: PathBuf,
     /// Palpations run.
     pub palpations: u32,
@@ -450,10 +451,8 @@ async fn drive(
         max_retract_s: 2.0,
     };
     let thread = control::spawn(control, format!("control-{trial}"))?;
-    let control_addr = ControlActor {
-        jobs: thread.jobs.clone(),
-    }
-    .start();
+    let control::ControlThread { jobs, handle } = thread;
+    let control_addr = ControlActor { jobs: Some(jobs) }.start();
     let search = SearchActor {
         sampler,
         grid: grid.clone(),
@@ -567,9 +566,8 @@ async fn drive(
     }
     .await;
     // Stop the control thread before the plugins (and the world) go away.
-    drop(control_addr);
-    drop(thread.jobs);
-    let _ = thread.handle.join();
+    let _ = control_addr.send(Shutdown).await;
+    let _ = handle.join();
     drop(search);
     drop(world);
     result.map(|()| summary)

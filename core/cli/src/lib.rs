@@ -1,1 +1,0 @@
-//! seebelow cli.
