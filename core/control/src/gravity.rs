@@ -309,7 +309,10 @@ mod tests {
         .collect();
         let cfg = calibrate(&samples, 9.81).unwrap();
         assert!((cfg.tip_mass - m).abs() < 1e-12, "{cfg:?}");
-        assert!((Vector3::from(cfg.offset) - offset).norm() < 1e-12, "{cfg:?}");
+        assert!(
+            (Vector3::from(cfg.offset) - offset).norm() < 1e-12,
+            "{cfg:?}"
+        );
     }
 
     #[test]
@@ -337,6 +340,12 @@ mod tests {
             ..GravityConfig::default()
         })
         .unwrap_err();
-        assert!(matches!(err, GravityError::Config { key: "tip_mass", .. }));
+        assert!(matches!(
+            err,
+            GravityError::Config {
+                key: "tip_mass",
+                ..
+            }
+        ));
     }
 }

@@ -30,7 +30,10 @@ impl SimCamera {
         }
         for (key, v) in [("fx", c.fx), ("fy", c.fy)] {
             if !(v.is_finite() && v > 0.0) {
-                return bad(key, format!("must be a finite focal length > 0 px, got {v}"));
+                return bad(
+                    key,
+                    format!("must be a finite focal length > 0 px, got {v}"),
+                );
             }
         }
         if !(c.cx.is_finite() && c.cy.is_finite()) {
@@ -59,7 +62,12 @@ impl SimCamera {
         let pos = Vector3::from(c.position);
         let at = Vector3::from(c.look_at);
         let up = Vector3::from(c.up);
-        if !(pos.iter().chain(at.iter()).chain(up.iter()).all(|v| v.is_finite())) {
+        if !(pos
+            .iter()
+            .chain(at.iter())
+            .chain(up.iter())
+            .all(|v| v.is_finite()))
+        {
             return bad("position", "position, look_at and up must be finite".into());
         }
         let z = at - pos;
@@ -139,8 +147,7 @@ impl SimCamera {
 impl Plugin for SimCamera {
     type Config = CameraConfig;
     const NAME: &'static str = "sim-camera";
-    const DESCRIPTION: &'static str =
-        "Simulated RealSense-like depth camera over the sim phantom: pinhole, z²-growing noise, dropouts, outliers";
+    const DESCRIPTION: &'static str = "Simulated RealSense-like depth camera over the sim phantom: pinhole, z²-growing noise, dropouts, outliers";
 
     fn new(cfg: CameraConfig, ctx: &Context) -> PluginResult<Self> {
         let rot = Self::validate(&cfg)?;
@@ -170,7 +177,10 @@ impl SceneSource for SimCamera {
                 .collect();
             Matrix3::from_columns(&cols)
         };
-        let mut out = Vec::with_capacity((c.width as usize / c.stride as usize + 1) * (c.height as usize / c.stride as usize + 1));
+        let mut out = Vec::with_capacity(
+            (c.width as usize / c.stride as usize + 1)
+                * (c.height as usize / c.stride as usize + 1),
+        );
         for v in (0..c.height).step_by(c.stride as usize) {
             for u in (0..c.width).step_by(c.stride as usize) {
                 let ray_c = Vector3::new((u as f64 - c.cx) / c.fx, (v as f64 - c.cy) / c.fy, 1.0);

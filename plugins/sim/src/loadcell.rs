@@ -62,8 +62,7 @@ impl SimLoadCell {
 impl Plugin for SimLoadCell {
     type Config = LoadCellConfig;
     const NAME: &'static str = "sim-loadcell";
-    const DESCRIPTION: &'static str =
-        "Simulated tri-axial load cell + IMU on the tool: noise, bias, z offset, tip weight, dropouts";
+    const DESCRIPTION: &'static str = "Simulated tri-axial load cell + IMU on the tool: noise, bias, z offset, tip weight, dropouts";
 
     fn new(cfg: LoadCellConfig, ctx: &Context) -> PluginResult<Self> {
         Self::validate(&cfg)?;
@@ -90,7 +89,9 @@ fn wrap(a: f64) -> f64 {
 impl ForceSensor for SimLoadCell {
     fn read(&mut self, t: f64) -> PluginResult<ForceSample> {
         if !t.is_finite() {
-            return Err(PluginError::input(format!("read: time must be finite, got {t}")));
+            return Err(PluginError::input(format!(
+                "read: time must be finite, got {t}"
+            )));
         }
         let period = (t * self.cfg.rate + 1e-9).floor() as i64;
         if let Some((p, sample)) = self.last
@@ -106,7 +107,11 @@ impl ForceSensor for SimLoadCell {
         let noise = Vector3::new(n(), n(), n()) * sn;
         let (roll, pitch, yaw) = s.orientation.euler_angles();
         let [nr, np, ny] = self.cfg.imu_noise;
-        let rpy = Vec3::new(wrap(roll + nr * n()), wrap(pitch + np * n()), wrap(yaw + ny * n()));
+        let rpy = Vec3::new(
+            wrap(roll + nr * n()),
+            wrap(pitch + np * n()),
+            wrap(yaw + ny * n()),
+        );
         let dropout = self.cfg.dropout > 0.0 && self.rng.random_bool(self.cfg.dropout);
         let sample = if dropout {
             // A dropout repeats the previous values, flagged invalid.

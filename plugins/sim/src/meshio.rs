@@ -39,7 +39,8 @@ pub fn load(path: &str) -> Result<TriMesh, String> {
 fn load_stl(path: &str) -> Result<TriMesh, String> {
     let file = File::open(path).map_err(|e| format!("cannot open `{path}`: {e}"))?;
     let mut reader = BufReader::new(file);
-    let stl = stl_io::read_stl(&mut reader).map_err(|e| format!("cannot read STL `{path}`: {e}"))?;
+    let stl =
+        stl_io::read_stl(&mut reader).map_err(|e| format!("cannot read STL `{path}`: {e}"))?;
     let vertices = stl
         .vertices
         .iter()

@@ -88,8 +88,18 @@ impl Surface {
 /// A tumor's geometry in its own frame (origin at the base centre on the muscle top).
 #[derive(Clone, Debug, PartialEq)]
 enum Shape {
-    Ellipsoid { a: f64, b: f64, c: f64 },
-    Crescent { r: f64, rc: f64, off: f64, h: f64, fillet: f64 },
+    Ellipsoid {
+        a: f64,
+        b: f64,
+        c: f64,
+    },
+    Crescent {
+        r: f64,
+        rc: f64,
+        off: f64,
+        h: f64,
+        fillet: f64,
+    },
     Mesh(TriMesh),
 }
 
@@ -129,7 +139,12 @@ impl Shape {
             Shape::Ellipsoid { a, b, .. } => [-a, *a, -b, *b],
             Shape::Crescent { r, .. } => [-r, *r, -r, *r],
             Shape::Mesh(m) => {
-                let mut bb = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+                let mut bb = [
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                ];
                 for v in &m.vertices {
                     bb[0] = bb[0].min(v.x);
                     bb[1] = bb[1].max(v.x);
@@ -146,7 +161,11 @@ impl Shape {
         match self {
             Shape::Ellipsoid { c, .. } => *c,
             Shape::Crescent { h, .. } => *h,
-            Shape::Mesh(m) => m.vertices.iter().map(|v| v.z).fold(f64::NEG_INFINITY, f64::max),
+            Shape::Mesh(m) => m
+                .vertices
+                .iter()
+                .map(|v| v.z)
+                .fold(f64::NEG_INFINITY, f64::max),
         }
     }
 
@@ -210,9 +229,7 @@ fn height_field_mesh(shape: &Shape, bb: [f64; 4], step: f64) -> TriMesh {
     let nx = ((bb[1] - bb[0]) / step).ceil() as usize + 1;
     let ny = ((bb[3] - bb[2]) / step).ceil() as usize + 1;
     let h: Vec<Option<f64>> = (0..ny)
-        .flat_map(|j| {
-            (0..nx).map(move |i| (bb[0] + i as f64 * step, bb[2] + j as f64 * step))
-        })
+        .flat_map(|j| (0..nx).map(move |i| (bb[0] + i as f64 * step, bb[2] + j as f64 * step)))
         .map(|(x, y)| shape.height(x, y))
         .collect();
     let mut m = TriMesh::default();
@@ -262,7 +279,10 @@ impl Tumor {
     fn local(&self, x: f64, y: f64) -> (f64, f64) {
         let dx = x - self.center[0];
         let dy = y - self.center[1];
-        (self.cos * dx + self.sin * dy, -self.sin * dx + self.cos * dy)
+        (
+            self.cos * dx + self.sin * dy,
+            -self.sin * dx + self.cos * dy,
+        )
     }
 
     /// Local point → phantom frame.
@@ -277,7 +297,12 @@ impl Tumor {
     /// Phantom-frame bounding box [xmin, xmax, ymin, ymax] (m).
     fn bbox(&self) -> [f64; 4] {
         let b = self.shape.bbox();
-        let mut out = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+        let mut out = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
         for (x, y) in [(b[0], b[2]), (b[1], b[2]), (b[0], b[3]), (b[1], b[3])] {
             let p = self.to_phantom(&Point3::new(x, y, 0.0));
             out[0] = out[0].min(p.x);
@@ -506,7 +531,12 @@ impl Phantom {
         let surface = Surface {
             kind: cfg.surface.kind,
             radius: cfg.surface.radius,
-            bumps: cfg.surface.bumps.iter().map(|b| [b.center[0], b.center[1], b.amplitude, b.width]).collect(),
+            bumps: cfg
+                .surface
+                .bumps
+                .iter()
+                .map(|b| [b.center[0], b.center[1], b.amplitude, b.width])
+                .collect(),
         };
         match cfg.surface.kind {
             SurfaceKind::Cylinder => {
@@ -633,10 +663,14 @@ impl Phantom {
             }
             TumorShape::Mesh => {
                 if tc.path.is_empty() {
-                    return Err(PluginError::config(key("path"), "a mesh tumor needs a `path`"));
+                    return Err(PluginError::config(
+                        key("path"),
+                        "a mesh tumor needs a `path`",
+                    ));
                 }
                 let scale = positive(&key("scale"), tc.scale)?;
-                let mut mesh = meshio::load(&tc.path).map_err(|m| PluginError::config(key("path"), m))?;
+                let mut mesh =
+                    meshio::load(&tc.path).map_err(|m| PluginError::config(key("path"), m))?;
                 meshio::check_closed(&mesh)
                     .map_err(|m| PluginError::config(key("path"), format!("`{}`: {m}", tc.path)))?;
                 for v in &mut mesh.vertices {
@@ -660,7 +694,11 @@ impl Phantom {
             base_z: s - self.skin - self.fat,
         };
         let bb = tumor.bbox();
-        if bb[0] < -self.half[0] || bb[1] > self.half[0] || bb[2] < -self.half[1] || bb[3] > self.half[1] {
+        if bb[0] < -self.half[0]
+            || bb[1] > self.half[0]
+            || bb[2] < -self.half[1]
+            || bb[3] > self.half[1]
+        {
             return Err(PluginError::config(
                 key("position"),
                 format!(
@@ -682,10 +720,20 @@ impl Phantom {
         if self.tumors.is_empty() {
             return Ok(None);
         }
-        let mut bb = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+        let mut bb = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
         for t in &self.tumors {
             let b = t.bbox();
-            bb = [bb[0].min(b[0]), bb[1].max(b[1]), bb[2].min(b[2]), bb[3].max(b[3])];
+            bb = [
+                bb[0].min(b[0]),
+                bb[1].max(b[1]),
+                bb[2].min(b[2]),
+                bb[3].max(b[3]),
+            ];
         }
         let margin = 4.0 * sigma + 3.0 * res;
         let x0 = bb[0] - margin;
@@ -699,7 +747,13 @@ impl Phantom {
             nx = ((bb[1] + margin - x0) / res).ceil() as usize + 1;
             ny = ((bb[3] + margin - y0) / res).ceil() as usize + 1;
         }
-        let spec = GridSpec { x0, y0, res, nx, ny };
+        let spec = GridSpec {
+            x0,
+            y0,
+            res,
+            nx,
+            ny,
+        };
         let nominal = self.nominal_depth();
         let surf: Vec<f64> = (0..ny)
             .flat_map(|j| (0..nx).map(move |i| (i, j)))
@@ -751,13 +805,21 @@ impl Phantom {
     #[inline]
     pub fn to_phantom(&self, p: &Vector3<f64>) -> Vector3<f64> {
         let d = p - self.position;
-        Vector3::new(self.cos * d.x + self.sin * d.y, -self.sin * d.x + self.cos * d.y, d.z)
+        Vector3::new(
+            self.cos * d.x + self.sin * d.y,
+            -self.sin * d.x + self.cos * d.y,
+            d.z,
+        )
     }
 
     /// Phantom-frame vector → base frame (rotation only).
     #[inline]
     pub fn rotate_to_base(&self, v: &Vector3<f64>) -> Vector3<f64> {
-        Vector3::new(self.cos * v.x - self.sin * v.y, self.sin * v.x + self.cos * v.y, v.z)
+        Vector3::new(
+            self.cos * v.x - self.sin * v.y,
+            self.sin * v.x + self.cos * v.y,
+            v.z,
+        )
     }
 
     /// Phantom-frame point → base frame.
@@ -795,7 +857,10 @@ impl Phantom {
         }
         let (s, sx, sy) = self.surface.eval(q.x, q.y);
         let n = Vector3::new(-sx, -sy, 1.0).normalize();
-        Some((self.to_base(&Vector3::new(q.x, q.y, s)), self.rotate_to_base(&n)))
+        Some((
+            self.to_base(&Vector3::new(q.x, q.y, s)),
+            self.rotate_to_base(&n),
+        ))
     }
 
     /// Base-frame position of tumor `i`'s highest point, for analytic shapes at its centre
@@ -908,7 +973,9 @@ fn gaussian_blur(src: &[f64], nx: usize, ny: usize, sigma: f64) -> Vec<f64> {
         return src.to_vec();
     }
     let r = (3.0 * sigma).ceil() as isize;
-    let mut w: Vec<f64> = (-r..=r).map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp()).collect();
+    let mut w: Vec<f64> = (-r..=r)
+        .map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp())
+        .collect();
     let sum: f64 = w.iter().sum();
     w.iter_mut().for_each(|x| *x /= sum);
     let mut tmp = vec![0.0; src.len()];

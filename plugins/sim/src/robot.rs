@@ -40,17 +40,35 @@ impl SimRobot {
         check("damping", nonneg(c.damping), "must be finite and ≥ 0 N·s/m")?;
         check("kp", nonneg(c.kp), "must be finite and ≥ 0 N/m")?;
         check("kd", nonneg(c.kd), "must be finite and ≥ 0 N·s/m")?;
-        check("max_angular_speed", pos(c.max_angular_speed), "must be > 0 rad/s")?;
-        check("initial_position", c.initial_position.iter().all(|v| v.is_finite()), "must be finite")?;
-        check("initial_rpy", c.initial_rpy.iter().all(|v| v.is_finite()), "must be finite")?;
+        check(
+            "max_angular_speed",
+            pos(c.max_angular_speed),
+            "must be > 0 rad/s",
+        )?;
+        check(
+            "initial_position",
+            c.initial_position.iter().all(|v| v.is_finite()),
+            "must be finite",
+        )?;
+        check(
+            "initial_rpy",
+            c.initial_rpy.iter().all(|v| v.is_finite()),
+            "must be finite",
+        )?;
         check(
             "workspace_max",
-            (0..3).all(|i| c.workspace_min[i].is_finite() && c.workspace_max[i].is_finite() && c.workspace_min[i] < c.workspace_max[i]),
+            (0..3).all(|i| {
+                c.workspace_min[i].is_finite()
+                    && c.workspace_max[i].is_finite()
+                    && c.workspace_min[i] < c.workspace_max[i]
+            }),
             "every component must be finite and exceed workspace_min's",
         )?;
         check(
             "initial_position",
-            (0..3).all(|i| (c.workspace_min[i]..=c.workspace_max[i]).contains(&c.initial_position[i])),
+            (0..3).all(|i| {
+                (c.workspace_min[i]..=c.workspace_max[i]).contains(&c.initial_position[i])
+            }),
             "must lie inside the workspace box",
         )?;
         check("force_limit", pos(c.force_limit), "must be > 0 N")?;
@@ -162,7 +180,9 @@ impl Robot for SimRobot {
 
     fn step(&mut self, dt: f64) -> PluginResult<RobotState> {
         if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
-            return Err(PluginError::input(format!("step: dt must lie in (0, 1] s, got {dt}")));
+            return Err(PluginError::input(format!(
+                "step: dt must lie in (0, 1] s, got {dt}"
+            )));
         }
         let phantom = self.world.phantom();
         let mut guard = self.world.lock()?;
@@ -176,7 +196,11 @@ impl Robot for SimRobot {
         // Stable sub-step for stiffness k and damping c: semi-implicit Euler needs h·ω < 2 and
         // h·c/m < 2; keep a wide margin.
         let stable = |k: f64, c: f64| {
-            let h_k = if k > 0.0 { 0.3 / (k / m).sqrt() } else { f64::INFINITY };
+            let h_k = if k > 0.0 {
+                0.3 / (k / m).sqrt()
+            } else {
+                f64::INFINITY
+            };
             let h_c = if c > 0.0 { 0.5 * m / c } else { f64::INFINITY };
             h_k.min(h_c)
         };

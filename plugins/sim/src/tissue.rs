@@ -128,7 +128,7 @@ mod tests {
     fn column() -> Column {
         Column {
             t: [0.004, 0.015, 0.010],
-            k: [3.14, 1.18, 6.28],
+            k: [3.2, 1.2, 6.4],
             strain_limit: 0.9,
             force_cap: 500.0,
         }
@@ -180,7 +180,11 @@ mod tests {
         cm.t[1] -= dt;
         let fd = (energy(&cp, delta) - energy(&cm, delta)) / (2.0 * dt);
         assert!(r.du_dt[1] < 0.0);
-        assert!((fd - r.du_dt[1]).abs() < 1e-3 * fd.abs(), "{fd} vs {}", r.du_dt[1]);
+        assert!(
+            (fd - r.du_dt[1]).abs() < 1e-3 * fd.abs(),
+            "{fd} vs {}",
+            r.du_dt[1]
+        );
     }
 
     #[test]

@@ -49,7 +49,9 @@ pub struct SimWorld {
 
 impl std::fmt::Debug for SimWorld {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SimWorld").field("seed", &self.seed).finish_non_exhaustive()
+        f.debug_struct("SimWorld")
+            .field("seed", &self.seed)
+            .finish_non_exhaustive()
     }
 }
 
@@ -82,13 +84,19 @@ impl SimWorld {
     }
 
     /// Places the tip at rest at `position` (m, base frame) with `orientation` (tests, tools).
-    pub fn set_tip(&self, position: Vector3<f64>, orientation: UnitQuaternion<f64>) -> PluginResult<()> {
+    pub fn set_tip(
+        &self,
+        position: Vector3<f64>,
+        orientation: UnitQuaternion<f64>,
+    ) -> PluginResult<()> {
         let mut s = self.lock()?;
         s.position = position;
         s.orientation = orientation;
         s.velocity = Vector3::zeros();
         s.angular_velocity = Vector3::zeros();
-        s.contact = self.phantom.contact(&position, &s.velocity, s.contact.column_force);
+        s.contact = self
+            .phantom
+            .contact(&position, &s.velocity, s.contact.column_force);
         Ok(())
     }
 }

@@ -22,12 +22,18 @@ fn no_force_out_of_contact() {
             let (s, _) = w.phantom().surface_at(x, y).unwrap();
             // 0.1 mm clear of the surface, and far above.
             for gap in [1e-4, 0.01, 0.2] {
-                let c = w.phantom().contact(&Vector3::new(x, y, s.z + a + gap), &Vector3::new(0.0, 0.0, -0.1), 0.0);
+                let c = w.phantom().contact(
+                    &Vector3::new(x, y, s.z + a + gap),
+                    &Vector3::new(0.0, 0.0, -0.1),
+                    0.0,
+                );
                 assert_eq!(c.force, Vector3::zeros(), "{x} {y} {gap}");
             }
         }
         // Outside the footprint (0.2 × 0.15 m around (0.5, 0)) nothing resists.
-        let c = w.phantom().contact(&Vector3::new(0.65, 0.0, -0.01), &Vector3::zeros(), 0.0);
+        let c = w
+            .phantom()
+            .contact(&Vector3::new(0.65, 0.0, -0.01), &Vector3::zeros(), 0.0);
         assert_eq!(c.force, Vector3::zeros());
     }
 }
@@ -42,7 +48,10 @@ fn force_rises_monotonically_with_indentation() {
         for i in 1..=250 {
             let d = i as f64 * 1e-4;
             let f = fz_at(&w, Vector3::new(x, y, s.z + a - d));
-            assert!(f > prev, "not increasing at ({x}, {y}), depth {d}: {f} after {prev}");
+            assert!(
+                f > prev,
+                "not increasing at ({x}, {y}), depth {d}: {f} after {prev}"
+            );
             prev = f;
         }
     }
@@ -75,7 +84,11 @@ fn tip_to_tumor_offset_at_5n_is_tip_radius_plus_residual_tissue() {
     // at most the radius plus the uncompressed cover (4 mm skin + 5 mm fat).
     assert!(offset > p.tip_radius() + 0.5e-3, "offset {offset}");
     assert!(offset < p.tip_radius() + 0.009, "offset {offset}");
-    println!("tip-to-tumor offset at 5 N over the apex: {:.2} mm (indentation {:.2} mm)", offset * 1e3, d * 1e3);
+    println!(
+        "tip-to-tumor offset at 5 N over the apex: {:.2} mm (indentation {:.2} mm)",
+        offset * 1e3,
+        d * 1e3
+    );
 }
 
 #[test]
@@ -90,7 +103,10 @@ fn force_is_continuous_in_position() {
         let mut prev: Option<Vector3<f64>> = None;
         for i in 0..=n {
             let x = apex.x - 0.025 + i as f64 * step;
-            let f = w.phantom().contact(&Vector3::new(x, apex.y + 0.002, z), &Vector3::zeros(), 0.0).force;
+            let f = w
+                .phantom()
+                .contact(&Vector3::new(x, apex.y + 0.002, z), &Vector3::zeros(), 0.0)
+                .force;
             if let Some(p) = prev {
                 max_jump = max_jump.max((f - p).norm());
             }
@@ -113,12 +129,18 @@ fn lateral_force_points_down_the_tumor_slope() {
         let (x, y) = (apex.x + dx, apex.y + dy);
         let d = depth_for_force(&w, x, y, 5.0, 0.03).unwrap();
         let z = w.phantom().surface_at(x, y).unwrap().0.z + w.phantom().tip_radius() - d;
-        let f = w.phantom().contact(&Vector3::new(x, y, z), &Vector3::zeros(), 0.0).force;
+        let f = w
+            .phantom()
+            .contact(&Vector3::new(x, y, z), &Vector3::zeros(), 0.0)
+            .force;
         let outward = Vector3::new(dx, dy, 0.0).normalize();
         let lateral = Vector3::new(f.x, f.y, 0.0);
         assert!(lateral.dot(&outward) > 0.3 * f.z, "({dx}, {dy}): {f:?}");
         // Nearly all of it radial (no spurious sideways push).
-        assert!((lateral - outward * lateral.dot(&outward)).norm() < 0.05 * lateral.norm(), "{f:?}");
+        assert!(
+            (lateral - outward * lateral.dot(&outward)).norm() < 0.05 * lateral.norm(),
+            "{f:?}"
+        );
         // Bounded by the hemisphere's steepest local slope there (plus the smoothing's margin).
         let rho = (dx * dx + dy * dy).sqrt();
         let slope = rho / (0.01f64.powi(2) - rho * rho).sqrt();
@@ -134,7 +156,10 @@ fn lateral_force_points_down_a_curved_skin() {
         let x = 0.45;
         let (s, n) = w.phantom().surface_at(x, y).unwrap();
         let z = s.z + w.phantom().tip_radius() - 0.01;
-        let f = w.phantom().contact(&Vector3::new(x, y, z), &Vector3::zeros(), 0.0).force;
+        let f = w
+            .phantom()
+            .contact(&Vector3::new(x, y, z), &Vector3::zeros(), 0.0)
+            .force;
         assert!(f.y * y > 0.0, "{f:?} at y = {y}");
         // Along the skin normal.
         assert!((f.normalize() - n).norm() < 1e-9, "{f:?} vs {n:?}");
@@ -146,8 +171,16 @@ fn viscous_damping_resists_motion_into_tissue() {
     let w = world(flat(), 1);
     let p = Vector3::new(0.45, 0.0, w.phantom().tip_radius() - 0.01);
     let still = w.phantom().contact(&p, &Vector3::zeros(), 0.0).force.z;
-    let pressing = w.phantom().contact(&p, &Vector3::new(0.0, 0.0, -0.02), 0.0).force.z;
-    let leaving = w.phantom().contact(&p, &Vector3::new(0.0, 0.0, 0.02), 0.0).force.z;
+    let pressing = w
+        .phantom()
+        .contact(&p, &Vector3::new(0.0, 0.0, -0.02), 0.0)
+        .force
+        .z;
+    let leaving = w
+        .phantom()
+        .contact(&p, &Vector3::new(0.0, 0.0, 0.02), 0.0)
+        .force
+        .z;
     let b = w.config().tissue.damping;
     assert!((pressing - still - b * 0.02).abs() < 1e-9);
     assert!((still - leaving - b * 0.02).abs() < 1e-9);

@@ -32,11 +32,21 @@ fn box_stl(dir: &std::path::Path, h: [f64; 2], z: [f64; 2], drop: usize) -> Stri
         stl_io::Vertex::new([x as f32, y as f32, zz as f32])
     };
     // Outward-oriented faces of the cube with corners indexed by bits (x, y, z).
-    let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
     let mut tris = Vec::new();
     for q in quads {
         for t in [[q[0], q[1], q[2]], [q[0], q[2], q[3]]] {
-            tris.push(stl_io::Triangle { normal: stl_io::Normal::new([0.0, 0.0, 0.0]), vertices: t.map(c) });
+            tris.push(stl_io::Triangle {
+                normal: stl_io::Normal::new([0.0, 0.0, 0.0]),
+                vertices: t.map(c),
+            });
         }
     }
     tris.truncate(tris.len() - drop);
@@ -108,9 +118,17 @@ fn open_mesh_is_rejected_and_closed_mesh_accepted() {
     // plus four walls 8 mm high.
     let gt = w.ground_truth().unwrap().unwrap();
     let expect = 0.020 * 0.016 + 2.0 * (0.020 + 0.016) * 0.008;
-    assert!((area(&gt) - expect).abs() < 1e-3 * expect, "{} vs {expect}", area(&gt));
+    assert!(
+        (area(&gt) - expect).abs() < 1e-3 * expect,
+        "{} vs {expect}",
+        area(&gt)
+    );
     let base = w.phantom().tumor_base_z(0).unwrap();
-    assert!(gt.vertices.iter().all(|v| v.z >= base - 1e-9 && v.z <= base + 0.008 + 1e-6));
+    assert!(
+        gt.vertices
+            .iter()
+            .all(|v| v.z >= base - 1e-9 && v.z <= base + 0.008 + 1e-6)
+    );
     // The flat top is rigid under 4 + 7 mm of tissue: 5 N within 10 mm of indentation.
     let d = depth_for_force(&w, 0.5, 0.0, 5.0, 0.03).unwrap();
     assert!(d < 0.010, "{d}");
@@ -124,18 +142,24 @@ fn ply_mesh_loads_like_stl() {
     let text = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nelement face 4\nproperty list uchar int vertex_indices\nend_header\n\
         -0.006 -0.005 -0.001\n0.006 -0.005 -0.001\n0.0 0.007 -0.001\n0.0 0.0 0.005\n3 0 2 1\n3 0 1 3\n3 1 2 3\n3 2 0 3\n";
     std::fs::write(&path, text).unwrap();
-    let mut c = WorldConfig::default();
-    c.tumors = vec![TumorConfig {
-        shape: TumorShape::Mesh,
-        path: path.to_string_lossy().into_owned(),
-        ..TumorConfig::default()
-    }];
+    let c = WorldConfig {
+        tumors: vec![TumorConfig {
+            shape: TumorShape::Mesh,
+            path: path.to_string_lossy().into_owned(),
+            ..TumorConfig::default()
+        }],
+        ..WorldConfig::default()
+    };
     let w = try_world(c).unwrap();
     let top = w.phantom().tumor_top(0).unwrap();
     let base = w.phantom().tumor_base_z(0).unwrap();
     assert!((top.z - base - 0.005).abs() < 1e-6);
     let gt = w.ground_truth().unwrap().unwrap();
-    assert_eq!(gt.triangles.len(), 3, "only the three upper faces are exposed, clipped at the muscle");
+    assert_eq!(
+        gt.triangles.len(),
+        3,
+        "only the three upper faces are exposed, clipped at the muscle"
+    );
 }
 
 #[test]
@@ -189,7 +213,10 @@ fn crescent_is_flat_topped_with_rounded_edges() {
         let r_cut = ((x - t.cut_offset).powi(2) + y * y).sqrt();
         if h > 1e-9 {
             // Inside the outer disk, outside the cut.
-            assert!(r_out <= t.radius + 1e-9 && r_cut >= t.cut_radius - 1e-9, "({x}, {y})");
+            assert!(
+                r_out <= t.radius + 1e-9 && r_cut >= t.cut_radius - 1e-9,
+                "({x}, {y})"
+            );
         }
         let inner = (t.radius - r_out).min(r_cut - t.cut_radius);
         if inner > t.fillet + 1e-9 {
@@ -210,7 +237,10 @@ fn several_tumors_and_a_rotated_phantom() {
     c.pose.position = [0.45, 0.1, 0.02];
     c.pose.yaw = 0.7;
     c.tumors = vec![
-        TumorConfig { position: [-0.04, 0.0], ..TumorConfig::default() },
+        TumorConfig {
+            position: [-0.04, 0.0],
+            ..TumorConfig::default()
+        },
         TumorConfig {
             shape: TumorShape::Ellipsoid,
             position: [0.04, 0.02],

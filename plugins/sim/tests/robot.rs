@@ -22,7 +22,9 @@ fn down_q() -> Quat {
 
 #[test]
 fn missing_world_is_a_config_error() {
-    let err = SimRobot::new(RobotConfig::default(), &seebelow_sdk::Context::new(0, 0)).err().unwrap();
+    let err = SimRobot::new(RobotConfig::default(), &seebelow_sdk::Context::new(0, 0))
+        .err()
+        .unwrap();
     assert_eq!(err.kind, seebelow_sdk::ErrorKind::Config);
     assert!(err.message.contains("sim-world"), "{}", err.message);
 }
@@ -45,12 +47,20 @@ fn pose_mode_tracks_a_target() {
     let (_, mut r) = setup(RobotConfig::default());
     let target = Vec3::new(0.45, 0.05, 0.08);
     let q = nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.3, 0.2);
-    r.command(&RobotCommand::pose(Pose { position: target, orientation: q.into() })).unwrap();
+    r.command(&RobotCommand::pose(Pose {
+        position: target,
+        orientation: q.into(),
+    }))
+    .unwrap();
     let mut s = r.state().unwrap();
     for _ in 0..3000 {
         s = r.step(1e-3).unwrap();
     }
-    assert!((s.pose.position.na() - target.na()).norm() < 1e-5, "{:?}", s.pose.position);
+    assert!(
+        (s.pose.position.na() - target.na()).norm() < 1e-5,
+        "{:?}",
+        s.pose.position
+    );
     assert!(s.pose.orientation.na().angle_to(&q) < 1e-9);
     assert!(s.twist.linear.norm() < 1e-4);
 }
@@ -63,7 +73,11 @@ fn orientation_is_rate_limited() {
     let q0 = r.state().unwrap().pose.orientation.na();
     let q = nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.8, 0.0);
     let p = r.state().unwrap().pose.position;
-    r.command(&RobotCommand::pose(Pose { position: p, orientation: q.into() })).unwrap();
+    r.command(&RobotCommand::pose(Pose {
+        position: p,
+        orientation: q.into(),
+    }))
+    .unwrap();
     let mut s = r.state().unwrap();
     for _ in 0..100 {
         s = r.step(1e-3).unwrap();
@@ -78,7 +92,8 @@ fn free_wrench_motion_reaches_terminal_velocity() {
     let cfg = RobotConfig::default();
     let (m, b) = (cfg.mass, cfg.damping);
     let (_, mut r) = setup(cfg);
-    r.command(&RobotCommand::wrench(Vec3::new(1.0, 0.0, 0.0), down_q())).unwrap();
+    r.command(&RobotCommand::wrench(Vec3::new(1.0, 0.0, 0.0), down_q()))
+        .unwrap();
     let mut s = r.state().unwrap();
     let t_end = 0.2;
     for _ in 0..200 {
@@ -86,7 +101,11 @@ fn free_wrench_motion_reaches_terminal_velocity() {
     }
     // m·v' = F − b·v: v(t) = F/b·(1 − e^{−b t/m}).
     let expect = 1.0 / b * (1.0 - (-b * t_end / m).exp());
-    assert!((s.twist.linear.x - expect).abs() < 5e-3 * expect, "{} vs {expect}", s.twist.linear.x);
+    assert!(
+        (s.twist.linear.x - expect).abs() < 5e-3 * expect,
+        "{} vs {expect}",
+        s.twist.linear.x
+    );
 }
 
 /// A robot config with the damping an impedance controller would add.
@@ -104,7 +123,8 @@ fn pressing_on_the_tumor_settles_at_the_commanded_force() {
     // Start at the skin over the apex, then push down with 8 N.
     let a = w.phantom().tip_radius();
     w.set_tip(Vector3::new(apex.x, apex.y, a), down()).unwrap();
-    r.command(&RobotCommand::wrench(Vec3::new(0.0, 0.0, -8.0), down_q())).unwrap();
+    r.command(&RobotCommand::wrench(Vec3::new(0.0, 0.0, -8.0), down_q()))
+        .unwrap();
     let mut s = r.state().unwrap();
     for _ in 0..3000 {
         s = r.step(1e-3).unwrap();
@@ -129,10 +149,15 @@ fn stiff_contact_gains_no_energy() {
     let apex = w.phantom().tumor_top(0).unwrap();
     let z0 = w.phantom().tip_radius() + 1e-3;
     w.set_tip(Vector3::new(apex.x, apex.y, z0), down()).unwrap();
-    r.command(&RobotCommand::wrench(Vec3::new(0.0, 0.0, -200.0), down_q())).unwrap();
+    r.command(&RobotCommand::wrench(Vec3::new(0.0, 0.0, -200.0), down_q()))
+        .unwrap();
     for _ in 0..2000 {
         let s = r.step(1e-3).unwrap();
-        assert!(s.pose.position.z <= z0 + 1e-6, "climbed to {}", s.pose.position.z);
+        assert!(
+            s.pose.position.z <= z0 + 1e-6,
+            "climbed to {}",
+            s.pose.position.z
+        );
     }
 }
 
@@ -144,8 +169,13 @@ fn stiff_contact_settles_with_damping() {
     };
     let (w, mut r) = setup(cfg);
     let apex = w.phantom().tumor_top(0).unwrap();
-    w.set_tip(Vector3::new(apex.x, apex.y, w.phantom().tip_radius()), down()).unwrap();
-    r.command(&RobotCommand::wrench(Vec3::new(0.0, 0.0, -200.0), down_q())).unwrap();
+    w.set_tip(
+        Vector3::new(apex.x, apex.y, w.phantom().tip_radius()),
+        down(),
+    )
+    .unwrap();
+    r.command(&RobotCommand::wrench(Vec3::new(0.0, 0.0, -200.0), down_q()))
+        .unwrap();
     let mut s = r.state().unwrap();
     for _ in 0..2000 {
         s = r.step(1e-3).unwrap();
@@ -159,8 +189,10 @@ fn stiff_contact_settles_with_damping() {
 fn force_limit_trips_a_fault_and_holds() {
     let (w, mut r) = setup(RobotConfig::default());
     let apex = w.phantom().tumor_top(0).unwrap();
-    w.set_tip(Vector3::new(apex.x, apex.y, 0.004), down()).unwrap();
-    r.command(&RobotCommand::wrench(Vec3::new(0.0, 0.0, -60.0), down_q())).unwrap();
+    w.set_tip(Vector3::new(apex.x, apex.y, 0.004), down())
+        .unwrap();
+    r.command(&RobotCommand::wrench(Vec3::new(0.0, 0.0, -60.0), down_q()))
+        .unwrap();
     let mut s = r.state().unwrap();
     let mut tripped_at = None;
     for i in 0..3000 {
@@ -173,30 +205,50 @@ fn force_limit_trips_a_fault_and_holds() {
     assert_eq!(s.fault & fault::FORCE_LIMIT, fault::FORCE_LIMIT);
     // New commands are ignored: it keeps holding.
     let p = s.pose.position;
-    r.command(&RobotCommand::pose(Pose { position: Vec3::new(0.5, 0.0, 0.2), orientation: down_q() })).unwrap();
+    r.command(&RobotCommand::pose(Pose {
+        position: Vec3::new(0.5, 0.0, 0.2),
+        orientation: down_q(),
+    }))
+    .unwrap();
     for _ in 0..500 {
         s = r.step(1e-3).unwrap();
     }
-    assert!((s.pose.position.na() - p.na()).norm() < 2e-3, "{:?} vs {p:?}", s.pose.position);
+    assert!(
+        (s.pose.position.na() - p.na()).norm() < 2e-3,
+        "{:?} vs {p:?}",
+        s.pose.position
+    );
     assert_ne!(s.fault, 0);
 }
 
 #[test]
 fn leaving_the_workspace_trips_a_fault() {
     let (_, mut r) = setup(RobotConfig::default());
-    r.command(&RobotCommand::pose(Pose { position: Vec3::new(0.5, 0.0, 1.0), orientation: down_q() })).unwrap();
+    r.command(&RobotCommand::pose(Pose {
+        position: Vec3::new(0.5, 0.0, 1.0),
+        orientation: down_q(),
+    }))
+    .unwrap();
     let mut s = r.state().unwrap();
     for _ in 0..3000 {
         s = r.step(1e-3).unwrap();
     }
     assert_eq!(s.fault, fault::WORKSPACE);
-    assert!(s.pose.position.z < 0.61 && s.pose.position.z > 0.59, "{:?}", s.pose.position);
+    assert!(
+        s.pose.position.z < 0.61 && s.pose.position.z > 0.59,
+        "{:?}",
+        s.pose.position
+    );
 }
 
 #[test]
 fn non_finite_command_is_a_fault() {
     let (_, mut r) = setup(RobotConfig::default());
-    r.command(&RobotCommand::wrench(Vec3::new(f64::NAN, 0.0, 0.0), down_q())).unwrap();
+    r.command(&RobotCommand::wrench(
+        Vec3::new(f64::NAN, 0.0, 0.0),
+        down_q(),
+    ))
+    .unwrap();
     let s = r.step(1e-3).unwrap();
     assert_eq!(s.fault, fault::BAD_COMMAND);
     assert!(r.step(f64::NAN).is_err());
@@ -209,7 +261,8 @@ fn same_seed_same_run() {
         wc.surface.kind = SurfaceKind::Flat;
         let w = world(wc, seed);
         let mut r = SimRobot::new(RobotConfig::default(), &ctx(&w, seed)).unwrap();
-        r.command(&RobotCommand::wrench(Vec3::new(0.0, 0.0, -3.0), down_q())).unwrap();
+        r.command(&RobotCommand::wrench(Vec3::new(0.0, 0.0, -3.0), down_q()))
+            .unwrap();
         (0..500).map(|_| r.step(1e-3).unwrap()).collect::<Vec<_>>()
     };
     assert_eq!(run(5), run(5));
@@ -219,8 +272,10 @@ fn same_seed_same_run() {
 #[test]
 fn bad_config_names_the_key() {
     let w = world(WorldConfig::default(), 1);
-    let mut cfg = RobotConfig::default();
-    cfg.mass = -1.0;
+    let cfg = RobotConfig {
+        mass: -1.0,
+        ..RobotConfig::default()
+    };
     let err = SimRobot::new(cfg, &ctx(&w, 1)).err().unwrap();
     assert_eq!(err.key.as_deref(), Some("mass"));
 }

@@ -23,7 +23,10 @@ fn rest(w: &seebelow_plugin_sim::SimWorld, q: UnitQuaternion<f64>) {
 #[test]
 fn resting_reading_is_weight_plus_offset_plus_bias() {
     let w = flat_world(1);
-    let cfg = LoadCellConfig { dropout: 0.0, ..LoadCellConfig::default() };
+    let cfg = LoadCellConfig {
+        dropout: 0.0,
+        ..LoadCellConfig::default()
+    };
     let mut cell = SimLoadCell::new(cfg.clone(), &ctx(&w, 1)).unwrap();
     rest(&w, down());
     let n = 4000;
@@ -38,17 +41,30 @@ fn resting_reading_is_weight_plus_offset_plus_bias() {
     mean /= n as f64;
     let var = sq / n as f64 - mean.component_mul(&mean);
     // Probe down: the weight pulls along +tool z.
-    let expect = Vector3::new(cfg.bias[0], cfg.bias[1], cfg.bias[2] + cfg.z_offset + cfg.tip_mass * cfg.gravity);
+    let expect = Vector3::new(
+        cfg.bias[0],
+        cfg.bias[1],
+        cfg.bias[2] + cfg.z_offset + cfg.tip_mass * cfg.gravity,
+    );
     assert!((mean - expect).norm() < 1e-3, "{mean:?} vs {expect:?}");
     for k in 0..3 {
-        assert!((var[k].sqrt() - cfg.noise).abs() < 0.1 * cfg.noise, "σ {}", var[k].sqrt());
+        assert!(
+            (var[k].sqrt() - cfg.noise).abs() < 0.1 * cfg.noise,
+            "σ {}",
+            var[k].sqrt()
+        );
     }
 }
 
 #[test]
 fn contact_force_reads_as_compression_along_the_probe() {
     let w = flat_world(1);
-    let cfg = LoadCellConfig { dropout: 0.0, noise: 0.0, imu_noise: [0.0; 3], ..LoadCellConfig::default() };
+    let cfg = LoadCellConfig {
+        dropout: 0.0,
+        noise: 0.0,
+        imu_noise: [0.0; 3],
+        ..LoadCellConfig::default()
+    };
     let mut cell = SimLoadCell::new(cfg, &ctx(&w, 1)).unwrap();
     let p = Vector3::new(0.45, 0.0, w.phantom().tip_radius() - 0.015);
     w.set_tip(p, down()).unwrap();
@@ -69,13 +85,22 @@ fn contact_force_reads_as_compression_along_the_probe() {
 #[test]
 fn sample_and_hold_between_samples() {
     let w = flat_world(1);
-    let cfg = LoadCellConfig { rate: 100.0, dropout: 0.0, ..LoadCellConfig::default() };
+    let cfg = LoadCellConfig {
+        rate: 100.0,
+        dropout: 0.0,
+        ..LoadCellConfig::default()
+    };
     let mut cell = SimLoadCell::new(cfg, &ctx(&w, 1)).unwrap();
     rest(&w, down());
-    let samples: Vec<_> = (0..100).map(|i| cell.read(i as f64 * 1e-3).unwrap()).collect();
+    let samples: Vec<_> = (0..100)
+        .map(|i| cell.read(i as f64 * 1e-3).unwrap())
+        .collect();
     for (i, s) in samples.iter().enumerate() {
         let first = &samples[i / 10 * 10];
-        assert_eq!(s, first, "reading {i} should hold the sample of its 10 ms period");
+        assert_eq!(
+            s, first,
+            "reading {i} should hold the sample of its 10 ms period"
+        );
     }
     assert_ne!(samples[0].force, samples[10].force);
 }
@@ -83,11 +108,16 @@ fn sample_and_hold_between_samples() {
 #[test]
 fn dropouts_happen_at_the_configured_rate() {
     let w = flat_world(1);
-    let cfg = LoadCellConfig { dropout: 0.1, ..LoadCellConfig::default() };
+    let cfg = LoadCellConfig {
+        dropout: 0.1,
+        ..LoadCellConfig::default()
+    };
     let mut cell = SimLoadCell::new(cfg, &ctx(&w, 1)).unwrap();
     rest(&w, down());
     let n = 20000;
-    let dropped = (0..n).filter(|i| cell.read(*i as f64 * 1e-3).unwrap().valid == 0).count();
+    let dropped = (0..n)
+        .filter(|i| cell.read(*i as f64 * 1e-3).unwrap().valid == 0)
+        .count();
     let p = dropped as f64 / n as f64;
     // Binomial σ = sqrt(0.1·0.9/20000) ≈ 0.002.
     assert!((p - 0.1).abs() < 0.01, "{p}");
@@ -96,12 +126,21 @@ fn dropouts_happen_at_the_configured_rate() {
 #[test]
 fn imu_reports_the_tool_attitude() {
     let w = flat_world(1);
-    let cfg = LoadCellConfig { imu_noise: [0.0; 3], ..LoadCellConfig::default() };
+    let cfg = LoadCellConfig {
+        imu_noise: [0.0; 3],
+        ..LoadCellConfig::default()
+    };
     let mut cell = SimLoadCell::new(cfg, &ctx(&w, 1)).unwrap();
     let q = UnitQuaternion::from_euler_angles(2.8, 0.3, -1.1);
     rest(&w, q);
     let s = cell.read(0.0).unwrap();
-    assert!((s.rpy.x - 2.8).abs() < 1e-9 && (s.rpy.y - 0.3).abs() < 1e-9 && (s.rpy.z + 1.1).abs() < 1e-9, "{:?}", s.rpy);
+    assert!(
+        (s.rpy.x - 2.8).abs() < 1e-9
+            && (s.rpy.y - 0.3).abs() < 1e-9
+            && (s.rpy.z + 1.1).abs() < 1e-9,
+        "{:?}",
+        s.rpy
+    );
 }
 
 #[test]
@@ -116,14 +155,24 @@ fn gravity_compensation_holds_through_many_orientations() {
     };
     // Calibrate from 200 readings in each of six resting orientations.
     let mut calib = Vec::new();
-    for (r, p) in [(3.14, 0.0), (2.6, 0.0), (3.14, 0.5), (3.6, -0.3), (2.0, 0.8), (1.57, 0.0)] {
+    for (r, p) in [
+        (3.1, 0.0),
+        (2.6, 0.0),
+        (3.1, 0.5),
+        (3.6, -0.3),
+        (2.0, 0.8),
+        (1.57, 0.0),
+    ] {
         rest(&w, UnitQuaternion::from_euler_angles(r, p, 0.4));
         calib.extend((0..200).map(|_| read(&mut cell)));
     }
     let est = calibrate(&calib, cfg.gravity).unwrap();
     assert!((est.tip_mass - cfg.tip_mass).abs() < 1e-3, "{est:?}");
     let offset = Vector3::new(cfg.bias[0], cfg.bias[1], cfg.bias[2] + cfg.z_offset);
-    assert!((Vector3::from(est.offset) - offset).norm() < 5e-3, "{est:?}");
+    assert!(
+        (Vector3::from(est.offset) - offset).norm() < 5e-3,
+        "{est:?}"
+    );
     let comp = GravityCompensator::new(est).unwrap();
     // Then sweep 400 other orientations (roll, pitch over a wide range, any yaw).
     let mut worst: f64 = 0.0;
@@ -140,18 +189,28 @@ fn gravity_compensation_holds_through_many_orientations() {
         raw_worst = raw_worst.max(s.force.norm());
         worst = worst.max(comp.compensate(&s).force.norm());
     }
-    assert!(raw_worst > 0.5, "raw readings carry the weight and offset: {raw_worst}");
+    assert!(
+        raw_worst > 0.5,
+        "raw readings carry the weight and offset: {raw_worst}"
+    );
     assert!(worst < 0.05, "compensated force norm reached {worst} N");
 }
 
 #[test]
 fn camera_sees_the_flat_phantom_and_table() {
     let w = flat_world(2);
-    let cfg = CameraConfig { stride: 4, ..CameraConfig::default() };
+    let cfg = CameraConfig {
+        stride: 4,
+        ..CameraConfig::default()
+    };
     let mut cam = SimCamera::new(cfg.clone(), &ctx(&w, 2)).unwrap();
     let cloud = cam.capture().unwrap();
     let pixels = (cfg.width / 4) as usize * (cfg.height / 4) as usize;
-    assert!(cloud.len() as f64 > 0.9 * pixels as f64 && cloud.len() <= pixels, "{} of {pixels}", cloud.len());
+    assert!(
+        cloud.len() as f64 > 0.9 * pixels as f64 && cloud.len() <= pixels,
+        "{} of {pixels}",
+        cloud.len()
+    );
     // Points over the phantom's top (well inside its 0.2 × 0.15 m footprint) lie at z ≈ 0
     // with σ ≈ c·z² (depth 0.5 m).
     let top: Vec<f64> = cloud
@@ -171,20 +230,37 @@ fn camera_sees_the_flat_phantom_and_table() {
     assert!((sd - expect).abs() < 0.15 * expect, "σ {sd} vs {expect}");
     inliers.clear();
     // The table lies at the phantom's bottom: skin + fat + muscle + base = 39 mm below.
-    let table = cloud.iter().filter(|p| (p.x - 0.5).abs() > 0.12 && (p.x - 0.5).abs() < 0.25).count();
+    let table = cloud
+        .iter()
+        .filter(|p| (p.x - 0.5).abs() > 0.12 && (p.x - 0.5).abs() < 0.25)
+        .count();
     let on_table = cloud
         .iter()
-        .filter(|p| (p.x - 0.5).abs() > 0.12 && (p.x - 0.5).abs() < 0.25 && (p.z + 0.039).abs() < 0.005)
+        .filter(|p| {
+            (p.x - 0.5).abs() > 0.12 && (p.x - 0.5).abs() < 0.25 && (p.z + 0.039).abs() < 0.005
+        })
         .count();
-    assert!(table > 100 && on_table as f64 > 0.95 * table as f64, "{on_table} of {table}");
+    assert!(
+        table > 100 && on_table as f64 > 0.95 * table as f64,
+        "{on_table} of {table}"
+    );
 }
 
 #[test]
 fn camera_is_deterministic_for_a_seed() {
     let w = flat_world(2);
-    let cfg = CameraConfig { stride: 8, ..CameraConfig::default() };
-    let a = SimCamera::new(cfg.clone(), &ctx(&w, 7)).unwrap().capture().unwrap();
-    let b = SimCamera::new(cfg.clone(), &ctx(&w, 7)).unwrap().capture().unwrap();
+    let cfg = CameraConfig {
+        stride: 8,
+        ..CameraConfig::default()
+    };
+    let a = SimCamera::new(cfg.clone(), &ctx(&w, 7))
+        .unwrap()
+        .capture()
+        .unwrap();
+    let b = SimCamera::new(cfg.clone(), &ctx(&w, 7))
+        .unwrap()
+        .capture()
+        .unwrap();
     let c = SimCamera::new(cfg, &ctx(&w, 8)).unwrap().capture().unwrap();
     assert_eq!(a, b);
     assert_ne!(a, c);
@@ -193,10 +269,17 @@ fn camera_is_deterministic_for_a_seed() {
 #[test]
 fn camera_follows_a_curved_surface() {
     let w = world(WorldConfig::default(), 2);
-    let cfg = CameraConfig { stride: 4, outlier: 0.0, ..CameraConfig::default() };
+    let cfg = CameraConfig {
+        stride: 4,
+        outlier: 0.0,
+        ..CameraConfig::default()
+    };
     let cloud = SimCamera::new(cfg, &ctx(&w, 2)).unwrap().capture().unwrap();
     let mut n = 0;
-    for p in cloud.iter().filter(|p| (p.x - 0.5).abs() < 0.09 && p.y.abs() < 0.07) {
+    for p in cloud
+        .iter()
+        .filter(|p| (p.x - 0.5).abs() < 0.09 && p.y.abs() < 0.07)
+    {
         let (s, _) = w.phantom().surface_at(p.x, p.y).unwrap();
         assert!((p.z - s.z).abs() < 0.004, "{p:?} vs {s:?}");
         n += 1;
