@@ -1,1 +1,23 @@
 //! Gaussian-process regression for seebelow's samplers.
+//!
+//! * [`gp`]: exact GP regression over a fixed candidate set (a surface grid), with
+//!   incremental Cholesky updates and cached per-candidate quantities.
+//! * [`kernel`]: squared-exponential and Matérn 5/2 kernels.
+//! * [`fit`]: hyper-parameters by maximising the log marginal likelihood (multi-start L-BFGS
+//!   in log space, analytic gradients).
+//! * [`acquisition`]: normal pdf/cdf and the acquisition functions the sampler plugins share.
+//! * [`sampling`]: the sampler-side glue shared by the sampler plugins: observation tracking,
+//!   candidate sets, the GP config table and per-cell estimates (stiffness in N/m).
+
+pub mod acquisition;
+pub mod error;
+pub mod fit;
+pub mod gp;
+pub mod kernel;
+pub mod linalg;
+pub mod sampling;
+
+pub use error::{GpError, GpResult};
+pub use fit::{FitOptions, FitReport, HyperBounds, log_marginal_likelihood};
+pub use gp::{Candidates, Gp, Normalisation, Posterior, PriorMean, TargetScale};
+pub use kernel::{Hyper, Kernel, KernelKind};

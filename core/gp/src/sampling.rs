@@ -1,0 +1,541 @@
+//! Sampler-side glue shared by the sampler plugins: observation bookkeeping, candidate sets,
+//! the `gp` config table, the GP surrogate on stiffness (N/m) and per-cell estimates.
+
+use rand::{Rng, RngExt};
+use seebelow_sdk::{CellEstimate, GridInfo, GridView, Observation, PluginError, PluginResult};
+use serde::{Deserialize, Serialize};
+
+use crate::acquisition::prob_above;
+use crate::fit::{FitOptions, HyperBounds};
+use crate::gp::{Candidates, Gp, Posterior, PriorMean, TargetScale};
+use crate::kernel::{Hyper, KernelKind};
+
+/// Default stiffness threshold between healthy tissue and tumor (N/m): the middle of the gap
+/// between healthy (k ≲ 250 N/m, the probe reaching d = 21 mm at 5 N or less) and tumor
+/// (k ≳ 400 N/m, 5 N reached before d_thres ≈ 12.5 mm).
+pub const DEFAULT_STIFFNESS_THRESHOLD: f64 = 325.0;
+
+/// The `gp` table of every GP sampler's config: kernel, hyper-parameters and their fitting.
+///
+/// Targets are normalised as `(k − m)/s` with `m` the sample mean (or `prior_mean`) and
+/// `s = max(sample std, min_scale)`; `signal_var` and `noise_var` are in those units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GpConfig {
+    /// Kernel family: `"matern52"` (default) or `"squared-exponential"`.
+    pub kernel: KernelKind,
+    /// Initial (or fixed) length scale ℓ (m). Default 0.004.
+    pub length_scale: f64,
+    /// Initial (or fixed) signal variance σf² (normalised units²). Default 1.0.
+    pub signal_var: f64,
+    /// Initial (or fixed) noise variance σn² (normalised units²). Default 0.01.
+    pub noise_var: f64,
+    /// Refit hyper-parameters every this many new observations; 0 keeps them fixed.
+    /// Default 5.
+    pub refit_every: u32,
+    /// Starts of the multi-start likelihood maximisation. Default 3.
+    pub restarts: u32,
+    /// L-BFGS iterations per start. Default 40.
+    pub max_iters: u32,
+    /// Length-scale bounds for fitting (m). Default [0.001, 0.03].
+    pub length_scale_bounds: [f64; 2],
+    /// Signal-variance bounds for fitting (normalised units²). Default [0.1, 10].
+    pub signal_var_bounds: [f64; 2],
+    /// Noise-variance bounds for fitting (normalised units²). Default [1e-4, 0.5].
+    pub noise_var_bounds: [f64; 2],
+    /// Smallest target scale `s` (N/m), so a flat field is not blown up to unit variance.
+    /// Default 100.
+    pub min_scale: f64,
+    /// Fixed prior mean of stiffness (N/m); absent means the sample mean.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub prior_mean: Option<f64>,
+}
+
+impl Default for GpConfig {
+    fn default() -> Self {
+        GpConfig {
+            kernel: KernelKind::Matern52,
+            length_scale: 0.004,
+            signal_var: 1.0,
+            noise_var: 0.01,
+            refit_every: 5,
+            restarts: 3,
+            max_iters: 40,
+            length_scale_bounds: [0.001, 0.03],
+            signal_var_bounds: [0.1, 10.0],
+            noise_var_bounds: [1e-4, 0.5],
+            min_scale: 100.0,
+            prior_mean: None,
+        }
+    }
+}
+
+fn positive(key: &str, value: f64, unit: &str) -> PluginResult<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(PluginError::config(
+            key,
+            format!("must be a finite positive number ({unit}), got {value}"),
+        ))
+    }
+}
+
+fn bounds(key: &str, b: [f64; 2], unit: &str) -> PluginResult<()> {
+    if b.iter().all(|v| v.is_finite() && *v > 0.0) && b[0] <= b[1] {
+        Ok(())
+    } else {
+        Err(PluginError::config(
+            key,
+            format!(
+                "must be [lo, hi] with 0 < lo <= hi ({unit}), got [{}, {}]",
+                b[0], b[1]
+            ),
+        ))
+    }
+}
+
+impl GpConfig {
+    /// Checks every value; errors name the key as `{prefix}.{field}`.
+    pub fn validate(&self, prefix: &str) -> PluginResult<()> {
+        let k = |f: &str| {
+            if prefix.is_empty() {
+                f.to_string()
+            } else {
+                format!("{prefix}.{f}")
+            }
+        };
+        positive(&k("length_scale"), self.length_scale, "m")?;
+        positive(&k("signal_var"), self.signal_var, "normalised units²")?;
+        positive(&k("noise_var"), self.noise_var, "normalised units²")?;
+        positive(&k("min_scale"), self.min_scale, "N/m")?;
+        bounds(&k("length_scale_bounds"), self.length_scale_bounds, "m")?;
+        bounds(&k("signal_var_bounds"), self.signal_var_bounds, "normalised units²")?;
+        bounds(&k("noise_var_bounds"), self.noise_var_bounds, "normalised units²")?;
+        if self.restarts == 0 {
+            return Err(PluginError::config(k("restarts"), "must be at least 1"));
+        }
+        if let Some(m) = self.prior_mean
+            && !m.is_finite()
+        {
+            return Err(PluginError::config(
+                k("prior_mean"),
+                format!("must be finite (N/m), got {m}"),
+            ));
+        }
+        Ok(())
+    }
+    /// The configured initial hyper-parameters.
+    pub fn hyper(&self) -> Hyper {
+        Hyper {
+            signal_var: self.signal_var,
+            length_scale: self.length_scale,
+            noise_var: self.noise_var,
+        }
+    }
+    /// The fitting options.
+    pub fn fit_options(&self) -> FitOptions {
+        FitOptions {
+            bounds: HyperBounds {
+                signal_var: self.signal_var_bounds,
+                length_scale: self.length_scale_bounds,
+                noise_var: self.noise_var_bounds,
+            },
+            restarts: self.restarts as usize,
+            max_iters: self.max_iters as usize,
+        }
+    }
+}
+
+/// Checks a stiffness threshold config value (N/m).
+pub fn validate_threshold(key: &str, value: f64) -> PluginResult<()> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(PluginError::config(
+            key,
+            format!("must be finite (N/m), got {value}"),
+        ))
+    }
+}
+
+/// Checks a grid is well formed; with `need_valid`, that it has at least one valid cell.
+pub fn validate_grid(grid: &GridView<'_>, need_valid: bool) -> PluginResult<()> {
+    if grid.cells.len() != grid.info.len() {
+        return Err(PluginError::input(format!(
+            "grid has {} cells but its info says {} x {}",
+            grid.cells.len(),
+            grid.info.nu,
+            grid.info.nv
+        )));
+    }
+    let (dx, dy) = (grid.info.dx, grid.info.dy);
+    if !grid.cells.is_empty() && !(dx.is_finite() && dx > 0.0 && dy.is_finite() && dy > 0.0) {
+        return Err(PluginError::input(format!(
+            "grid spacing must be finite and positive, got {dx} x {dy} m"
+        )));
+    }
+    if need_valid && grid.cells.iter().all(|c| c.valid == 0) {
+        return Err(PluginError::input(
+            "grid has no valid cells to sample (empty grid or everything masked out)",
+        ));
+    }
+    Ok(())
+}
+
+fn validate_observation(o: &Observation) -> PluginResult<()> {
+    if o.is_finite() {
+        Ok(())
+    } else {
+        Err(PluginError::input(format!(
+            "observation at cell {} has non-finite values (stiffness {} N/m)",
+            o.cell, o.stiffness
+        )))
+    }
+}
+
+/// Observation bookkeeping: the observations so far, the grid they refer to, which cells
+/// are visited and each cell's distance to the nearest palpation.
+#[derive(Clone, Debug, Default)]
+pub struct Tracker {
+    obs: Vec<Observation>,
+    info: Option<GridInfo>,
+    valid: Vec<bool>,
+    visited: Vec<bool>,
+    nearest_d2: Vec<f64>,
+    marked: usize,
+}
+
+impl Tracker {
+    /// An empty tracker.
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Every observation so far, in order.
+    pub fn observations(&self) -> &[Observation] {
+        &self.obs
+    }
+    /// True once a grid has been seen.
+    pub fn has_grid(&self) -> bool {
+        self.info.is_some()
+    }
+    /// The grid's lattice geometry, once seen.
+    pub fn info(&self) -> Option<GridInfo> {
+        self.info
+    }
+    /// Whether cell `i` is valid (false before a grid was seen).
+    pub fn is_valid(&self, i: usize) -> bool {
+        self.valid.get(i).copied().unwrap_or(false)
+    }
+    /// Whether cell `i` has been palpated.
+    pub fn is_visited(&self, i: usize) -> bool {
+        self.visited.get(i).copied().unwrap_or(false)
+    }
+    /// Whether cell `i` is a candidate: valid and not yet palpated.
+    pub fn is_candidate(&self, i: usize) -> bool {
+        self.is_valid(i) && !self.is_visited(i)
+    }
+    /// Number of candidate cells.
+    pub fn n_candidates(&self) -> usize {
+        (0..self.valid.len())
+            .filter(|&i| self.is_candidate(i))
+            .count()
+    }
+    /// Squared distance (m²) from each cell to the nearest palpated cell (`inf` before any).
+    pub fn nearest_d2(&self) -> &[f64] {
+        &self.nearest_d2
+    }
+
+    /// Records an observation.
+    pub fn observe(&mut self, o: &Observation) -> PluginResult<()> {
+        validate_observation(o)?;
+        if let Some(info) = self.info
+            && o.cell as usize >= info.len()
+        {
+            return Err(PluginError::input(format!(
+                "observation at cell {} but the grid has {} cells",
+                o.cell,
+                info.len()
+            )));
+        }
+        self.obs.push(*o);
+        self.mark();
+        Ok(())
+    }
+
+    fn mark(&mut self) {
+        let Some(info) = self.info else { return };
+        for o in &self.obs[self.marked..] {
+            let c = o.cell as usize;
+            self.visited[c] = true;
+            let (u0, v0) = info.uv(o.cell);
+            let (x0, y0) = (u0 as f64 * info.dx, v0 as f64 * info.dy);
+            for (j, d) in self.nearest_d2.iter_mut().enumerate() {
+                let (u, v) = info.uv(j as u32);
+                let dx = u as f64 * info.dx - x0;
+                let dy = v as f64 * info.dy - y0;
+                *d = d.min(dx * dx + dy * dy);
+            }
+        }
+        self.marked = self.obs.len();
+    }
+
+    /// Brings the tracker up to date with `grid` and the runtime's `history`; returns true
+    /// when everything was reset (new grid or a history that does not extend what was seen),
+    /// so derived state must be rebuilt from [`Self::observations`].
+    pub fn sync(&mut self, grid: &GridView<'_>, history: &[Observation]) -> PluginResult<bool> {
+        validate_grid(grid, false)?;
+        let same_grid = self.info == Some(grid.info)
+            && self.valid.len() == grid.cells.len()
+            && self
+                .valid
+                .iter()
+                .zip(grid.cells)
+                .all(|(v, c)| *v == (c.valid != 0));
+        let k = self.obs.len();
+        let mut reset = !same_grid;
+        let mut new_obs = self.obs.clone();
+        if history.len() >= k && history[..k] == self.obs[..] {
+            new_obs.extend_from_slice(&history[k..]);
+        } else if history.len() < k && self.obs[..history.len()] == *history {
+            // We were told more through `observe` than the history shows: keep ours.
+        } else {
+            new_obs = history.to_vec();
+            reset = true;
+        }
+        for o in &new_obs {
+            validate_observation(o)?;
+            if o.cell as usize >= grid.cells.len() {
+                return Err(PluginError::input(format!(
+                    "observation at cell {} but the grid has {} cells",
+                    o.cell,
+                    grid.cells.len()
+                )));
+            }
+        }
+        if reset {
+            self.info = Some(grid.info);
+            self.valid = grid.cells.iter().map(|c| c.valid != 0).collect();
+            self.visited = vec![false; grid.cells.len()];
+            self.nearest_d2 = vec![f64::INFINITY; grid.cells.len()];
+            self.marked = 0;
+        }
+        self.obs = new_obs;
+        self.mark();
+        Ok(reset)
+    }
+
+    /// A uniformly random candidate cell, or `None` when every valid cell is visited.
+    pub fn random_candidate<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<u32> {
+        let count = self.n_candidates();
+        if count == 0 {
+            return None;
+        }
+        let k = rng.random_range(0..count);
+        (0..self.valid.len())
+            .filter(|&i| self.is_candidate(i))
+            .nth(k)
+            .map(|i| i as u32)
+    }
+}
+
+/// A GP surrogate of stiffness (N/m) over a surface grid, kept in step with the observations.
+#[derive(Clone, Debug)]
+pub struct Surrogate {
+    cfg: GpConfig,
+    threshold: f64,
+    tracker: Tracker,
+    gp: Option<Gp>,
+    gp_n: usize,
+    hyper: Hyper,
+    last_fit_n: usize,
+    generation: u64,
+}
+
+impl Surrogate {
+    /// A surrogate with a validated config and stiffness threshold (N/m).
+    pub fn new(cfg: GpConfig, threshold: f64) -> PluginResult<Self> {
+        cfg.validate("gp")?;
+        validate_threshold("stiffness_threshold", threshold)?;
+        let hyper = cfg.hyper();
+        Ok(Surrogate {
+            cfg,
+            threshold,
+            tracker: Tracker::new(),
+            gp: None,
+            gp_n: 0,
+            hyper,
+            last_fit_n: 0,
+            generation: 0,
+        })
+    }
+    /// The config.
+    pub fn config(&self) -> &GpConfig {
+        &self.cfg
+    }
+    /// The stiffness threshold (N/m).
+    pub fn threshold(&self) -> f64 {
+        self.threshold
+    }
+    /// The observation tracker.
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
+    }
+    /// The GP, once a grid has been seen.
+    pub fn gp(&self) -> Option<&Gp> {
+        self.gp.as_ref()
+    }
+    /// The current hyper-parameters.
+    pub fn hyper(&self) -> Hyper {
+        self.hyper
+    }
+    /// Changes whenever the model is rebuilt or its hyper-parameters change.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    fn gp_error(e: crate::error::GpError) -> PluginError {
+        PluginError::new(format!("GP surrogate: {e}"))
+    }
+
+    fn apply_pending(&mut self) -> PluginResult<()> {
+        let Some(gp) = &mut self.gp else {
+            return Ok(());
+        };
+        for o in &self.tracker.obs[self.gp_n..] {
+            gp.push_candidate(o.cell as usize, o.stiffness)
+                .map_err(Self::gp_error)?;
+        }
+        self.gp_n = self.tracker.obs.len();
+        Ok(())
+    }
+
+    /// Records an observation (incremental GP update when the grid is known).
+    pub fn observe(&mut self, o: &Observation) -> PluginResult<()> {
+        self.tracker.observe(o)?;
+        self.apply_pending()
+    }
+
+    /// Brings the surrogate up to date with `grid` and `history`.
+    pub fn sync(&mut self, grid: &GridView<'_>, history: &[Observation]) -> PluginResult<()> {
+        let reset = self.tracker.sync(grid, history)?;
+        if grid.cells.is_empty() {
+            self.gp = None;
+            self.gp_n = 0;
+            return Ok(());
+        }
+        if reset || self.gp.is_none() {
+            let info = grid.info;
+            let gp = Gp::new(
+                self.cfg.kernel,
+                self.hyper,
+                Candidates::Lattice {
+                    nu: info.nu as usize,
+                    nv: info.nv as usize,
+                    dx: info.dx,
+                    dy: info.dy,
+                },
+                match self.cfg.prior_mean {
+                    Some(m) => PriorMean::Fixed(m),
+                    None => PriorMean::SampleMean,
+                },
+                TargetScale::SampleStd {
+                    min: self.cfg.min_scale,
+                },
+            )
+            .map_err(Self::gp_error)?;
+            self.gp = Some(gp);
+            self.gp_n = 0;
+            self.generation += 1;
+        }
+        self.apply_pending()
+    }
+
+    /// True when the observations span both classes (some above and some at or below the
+    /// threshold): only then does the likelihood say anything about the length scale.
+    pub fn informative(&self) -> bool {
+        let obs = &self.tracker.obs;
+        obs.iter().any(|o| o.stiffness > self.threshold)
+            && obs.iter().any(|o| o.stiffness <= self.threshold)
+    }
+
+    /// Refits the hyper-parameters when due (every `refit_every` new observations, once the
+    /// data are [informative](Self::informative)); returns whether it refitted.
+    pub fn maybe_refit(&mut self) -> PluginResult<bool> {
+        let n = self.tracker.obs.len();
+        let every = self.cfg.refit_every as usize;
+        if every == 0 || n < 3 || n < self.last_fit_n + every || !self.informative() {
+            return Ok(false);
+        }
+        self.refit()
+    }
+
+    /// Refits the hyper-parameters now; on a numerical failure keeps the previous ones.
+    pub fn refit(&mut self) -> PluginResult<bool> {
+        let opts = self.cfg.fit_options();
+        let Some(gp) = &mut self.gp else {
+            return Ok(false);
+        };
+        self.last_fit_n = self.tracker.obs.len();
+        match gp.fit(&opts) {
+            Ok(report) => {
+                self.hyper = report.hyper;
+                self.generation += 1;
+                Ok(true)
+            }
+            Err(_) => {
+                gp.set_hyper(self.hyper).map_err(Self::gp_error)?;
+                Ok(false)
+            }
+        }
+    }
+
+    /// Posterior of stiffness at every cell (N/m); the prior when no grid has been seen.
+    pub fn posterior(&self) -> Posterior {
+        match &self.gp {
+            Some(gp) => gp.posterior(),
+            None => Posterior::default(),
+        }
+    }
+
+    /// Posterior mean and variance at every cell in normalised units, with the normalised
+    /// best observed value (`−inf` before any observation).
+    pub fn posterior_normalised(&self) -> (Vec<f64>, Vec<f64>, f64) {
+        match &self.gp {
+            Some(gp) => {
+                let (m, v) = gp.posterior_normalised();
+                let best = gp
+                    .normalised_targets()
+                    .into_iter()
+                    .fold(f64::NEG_INFINITY, f64::max);
+                (m, v, best)
+            }
+            None => (Vec::new(), Vec::new(), f64::NEG_INFINITY),
+        }
+    }
+
+    /// Per-cell estimate: posterior mean and std (N/m) and `P(k > threshold)`.
+    pub fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
+        self.sync(grid, &[])?;
+        let post = self.posterior();
+        Ok(estimates_from(&post, self.threshold, grid.cells.len()))
+    }
+}
+
+/// Per-cell estimates from a posterior (N/m), `P(k > threshold)`; prior-free zeros if the
+/// posterior is shorter than the grid.
+pub fn estimates_from(post: &Posterior, threshold: f64, n: usize) -> Vec<CellEstimate> {
+    (0..n)
+        .map(|i| {
+            let (mean, std) = (
+                post.mean.get(i).copied().unwrap_or(0.0),
+                post.std.get(i).copied().unwrap_or(0.0),
+            );
+            CellEstimate {
+                mean,
+                std,
+                p_tumor: prob_above(mean, std, threshold),
+            }
+        })
+        .collect()
+}
