@@ -186,20 +186,31 @@ pub struct KnnGraph {
 }
 
 impl KnnGraph {
-    /// Builds the graph with a k-d tree; `k` is capped at the number of points.
+    /// Builds the graph with a 2D bucket grid over the cloud's best-fit plane (exact k
+    /// nearest, ties broken by index; fast for surface scans), falling back to a k-d tree for
+    /// clouds without a plane. `k` is capped at the number of points.
     pub fn build(points: &[Vec3], k: usize) -> Result<Self> {
-        validate_cloud(points)?;
-        if k == 0 {
-            return Err(GeometryError::param("k", k, "must be at least 1"));
+        let k = check_knn_input(points, k)?;
+        let Some(grid) = PlaneGrid::new(points, k) else {
+            return Self::build_kdtree(points, k);
+        };
+        let mut indices = Vec::with_capacity(points.len() * k);
+        let mut dist2 = Vec::with_capacity(points.len() * k);
+        let mut cand: Vec<(f64, u32)> = Vec::new();
+        for p in points {
+            grid.knn(points, p, k, &mut cand);
+            for &(d, i) in &cand {
+                indices.push(i);
+                dist2.push(d);
+            }
         }
-        if points.len() > u32::MAX as usize {
-            return Err(GeometryError::param(
-                "points",
-                points.len(),
-                "at most 2^32 - 1 points",
-            ));
-        }
-        let k = k.min(points.len());
+        Ok(KnnGraph { k, indices, dist2 })
+    }
+
+    /// Builds the graph with a k-d tree (`kiddo`); same result as [`KnnGraph::build`] up to
+    /// the order of equidistant neighbours.
+    pub fn build_kdtree(points: &[Vec3], k: usize) -> Result<Self> {
+        let k = check_knn_input(points, k)?;
         let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
         let tree: ImmutableKdTree<f64, 3> =
             ImmutableKdTree::new_from_slice(&coords).map_err(|e| GeometryError::Numerical {
@@ -214,14 +225,15 @@ impl KnnGraph {
                 .query(q)
                 .nearest_n::<SquaredEuclidean<f64>>(kk)
                 .execute();
+            if res.len() < k {
+                return Err(GeometryError::Numerical {
+                    stage: "k-d tree query",
+                    reason: format!("{} of {k} neighbours found", res.len()),
+                });
+            }
             for r in res.iter().take(k) {
                 indices.push(r.item);
                 dist2.push(r.distance);
-            }
-            // Pad (only possible with duplicate-heavy degenerate trees) to keep rows aligned.
-            for _ in res.len()..k {
-                indices.push(indices[indices.len() - 1]);
-                dist2.push(dist2[dist2.len() - 1]);
             }
         }
         Ok(KnnGraph { k, indices, dist2 })
@@ -245,6 +257,149 @@ impl KnnGraph {
     /// The squared neighbour distances (m²) of point `i`, nearest first.
     pub fn distances2(&self, i: usize) -> &[f64] {
         &self.dist2[i * self.k..(i + 1) * self.k]
+    }
+}
+
+fn check_knn_input(points: &[Vec3], k: usize) -> Result<usize> {
+    validate_cloud(points)?;
+    if k == 0 {
+        return Err(GeometryError::param("k", k, "must be at least 1"));
+    }
+    if points.len() > u32::MAX as usize {
+        return Err(GeometryError::param(
+            "points",
+            points.len(),
+            "at most 2^32 - 1 points",
+        ));
+    }
+    Ok(k.min(points.len()))
+}
+
+/// Points bucketed in a dense 2D array of square cells over their best-fit plane, for exact
+/// 3D k-nearest-neighbour queries on surface scans (in-plane distance bounds 3D distance).
+struct PlaneGrid {
+    origin: Vector3<f64>,
+    ex: Vector3<f64>,
+    ey: Vector3<f64>,
+    cell: f64,
+    nx: i64,
+    ny: i64,
+    /// Start of each cell's run in `order` (`nx · ny + 1` entries).
+    start: Vec<u32>,
+    order: Vec<u32>,
+    /// Rings that usually hold k neighbours.
+    first_ring: i64,
+}
+
+impl PlaneGrid {
+    /// `None` when the cloud has no plane (coincident or collinear points).
+    fn new(points: &[Vec3], k: usize) -> Option<Self> {
+        let plane = fit_plane(points, "neighbour search").ok()?;
+        let (ex, ey) = (plane.major, plane.minor);
+        let uv: Vec<(f64, f64)> = points
+            .iter()
+            .map(|p| {
+                let d = p.na() - plane.centroid;
+                (d.dot(&ex), d.dot(&ey))
+            })
+            .collect();
+        let (mut u0, mut u1, mut v0, mut v1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for &(u, v) in &uv {
+            u0 = u0.min(u);
+            u1 = u1.max(u);
+            v0 = v0.min(v);
+            v1 = v1.max(v);
+        }
+        let area = ((u1 - u0) * (v1 - v0)).max(1e-18);
+        let spacing = (area / points.len() as f64).sqrt();
+        // About one point per cell; never more cells than four per point.
+        let mut cell = spacing.max(1e-9);
+        while ((u1 - u0) / cell + 1.0) * ((v1 - v0) / cell + 1.0)
+            > 4.0 * points.len() as f64 + 1024.0
+        {
+            cell *= 1.5;
+        }
+        let nx = ((u1 - u0) / cell).floor() as i64 + 1;
+        let ny = ((v1 - v0) / cell).floor() as i64 + 1;
+        let cell_of = |&(u, v): &(f64, f64)| {
+            let i = (((u - u0) / cell).floor() as i64).clamp(0, nx - 1);
+            let j = (((v - v0) / cell).floor() as i64).clamp(0, ny - 1);
+            (j * nx + i) as usize
+        };
+        let ncell = (nx * ny) as usize;
+        let mut start = vec![0u32; ncell + 1];
+        let cells: Vec<usize> = uv.iter().map(cell_of).collect();
+        for &c in &cells {
+            start[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut order = vec![0u32; points.len()];
+        for (i, &c) in cells.iter().enumerate() {
+            order[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+        let first_ring =
+            ((k as f64 / std::f64::consts::PI).sqrt() * spacing / cell).ceil() as i64 + 1;
+        Some(PlaneGrid {
+            origin: plane.centroid + ex * u0 + ey * v0,
+            ex,
+            ey,
+            cell,
+            nx,
+            ny,
+            start,
+            order,
+            first_ring,
+        })
+    }
+
+    /// The exact `k` nearest points to `q` as (squared distance, index), nearest first.
+    fn knn(&self, points: &[Vec3], q: &Vec3, k: usize, out: &mut Vec<(f64, u32)>) {
+        let d = q.na() - self.origin;
+        let ci = ((d.dot(&self.ex) / self.cell).floor() as i64).clamp(0, self.nx - 1);
+        let cj = ((d.dot(&self.ey) / self.cell).floor() as i64).clamp(0, self.ny - 1);
+        let cmp = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        let mut ring = self.first_ring;
+        loop {
+            out.clear();
+            let (i0, i1) = ((ci - ring).max(0), (ci + ring).min(self.nx - 1));
+            let (j0, j1) = ((cj - ring).max(0), (cj + ring).min(self.ny - 1));
+            let exhaustive = i0 == 0 && j0 == 0 && i1 == self.nx - 1 && j1 == self.ny - 1;
+            for j in j0..=j1 {
+                let row = (j * self.nx) as usize;
+                let (a, b) = (
+                    self.start[row + i0 as usize],
+                    self.start[row + i1 as usize + 1],
+                );
+                for &i in &self.order[a as usize..b as usize] {
+                    out.push(((points[i as usize].na() - q.na()).norm_squared(), i));
+                }
+            }
+            // Points outside the window are at least `ring` cells away in the plane, so at
+            // least that far in 3D.
+            let safe = ring as f64 * self.cell;
+            if out.len() >= k {
+                out.select_nth_unstable_by(k - 1, cmp);
+                out.truncate(k);
+                let kth = out.iter().map(|x| x.0).fold(0.0, f64::max);
+                if exhaustive || kth <= safe * safe {
+                    out.sort_unstable_by(cmp);
+                    return;
+                }
+            } else if exhaustive {
+                out.sort_unstable_by(cmp);
+                return;
+            }
+            ring *= 2;
+        }
     }
 }
 
@@ -471,7 +626,7 @@ pub fn fit_local_surfaces(
     }
     let mut out = Vec::with_capacity(points.len());
     let mut local: Vec<(Vector3<f64>, f64)> = Vec::with_capacity(graph.k);
-    let mut coords: Vec<[f64; 3]> = Vec::with_capacity(graph.k);
+    let mut coords: Vec<[f64; 4]> = Vec::with_capacity(graph.k);
     for i in 0..points.len() {
         if mask.is_some_and(|m| !m[i]) {
             continue;
@@ -494,7 +649,7 @@ pub fn fit_local_surfaces(
 fn fit_one(
     p: Vector3<f64>,
     nb: &[(Vector3<f64>, f64)],
-    coords: &mut Vec<[f64; 3]>,
+    coords: &mut Vec<[f64; 4]>,
     orientation: &Orientation,
 ) -> SurfacePoint {
     let fallback_normal = orientation.reference(&p).normalize();
@@ -526,21 +681,20 @@ fn fit_one(
     if nb.len() < 10 {
         return plane;
     }
-    coords.clear();
-    for (q, _) in nb {
-        let d = q - p;
-        coords.push([d.dot(&t1), d.dot(&t2), d.dot(&n)]);
-    }
     let h2 = nb.iter().map(|(_, d2)| *d2).fold(0.0, f64::max).max(1e-300);
+    coords.clear();
+    for (q, d2) in nb {
+        let d = q - p;
+        coords.push([d.dot(&t1), d.dot(&t2), d.dot(&n), (-d2 / h2).exp()]);
+    }
     let mut keep_limit = f64::INFINITY;
     let mut coef = None;
     for _pass in 0..2 {
         let mut ata = Matrix6::<f64>::zeros();
         let mut atb = Vector6::<f64>::zeros();
         let mut count = 0;
-        for (idx, c) in coords.iter().enumerate() {
-            let [a, b, h] = *c;
-            let w = (-nb[idx].1 / h2).exp();
+        for c in coords.iter() {
+            let [a, b, h, w] = *c;
             let row = Vector6::new(1.0, a, b, a * a, a * b, b * b);
             if let Some(prev) = &coef {
                 let r: f64 = (row.dot(prev) - h).abs();
@@ -575,9 +729,8 @@ fn fit_one(
         // Residual RMS for the rejection pass.
         let mut sr = 0.0;
         let mut sw = 0.0;
-        for (idx, c) in coords.iter().enumerate() {
-            let [a, b, h] = *c;
-            let w = (-nb[idx].1 / h2).exp();
+        for c in coords.iter() {
+            let [a, b, h, w] = *c;
             let row = Vector6::new(1.0, a, b, a * a, a * b, b * b);
             let r = row.dot(&x) - h;
             sr += w * r * r;
