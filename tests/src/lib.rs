@@ -1,1 +1,110 @@
-//! Helpers shared by the integration tests.
+//! Helpers shared by the integration tests: where the workspace, the plugin libraries and the
+//! `seebelow` binary are, and how to run an experiment into a scratch directory.
+//!
+//! The tests load the real `cdylib` plugins that `cargo build --workspace` puts in the target
+//! directory (the README's test command builds them first).
+
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+use seebelow_runtime::experiment::{self, RunOptions, RunSummary};
+use seebelow_runtime::{Experiment, RuntimeError};
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
+}
+
+/// The directory holding the built plugin libraries and the `seebelow` binary.
+pub fn artifacts() -> PathBuf {
+    let exe = std::env::current_exe().unwrap_or_default();
+    // target/<profile>/deps/<test binary>
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    let mock = dir.join(format!(
+        "{}seebelow_plugin_mock{}",
+        std::env::consts::DLL_PREFIX,
+        std::env::consts::DLL_SUFFIX
+    ));
+    assert!(
+        mock.exists(),
+        "{} is missing: build the plugins first with `cargo build --workspace`",
+        mock.display()
+    );
+    dir
+}
+
+/// Path of a file under the workspace root.
+pub fn path(rel: &str) -> PathBuf {
+    root().join(rel)
+}
+
+/// Path of a built library by crate name (e.g. `seebelow_fixture_wrong_abi`).
+pub fn library(name: &str) -> PathBuf {
+    artifacts().join(format!(
+        "{}{name}{}",
+        std::env::consts::DLL_PREFIX,
+        std::env::consts::DLL_SUFFIX
+    ))
+}
+
+/// Loads a config (relative to the workspace root) with overrides.
+pub fn load(config: &str, set: &[&str]) -> Result<Experiment, RuntimeError> {
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    Ok(Experiment::load(&path(config), &set)?)
+}
+
+/// Runs a config into `out`, searching the built plugins.
+pub fn run_into(config: &str, set: &[&str], out: &Path) -> Result<RunSummary, RuntimeError> {
+    let exp = load(config, set)?;
+    experiment::run(
+        &exp,
+        &RunOptions {
+            out_dir: out.to_path_buf(),
+            plugin_dirs: vec![artifacts()],
+            progress: None,
+        },
+    )
+}
+
+/// Runs the `seebelow` binary.
+pub fn cli(args: &[&str]) -> Output {
+    let bin = artifacts().join(format!("seebelow{}", std::env::consts::EXE_SUFFIX));
+    std::process::Command::new(&bin)
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {}: {e}", bin.display()))
+}
+
+/// Reads a text file of a run directory.
+pub fn read(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join(name))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.join(name).display()))
+}
+
+/// Data rows of a CSV file (header excluded).
+pub fn csv_rows(dir: &Path, name: &str) -> Vec<Vec<String>> {
+    read(dir, name)
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect()
+}
+
+/// The `event` field of every line of `events.jsonl`.
+pub fn events(dir: &Path) -> Vec<String> {
+    read(dir, "events.jsonl")
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap_or_default();
+            v["event"].as_str().unwrap_or("?").to_string()
+        })
+        .collect()
+}

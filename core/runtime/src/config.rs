@@ -498,7 +498,7 @@ fn load_chain(path: &Path, sources: &mut SourceMap, depth: usize) -> Result<Tabl
     sources.keys.extend(own);
     Ok(match base {
         Some(mut base) => {
-            merge(&mut base, table);
+            merge_experiment(&mut base, table);
             base
         }
         None => table,
@@ -521,6 +521,31 @@ fn collect_spans(
         out.insert(name.clone(), Location::at(path, text, key.span().start));
         if let toml::de::DeValue::Table(t) = value.get_ref() {
             collect_spans(path, text, &name, t, out);
+        }
+    }
+}
+
+/// True when `over` names a different plugin than `base` for the same role table.
+fn swaps_plugin(base: &Table, over: &Table) -> bool {
+    matches!(
+        (base.get("plugin"), over.get("plugin")),
+        (Some(a), Some(b)) if a != b
+    )
+}
+
+/// Merges an extending file into its base. A role table that names another plugin replaces
+/// the base's table whole, since the base's keys belong to the other plugin.
+pub fn merge_experiment(base: &mut Table, over: Table) {
+    for (k, v) in over {
+        let is_role = Role::ALL.iter().any(|r| r.table() == k);
+        match (base.get_mut(&k), v) {
+            (Some(Value::Table(b)), Value::Table(o)) if is_role && swaps_plugin(b, &o) => {
+                *b = o;
+            }
+            (Some(Value::Table(b)), Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
         }
     }
 }
@@ -556,6 +581,14 @@ fn apply_override(table: &mut Table, spec: &str, sources: &mut SourceMap) -> Res
         .and_then(|mut t| t.remove("v"))
         .unwrap_or_else(|| Value::String(raw.to_string()));
     let parts: Vec<&str> = key.split('.').collect();
+    // `--set sampler.plugin=other` swaps the plugin: the old plugin's keys go with it.
+    if let [role, "plugin"] = parts[..]
+        && Role::ALL.iter().any(|r| r.table() == role)
+        && let Some(Value::Table(t)) = table.get_mut(role)
+        && t.get("plugin") != Some(&value)
+    {
+        t.clear();
+    }
     let mut cur = table;
     for (i, part) in parts[..parts.len() - 1].iter().enumerate() {
         let entry = cur
@@ -627,9 +660,21 @@ plugin = "c"
         let e = Experiment::load(&child, &["experiment.palpations=7".into()]).unwrap();
         assert_eq!(e.experiment.name, "c");
         assert_eq!(e.experiment.palpations, 7);
+        assert_eq!(e.experiment.seed, 0, "defaults fill what no file sets");
         let s = &e.roles[&Role::Sampler];
         assert_eq!(s.plugin, "z");
+        assert!(s.config.is_empty(), "a swapped plugin drops the base's keys");
+        let same = write(
+            dir.path(),
+            "same.toml",
+            "extends = \"base.toml\"\n[sampler]\nplugin = \"a\"\ny = 2\n",
+        );
+        let e = Experiment::load(&same, &[]).unwrap();
+        let s = &e.roles[&Role::Sampler];
         assert_eq!(s.config.get("x"), Some(&Value::Integer(1)), "base keys survive");
+        assert_eq!(s.config.get("y"), Some(&Value::Integer(2)));
+        let e = Experiment::load(&same, &["sampler.plugin=q".into()]).unwrap();
+        assert!(e.roles[&Role::Sampler].config.is_empty());
         assert_eq!(e.sources.files().len(), 2);
     }
 
@@ -660,7 +705,7 @@ plugin = "c"
         );
         let err = Experiment::load(&p, &[]).unwrap_err();
         assert!(err.to_string().contains("unknown key `samplr`"), "{err}");
-        assert!(err.to_string().contains("x.toml:20:2"), "{err}");
+        assert!(err.to_string().contains("x.toml:21:2"), "{err}");
     }
 
     #[test]

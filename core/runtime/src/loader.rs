@@ -227,7 +227,7 @@ fn hex(bytes: &[u8]) -> String {
 }
 
 /// The default search directories: `$SEEBELOW_PLUGIN_PATH`, then the executable's directory
-/// (and its parent when the executable sits in cargo's `deps/`), then `<exe>/../lib/seebelow`.
+/// (its parent instead when the executable sits in cargo's `deps/`), then `<exe>/../lib/seebelow`.
 pub fn default_dirs() -> Vec<PathBuf> {
     let mut dirs = Vec::new();
     if let Some(p) = std::env::var_os(PATH_ENV) {
@@ -236,11 +236,12 @@ pub fn default_dirs() -> Vec<PathBuf> {
     if let Ok(exe) = std::env::current_exe()
         && let Some(dir) = exe.parent()
     {
-        dirs.push(dir.to_path_buf());
-        if dir.file_name().is_some_and(|n| n == "deps")
-            && let Some(parent) = dir.parent()
-        {
-            dirs.push(parent.to_path_buf());
+        // cargo's deps/ holds copies of the libraries in its parent: search the parent only.
+        match dir.parent() {
+            Some(parent) if dir.file_name().is_some_and(|n| n == "deps") => {
+                dirs.push(parent.to_path_buf());
+            }
+            _ => dirs.push(dir.to_path_buf()),
         }
         if let Some(prefix) = dir.parent() {
             dirs.push(prefix.join("lib").join("seebelow"));
@@ -282,6 +283,8 @@ impl Registry {
                     continue;
                 }
                 match load_library(&f) {
+                    // The same file under another name (a hard link, a copy) is one library.
+                    Ok(lib) if reg.libraries.iter().any(|l| l.sha256 == lib.sha256) => {}
                     Ok(lib) => reg.libraries.push(lib),
                     Err(e) => reg.skipped.push(e.to_string()),
                 }

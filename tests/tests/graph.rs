@@ -1,0 +1,142 @@
+//! Whole actor graphs from TOML, with the mock plugins loaded through the real loader.
+
+use seebelow_integration::*;
+
+#[test]
+fn a_palpation_cycle_sends_its_messages_in_order() {
+    let out = tempfile::tempdir().unwrap();
+    let summary = run_into("configs/mock.toml", &[], out.path()).unwrap();
+    assert_eq!(summary.trials.len(), 1);
+    assert_eq!(summary.trials[0].palpations, 12);
+    let mut expected = vec!["capture".to_string(), "register".to_string()];
+    for _ in 0..12 {
+        expected.extend(["propose", "palpate", "observe"].map(String::from));
+    }
+    expected.extend(["estimate", "reconstruct"].map(String::from));
+    assert_eq!(events(out.path()), expected);
+    // seq numbers are consecutive from 0
+    for (i, line) in read(out.path(), "events.jsonl").lines().enumerate() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert_eq!(v["seq"], i as u64);
+    }
+}
+
+#[test]
+fn the_reconstructor_receives_exactly_the_waypoints_of_the_hit_palpations() {
+    let out = tempfile::tempdir().unwrap();
+    run_into(
+        "configs/mock.toml",
+        &["reconstructor.record_input=true", "sampler.stride=1", "experiment.palpations=40"],
+        out.path(),
+    )
+    .unwrap();
+    let hits: Vec<String> = csv_rows(out.path(), "palpations.csv")
+        .into_iter()
+        .filter(|r| r[5] == "1")
+        .map(|r| r[0].clone())
+        .collect();
+    assert!(!hits.is_empty(), "the scripted sweep crosses the disc");
+    let expected: Vec<String> = csv_rows(out.path(), "waypoints.csv")
+        .into_iter()
+        .filter(|r| hits.contains(&r[0]))
+        .map(|r| format!("{},{},{}", r[2], r[3], r[4]))
+        .collect();
+    let got: Vec<String> = read(out.path(), "mock_reconstructor_input.csv")
+        .lines()
+        .map(str::to_string)
+        .collect();
+    assert_eq!(got, expected);
+    // 50 ticks per palpation, a waypoint every 10 ticks
+    assert_eq!(got.len(), hits.len() * 5);
+}
+
+#[test]
+fn identical_config_and_seed_give_byte_identical_outputs() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let set = ["experiment.trials=3"];
+    run_into("configs/mock.toml", &set, a.path()).unwrap();
+    run_into("configs/mock.toml", &set, b.path()).unwrap();
+    let mut compared = 0;
+    for trial in ["", "trial-000", "trial-001", "trial-002"] {
+        let da = a.path().join(trial);
+        for entry in std::fs::read_dir(&da).unwrap() {
+            let entry = entry.unwrap();
+            if entry.file_type().unwrap().is_dir() || entry.file_name() == "timing.json" {
+                continue;
+            }
+            let name = entry.file_name();
+            let x = std::fs::read(da.join(&name)).unwrap();
+            let y = std::fs::read(b.path().join(trial).join(&name)).unwrap();
+            assert!(x == y, "{trial}/{} differs", name.to_string_lossy());
+            compared += 1;
+        }
+    }
+    assert!(compared > 30, "compared only {compared} files");
+}
+
+#[test]
+fn trials_get_distinct_seeds() {
+    let out = tempfile::tempdir().unwrap();
+    let s = run_into("configs/mock.toml", &["experiment.trials=2"], out.path()).unwrap();
+    assert_ne!(s.trials[0].seed, s.trials[1].seed);
+    assert!(out.path().join("trial-001/palpations.csv").exists());
+}
+
+#[test]
+fn a_config_line_swaps_the_sampler_without_rebuilding_core() {
+    let scripted = tempfile::tempdir().unwrap();
+    let farthest = tempfile::tempdir().unwrap();
+    run_into("configs/mock.toml", &[], scripted.path()).unwrap();
+    run_into("configs/mock.toml", &["sampler.plugin=farthest-point"], farthest.path()).unwrap();
+    let cells = |d: &std::path::Path| -> Vec<String> {
+        csv_rows(d, "palpations.csv").into_iter().map(|r| r[1].clone()).collect()
+    };
+    // The scripted sampler walks every 5th cell; farthest-point starts at the centre of the
+    // 11×11 lattice (u = v = 5, cell 60) and then jumps to a corner.
+    assert_eq!(cells(scripted.path())[..3], ["0", "5", "10"]);
+    let f = cells(farthest.path());
+    assert_eq!(f[0], "60");
+    assert!(["0", "10", "110", "120"].contains(&f[1].as_str()), "{f:?}");
+    let prov = read(farthest.path(), "provenance.json");
+    assert!(prov.contains("\"plugin\": \"farthest-point\""), "{prov}");
+}
+
+#[test]
+fn cli_lists_plugins_checks_and_runs_the_mock_graph() {
+    let out = cli(&["plugins", "--path", artifacts().to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    for (name, role) in [
+        ("mock-scene", "scene source"),
+        ("mock-force", "force sensor"),
+        ("mock-robot", "robot"),
+        ("mock-registration", "registration"),
+        ("mock-sampler", "sampler"),
+        ("mock-strategy", "palpation strategy"),
+        ("mock-reconstructor", "reconstructor"),
+        ("farthest-point", "sampler"),
+    ] {
+        let line = text.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("{name} missing:\n{text}"));
+        assert!(line.contains(role), "{line}");
+    }
+    let out = cli(&["check", "configs/mock.toml"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dir = tempfile::tempdir().unwrap();
+    let out = cli(&["run", "configs/mock.toml", "--out", dir.path().to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains(&format!("run directory: {}", dir.path().display())), "{stdout}");
+    // plugin log lines come through the host's tracing output
+    assert!(stderr.contains("mock scene: 441 points"), "{stderr}");
+}
+
+#[test]
+fn schema_is_json_and_describes_the_experiment_table() {
+    let out = cli(&["schema"]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["properties"]["experiment"].is_object(), "{v}");
+    assert!(v["required"].as_array().unwrap().iter().any(|r| r == "sampler"));
+}
