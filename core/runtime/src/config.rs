@@ -334,6 +334,7 @@ impl Experiment {
         }
         let safety: SafetySection = section(&table, "safety", &err_at)?;
         let sensing: SensingSection = section(&table, "sensing", &err_at)?;
+        crate::sensing::Sensing::new(&sensing).map_err(|(key, message)| err_at(&key, message))?;
         let recorder: RecorderSection = section(&table, "recorder", &err_at)?;
 
         let base_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();

@@ -430,6 +430,8 @@ async fn drive(
     })
     .await?;
 
+    // Validated when the config was loaded.
+    let sensing = Sensing::new(&exp.sensing).map_err(|(_, m)| RuntimeError::Internal(m))?;
     let dt = 1.0 / exp.control.rate_hz;
     let clock: Box<dyn Clock> = match exp.experiment.clock {
         ClockMode::Virtual => Box::new(VirtualClock::new(dt)),
@@ -446,7 +448,7 @@ async fn drive(
         strategy,
         clock,
         safety: SafetyStage::new(exp.safety.clone(), workspace),
-        sensing: Sensing::new(exp.sensing.clone()),
+        sensing,
         max_palpation_s: exp.control.max_palpation_s,
         max_retract_s: 2.0,
     };
