@@ -97,31 +97,39 @@ impl OrientedBox {
             return Err(GeometryError::InvalidCorners("the corners coincide".into()));
         }
         let tol = 0.01 * diag;
-        // The three edges from corner 0 go to its three nearest other corners.
-        let mut others: Vec<usize> = (1..8).collect();
-        others.sort_by(|&a, &b| {
-            (pts[a] - pts[0])
-                .norm_squared()
-                .total_cmp(&(pts[b] - pts[0]).norm_squared())
-        });
-        let e = [0, 1, 2].map(|k| pts[others[k]] - pts[0]);
-        for k in 0..3 {
-            if e[k].norm() <= tol {
-                return Err(GeometryError::InvalidCorners(format!(
-                    "corner {} nearly coincides with corner 0",
-                    others[k]
-                )));
+        // The three edges from corner 0: the most nearly perpendicular triple of vectors to
+        // the other corners (a box's face and space diagonals are never perpendicular triples).
+        let v: Vec<Vector3<f64>> = (1..8).map(|i| pts[i] - pts[0]).collect();
+        if let Some(i) = v.iter().position(|d| d.norm() <= tol) {
+            return Err(GeometryError::InvalidCorners(format!(
+                "corner {} nearly coincides with corner 0",
+                i + 1
+            )));
+        }
+        let cos = |a: &Vector3<f64>, b: &Vector3<f64>| (a.dot(b) / (a.norm() * b.norm())).abs();
+        let mut best: Option<([usize; 3], f64)> = None;
+        for a in 0..7 {
+            for b in a + 1..7 {
+                for c in b + 1..7 {
+                    let worst = cos(&v[a], &v[b])
+                        .max(cos(&v[a], &v[c]))
+                        .max(cos(&v[b], &v[c]));
+                    if best.is_none_or(|(_, w)| worst < w) {
+                        best = Some(([a, b, c], worst));
+                    }
+                }
             }
         }
-        for (a, b) in [(0, 1), (0, 2), (1, 2)] {
-            let cos = e[a].dot(&e[b]) / (e[a].norm() * e[b].norm());
-            if cos.abs() > 0.01 {
-                return Err(GeometryError::InvalidCorners(format!(
-                    "the edges at corner 0 are not perpendicular (angle {:.2}°)",
-                    cos.clamp(-1.0, 1.0).acos().to_degrees()
-                )));
-            }
+        let Some((triple, worst)) = best else {
+            return Err(GeometryError::InvalidCorners("no edges found".into()));
+        };
+        if worst > 0.01 {
+            return Err(GeometryError::InvalidCorners(format!(
+                "no three edges at corner 0 are perpendicular (best angle off by {:.2}°)",
+                90.0 - worst.clamp(0.0, 1.0).acos().to_degrees()
+            )));
         }
+        let e = triple.map(|i| v[i]);
         // Every corner must be corner 0 plus a distinct subset of the edges.
         let mut used = [false; 8];
         for mask in 0..8u32 {
