@@ -107,7 +107,7 @@ pub fn voxel_downsample(points: &[Vec3], voxel_size: f64) -> Result<Vec<Vec3>> {
 pub fn column_downsample(points: &[Vec3], cell: f64, depth_tolerance: f64) -> Result<Vec<Vec3>> {
     validate_cloud(points)?;
     check_positive("voxel_size", cell)?;
-    if !(depth_tolerance > 0.0) {
+    if depth_tolerance.is_nan() || depth_tolerance <= 0.0 {
         return Err(GeometryError::param(
             "depth_tolerance",
             depth_tolerance,

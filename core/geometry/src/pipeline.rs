@@ -183,7 +183,7 @@ impl RegistrationParams {
             }
         };
         finite_nonneg("voxel_size", self.voxel_size)?;
-        if !(self.depth_tolerance > 0.0) {
+        if self.depth_tolerance.is_nan() || self.depth_tolerance <= 0.0 {
             return Err(GeometryError::param(
                 "depth_tolerance",
                 self.depth_tolerance,
