@@ -602,7 +602,7 @@ pub struct SurfacePoint {
     pub normal: Vec3,
 }
 
-/// Fits, at every kept point, a weighted quadratic height field `h(a, b)` over its neighbours
+/// Fits, at every kept point, a weighted (taper `(1 − d²/2d²_max)²`) quadratic height field `h(a, b)` over its neighbours
 /// in the local PCA frame, rejects neighbours with residual over 3 RMS and refits once, then
 /// returns the point projected onto the fit and the fit's analytic normal.
 ///
@@ -685,7 +685,9 @@ fn fit_one(
     coords.clear();
     for (q, d2) in nb {
         let d = q - p;
-        coords.push([d.dot(&t1), d.dot(&t2), d.dot(&n), (-d2 / h2).exp()]);
+        // Smooth biweight-like taper, 1 at the point and 1/4 at the farthest neighbour.
+        let t = 1.0 - 0.5 * d2 / h2;
+        coords.push([d.dot(&t1), d.dot(&t2), d.dot(&n), t * t]);
     }
     let mut keep_limit = f64::INFINITY;
     let mut coef = None;

@@ -152,3 +152,42 @@ fn noisy_planes_and_cylinder_normals_are_close() {
         assert!(s.rms_deg < 3.0, "{surface:?}: rms {} deg", s.rms_deg);
     }
 }
+
+#[test]
+fn synthetic_scans_lie_on_the_surface_with_the_modelled_noise() {
+    let surface = Surface::Cylinder {
+        top: 0.0,
+        radius: 0.15,
+    };
+    let mut params = ScanParams {
+        camera: DepthCamera::d415(0.5),
+        noise: None,
+        crop: (0.02, 0.02),
+        seed: 3,
+    };
+    let exact = scan(&surface, &params);
+    assert!(exact.len() > 5000);
+    for p in &exact {
+        assert!(surface.distance(*p).unwrap().0.abs() < 1e-9);
+    }
+    let model = NoiseModel {
+        dropout: 0.1,
+        outlier_fraction: 0.0,
+        ..NoiseModel::d415()
+    };
+    params.noise = Some(model);
+    let noisy = scan(&surface, &params);
+    let kept = noisy.len() as f64 / exact.len() as f64;
+    assert!((kept - 0.9).abs() < 0.02, "{kept}");
+    // Near the crest the ray is almost normal, so the distance error is the depth error.
+    let d: Vec<f64> = noisy
+        .iter()
+        .map(|p| surface.distance(*p).unwrap().0)
+        .collect();
+    let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
+    let sigma = model.sigma(0.5, 1000.0);
+    assert!(
+        (rms / sigma - 1.0).abs() < 0.05,
+        "rms {rms} vs sigma {sigma}"
+    );
+}
