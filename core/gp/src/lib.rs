@@ -8,6 +8,8 @@
 //! * [`acquisition`]: normal pdf/cdf and the acquisition functions the sampler plugins share.
 //! * [`sampling`]: the sampler-side glue shared by the sampler plugins: observation tracking,
 //!   candidate sets, the GP config table and per-cell estimates (stiffness in N/m).
+//! * [`samplers`]: the sampler plugins' implementations (`random`, `bo-ei`, `bo-ucb`, `lse`,
+//!   `coverage`); the plugin crates re-export them and add the library exports.
 
 pub mod acquisition;
 pub mod error;
@@ -16,6 +18,7 @@ pub mod gp;
 pub mod kernel;
 pub mod linalg;
 pub mod sampling;
+pub mod samplers;
 
 pub use error::{GpError, GpResult};
 pub use fit::{FitOptions, FitReport, HyperBounds, log_marginal_likelihood};

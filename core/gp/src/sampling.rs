@@ -1,8 +1,11 @@
 //! Sampler-side glue shared by the sampler plugins: observation bookkeeping, candidate sets,
 //! the `gp` config table, the GP surrogate on stiffness (N/m) and per-cell estimates.
 
-use rand::{Rng, RngExt};
-use seebelow_sdk::{CellEstimate, GridInfo, GridView, Observation, PluginError, PluginResult};
+use rand::{Rng, RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use seebelow_sdk::{
+    CellEstimate, GridInfo, GridView, Observation, PluginError, PluginResult, Proposal,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::acquisition::prob_above;
@@ -203,6 +206,7 @@ pub struct Tracker {
     valid: Vec<bool>,
     visited: Vec<bool>,
     nearest_d2: Vec<f64>,
+    border_d2: Vec<f64>,
     marked: usize,
 }
 
@@ -244,6 +248,63 @@ impl Tracker {
     /// Squared distance (m²) from each cell to the nearest palpated cell (`inf` before any).
     pub fn nearest_d2(&self) -> &[f64] {
         &self.nearest_d2
+    }
+
+    /// Squared distance (m²) from each cell to the nearest point outside the ROI: the first
+    /// lattice position off the grid or the nearest masked-out cell.
+    pub fn border_d2(&self) -> &[f64] {
+        &self.border_d2
+    }
+
+    fn compute_border(&mut self) {
+        let Some(info) = self.info else { return };
+        let (nu, nv) = (info.nu as usize, info.nv as usize);
+        let xy = |i: usize| ((i % nu) as f64 * info.dx, (i / nu) as f64 * info.dy);
+        // Masked-out cells next to a valid cell (the inner rim of the ROI's outside).
+        let valid = &self.valid;
+        let rim: Vec<(f64, f64)> = (0..valid.len())
+            .filter(|&i| {
+                !valid[i] && {
+                    let (u, v) = (i % nu, i / nu);
+                    (u > 0 && valid[i - 1])
+                        || (u + 1 < nu && valid[i + 1])
+                        || (v > 0 && valid[i - nu])
+                        || (v + 1 < nv && valid[i + nu])
+                }
+            })
+            .map(xy)
+            .collect();
+        self.border_d2 = (0..valid.len())
+            .map(|i| {
+                let (u, v) = (i % nu, i / nu);
+                let edge = ((u + 1) as f64 * info.dx)
+                    .min((nu - u) as f64 * info.dx)
+                    .min((v + 1) as f64 * info.dy)
+                    .min((nv - v) as f64 * info.dy);
+                let (x, y) = xy(i);
+                rim.iter()
+                    .map(|(a, b)| (a - x) * (a - x) + (b - y) * (b - y))
+                    .fold(edge * edge, f64::min)
+            })
+            .collect();
+    }
+
+    /// True once some observation exceeds `threshold` (N/m).
+    pub fn any_above(&self, threshold: f64) -> bool {
+        self.obs.iter().any(|o| o.stiffness > threshold)
+    }
+
+    /// The search-phase choice: the candidate farthest from every palpated cell and from the
+    /// ROI's border (greedy maximin), ties broken by `tiebreak`.
+    pub fn maximin_candidate(&self, tiebreak: &[f64]) -> Option<u32> {
+        let score: Vec<f64> = self
+            .nearest_d2
+            .iter()
+            .zip(&self.border_d2)
+            .map(|(a, b)| a.min(*b))
+            .collect();
+        crate::acquisition::argmax_masked(&score, tiebreak, |i| self.is_candidate(i))
+            .map(|i| i as u32)
     }
 
     /// Records an observation.
@@ -319,6 +380,7 @@ impl Tracker {
             self.visited = vec![false; grid.cells.len()];
             self.nearest_d2 = vec![f64::INFINITY; grid.cells.len()];
             self.marked = 0;
+            self.compute_border();
         }
         self.obs = new_obs;
         self.mark();
@@ -538,4 +600,87 @@ pub fn estimates_from(post: &Posterior, threshold: f64, n: usize) -> Vec<CellEst
             }
         })
         .collect()
+}
+
+/// The propose/observe/estimate skeleton every GP sampler shares: `n_initial` uniformly random
+/// palpations (the same stream as the `random` sampler for the same seed), then the sampler's
+/// acquisition over the candidate cells, with hyper-parameter refits when due.
+#[derive(Clone, Debug)]
+pub struct GpSamplerCore {
+    /// The surrogate.
+    pub surrogate: Surrogate,
+    rng: ChaCha8Rng,
+    n_initial: usize,
+    search_phase: bool,
+}
+
+impl GpSamplerCore {
+    /// A core with a validated GP config, threshold (N/m), initial design size, search-phase
+    /// switch and seed.
+    pub fn new(
+        gp: GpConfig,
+        threshold: f64,
+        n_initial: u32,
+        search_phase: bool,
+        seed: u64,
+    ) -> PluginResult<Self> {
+        Ok(GpSamplerCore {
+            surrogate: Surrogate::new(gp, threshold)?,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            n_initial: n_initial as usize,
+            search_phase,
+        })
+    }
+
+    /// Records an observation.
+    pub fn observe(&mut self, o: &Observation) -> PluginResult<()> {
+        self.surrogate.observe(o)
+    }
+
+    /// Per-cell estimates (N/m, `P(k > threshold)`).
+    pub fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
+        self.surrogate.estimate(grid)
+    }
+
+    /// The next cell: random during the initial design; then, with the search phase on and
+    /// no reading above the threshold yet, the greedy maximin cell (farthest from palpations
+    /// and from the ROI border, random ties); else `acquire`'s choice among the candidates
+    /// (a random candidate if it declines). `Exhausted` when no candidate is left.
+    pub fn propose(
+        &mut self,
+        grid: &GridView<'_>,
+        history: &[Observation],
+        acquire: impl FnOnce(&Surrogate) -> Option<u32>,
+    ) -> PluginResult<Proposal> {
+        validate_grid(grid, true)?;
+        self.surrogate.sync(grid, history)?;
+        let tracker = self.surrogate.tracker();
+        if tracker.n_candidates() == 0 {
+            return Ok(Proposal::Exhausted);
+        }
+        if tracker.observations().len() < self.n_initial {
+            return Ok(tracker
+                .random_candidate(&mut self.rng)
+                .map_or(Proposal::Exhausted, Proposal::Cell));
+        }
+        if self.search_phase && !tracker.any_above(self.surrogate.threshold()) {
+            let tiebreak: Vec<f64> = (0..grid.cells.len())
+                .map(|_| self.rng.random::<f64>())
+                .collect();
+            if let Some(c) = self.surrogate.tracker().maximin_candidate(&tiebreak) {
+                return Ok(Proposal::Cell(c));
+            }
+        }
+        self.surrogate.maybe_refit()?;
+        if let Some(c) = acquire(&self.surrogate)
+            && self.surrogate.tracker().is_candidate(c as usize)
+        {
+            return Ok(Proposal::Cell(c));
+        }
+        Ok(self
+            .surrogate
+            .tracker()
+            .random_candidate(&mut self.rng)
+            .map_or(Proposal::Exhausted, Proposal::Cell))
+    }
 }

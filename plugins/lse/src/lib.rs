@@ -1,1 +1,7 @@
-//! placeholder
+//! Sampler plugin `lse` (see `docs/samplers.md`). The implementation lives in
+//! [`seebelow_gp::samplers::lse`], so that several samplers can be linked into one test or
+//! benchmark binary; this crate is the loadable plugin library.
+
+pub use seebelow_gp::samplers::lse::{LseConfig, LseSampler};
+
+seebelow_sdk::export_plugins!(sampler: LseSampler);

@@ -1,1 +1,7 @@
-//! placeholder
+//! Sampler plugin `random` (see `docs/samplers.md`). The implementation lives in
+//! [`seebelow_gp::samplers::random`], so that several samplers can be linked into one test or
+//! benchmark binary; this crate is the loadable plugin library.
+
+pub use seebelow_gp::samplers::random::{RandomConfig, RandomSampler};
+
+seebelow_sdk::export_plugins!(sampler: RandomSampler);
