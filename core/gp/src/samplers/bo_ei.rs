@@ -40,6 +40,7 @@ impl Default for BoEiConfig {
 }
 
 /// GP Bayesian optimisation with expected improvement.
+#[derive(Clone, Debug)]
 pub struct BoEiSampler {
     xi: f64,
     core: GpSamplerCore,

@@ -40,6 +40,7 @@ impl Default for BoUcbConfig {
 }
 
 /// GP Bayesian optimisation with the upper confidence bound.
+#[derive(Clone, Debug)]
 pub struct BoUcbSampler {
     beta: f64,
     core: GpSamplerCore,

@@ -48,6 +48,7 @@ impl Default for CoverageConfig {
 }
 
 /// Coverage-driven sampling for reconstruction.
+#[derive(Clone, Debug)]
 pub struct CoverageSampler {
     rho: f64,
     core: GpSamplerCore,

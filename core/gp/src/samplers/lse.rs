@@ -94,6 +94,7 @@ impl LseState {
 }
 
 /// Level-set estimation of the tumor region.
+#[derive(Clone, Debug)]
 pub struct LseSampler {
     beta: f64,
     epsilon: f64,

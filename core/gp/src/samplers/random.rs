@@ -26,6 +26,7 @@ impl Default for RandomConfig {
 }
 
 /// Uniform random search.
+#[derive(Clone, Debug)]
 pub struct RandomSampler {
     cfg: RandomConfig,
     rng: ChaCha8Rng,
