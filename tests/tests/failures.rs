@@ -19,9 +19,15 @@ fn a_panicking_sampler_stops_the_run_cleanly() {
     // the three palpations before the panic are on disk, complete
     let rows = csv_rows(out.path(), "palpations.csv");
     assert_eq!(rows.len(), 3);
-    assert_eq!(rows.iter().map(|r| r[1].as_str()).collect::<Vec<_>>(), ["0", "5", "10"]);
+    assert_eq!(
+        rows.iter().map(|r| r[1].as_str()).collect::<Vec<_>>(),
+        ["0", "5", "10"]
+    );
     assert_eq!(csv_rows(out.path(), "waypoints.csv").len(), 15);
-    assert_eq!(events(out.path()).last().map(String::as_str), Some("observe"));
+    assert_eq!(
+        events(out.path()).last().map(String::as_str),
+        Some("observe")
+    );
     let s = summary(out.path());
     assert_eq!(s["status"], "failed");
     assert_eq!(s["error"], msg);
@@ -47,7 +53,9 @@ fn a_nan_robot_state_is_reported_with_plugin_and_call() {
     let err = run_into("tests/configs/nan-robot.toml", &[], out.path()).unwrap_err();
     let msg = err.to_string();
     assert!(
-        msg.starts_with("plugin `mock-robot` (robot) failed in `step`: returned a non-finite value: robot state"),
+        msg.starts_with(
+            "plugin `mock-robot` (robot) failed in `step`: returned a non-finite value: robot state"
+        ),
         "{msg}"
     );
     // 49 steps per palpation: steps 1–98 are palpations 0 and 1, step 130 falls in the third
@@ -75,41 +83,67 @@ fn a_library_built_for_another_abi_is_refused_naming_both_versions() {
 #[test]
 fn a_missing_plugin_lists_what_is_available() {
     let out = tempfile::tempdir().unwrap();
-    let err = run_into("configs/mock.toml", &["sampler.plugin=no-such-sampler"], out.path())
-        .unwrap_err()
-        .to_string();
-    assert!(err.starts_with("no sampler plugin named `no-such-sampler`; available sampler plugins: "), "{err}");
+    let err = run_into(
+        "configs/mock.toml",
+        &["sampler.plugin=no-such-sampler"],
+        out.path(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.starts_with("no sampler plugin named `no-such-sampler`; available sampler plugins: "),
+        "{err}"
+    );
     for name in ["farthest-point", "mock-sampler"] {
         assert!(err.contains(name), "{err}");
     }
-    assert!(!err.contains("mock-robot"), "only samplers are listed: {err}");
+    assert!(
+        !err.contains("mock-robot"),
+        "only samplers are listed: {err}"
+    );
 }
 
 #[test]
 fn a_plugin_of_the_wrong_role_is_refused() {
     let out = tempfile::tempdir().unwrap();
-    let err = run_into("configs/mock.toml", &["sampler.plugin=mock-robot"], out.path())
-        .unwrap_err()
-        .to_string();
-    assert_eq!(err, "plugin `mock-robot` is a robot plugin, but [sampler] needs a sampler plugin");
+    let err = run_into(
+        "configs/mock.toml",
+        &["sampler.plugin=mock-robot"],
+        out.path(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert_eq!(
+        err,
+        "plugin `mock-robot` is a robot plugin, but [sampler] needs a sampler plugin"
+    );
 }
 
 #[test]
 fn an_unknown_plugin_config_key_names_file_line_and_key() {
     let out = tempfile::tempdir().unwrap();
-    let err = run_into("tests/configs/bad-key.toml", &[], out.path()).unwrap_err().to_string();
+    let err = run_into("tests/configs/bad-key.toml", &[], out.path())
+        .unwrap_err()
+        .to_string();
     let file = path("tests/configs/bad-key.toml");
     assert!(
-        err.starts_with(&format!("{}:4:1: key `sampler.strde`: plugin `mock-sampler`: unknown field `strde`", file.display())),
+        err.starts_with(&format!(
+            "{}:4:1: key `sampler.strde`: plugin `mock-sampler`: unknown field `strde`",
+            file.display()
+        )),
         "{err}"
     );
 }
 
 #[test]
 fn an_unknown_core_key_from_the_command_line_is_named() {
-    let err = load("configs/mock.toml", &["experiment.palpatons=3"]).unwrap_err().to_string();
+    let err = load("configs/mock.toml", &["experiment.palpatons=3"])
+        .unwrap_err()
+        .to_string();
     assert!(
-        err.starts_with("--set experiment.palpatons=3: key `experiment.palpatons`: unknown field `palpatons`"),
+        err.starts_with(
+            "--set experiment.palpatons=3: key `experiment.palpatons`: unknown field `palpatons`"
+        ),
         "{err}"
     );
 }
@@ -117,11 +151,22 @@ fn an_unknown_core_key_from_the_command_line_is_named() {
 #[test]
 fn the_cli_exits_non_zero_with_one_clear_message() {
     let dir = tempfile::tempdir().unwrap();
-    let out = cli(&["run", "tests/configs/panic-sampler.toml", "--out", dir.path().to_str().unwrap()]);
+    let out = cli(&[
+        "run",
+        "tests/configs/panic-sampler.toml",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
     assert_eq!(out.status.code(), Some(1), "a clean exit, not a crash");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error: ")).collect();
+    let errors: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("error: "))
+        .collect();
     assert_eq!(errors.len(), 1, "{stderr}");
-    assert!(errors[0].contains("plugin `mock-sampler` (sampler) failed in `propose`"), "{stderr}");
+    assert!(
+        errors[0].contains("plugin `mock-sampler` (sampler) failed in `propose`"),
+        "{stderr}"
+    );
     assert_eq!(csv_rows(dir.path(), "palpations.csv").len(), 3);
 }

@@ -26,7 +26,11 @@ fn the_reconstructor_receives_exactly_the_waypoints_of_the_hit_palpations() {
     let out = tempfile::tempdir().unwrap();
     run_into(
         "configs/mock.toml",
-        &["reconstructor.record_input=true", "sampler.stride=1", "experiment.palpations=40"],
+        &[
+            "reconstructor.record_input=true",
+            "sampler.stride=1",
+            "experiment.palpations=40",
+        ],
         out.path(),
     )
     .unwrap();
@@ -88,9 +92,17 @@ fn a_config_line_swaps_the_sampler_without_rebuilding_core() {
     let scripted = tempfile::tempdir().unwrap();
     let farthest = tempfile::tempdir().unwrap();
     run_into("configs/mock.toml", &[], scripted.path()).unwrap();
-    run_into("configs/mock.toml", &["sampler.plugin=farthest-point"], farthest.path()).unwrap();
+    run_into(
+        "configs/mock.toml",
+        &["sampler.plugin=farthest-point"],
+        farthest.path(),
+    )
+    .unwrap();
     let cells = |d: &std::path::Path| -> Vec<String> {
-        csv_rows(d, "palpations.csv").into_iter().map(|r| r[1].clone()).collect()
+        csv_rows(d, "palpations.csv")
+            .into_iter()
+            .map(|r| r[1].clone())
+            .collect()
     };
     // The scripted sampler walks every 5th cell; farthest-point starts at the centre of the
     // 11×11 lattice (u = v = 5, cell 60) and then jumps to a corner.
@@ -117,17 +129,32 @@ fn cli_lists_plugins_checks_and_runs_the_mock_graph() {
         ("mock-reconstructor", "reconstructor"),
         ("farthest-point", "sampler"),
     ] {
-        let line = text.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("{name} missing:\n{text}"));
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("{name} missing:\n{text}"));
         assert!(line.contains(role), "{line}");
     }
     let out = cli(&["check", "configs/mock.toml"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let dir = tempfile::tempdir().unwrap();
-    let out = cli(&["run", "configs/mock.toml", "--out", dir.path().to_str().unwrap()]);
+    let out = cli(&[
+        "run",
+        "configs/mock.toml",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
-    assert!(stdout.contains(&format!("run directory: {}", dir.path().display())), "{stdout}");
+    assert!(
+        stdout.contains(&format!("run directory: {}", dir.path().display())),
+        "{stdout}"
+    );
     // plugin log lines come through the host's tracing output
     assert!(stderr.contains("mock scene: 441 points"), "{stderr}");
 }
@@ -138,5 +165,26 @@ fn schema_is_json_and_describes_the_experiment_table() {
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v["properties"]["experiment"].is_object(), "{v}");
-    assert!(v["required"].as_array().unwrap().iter().any(|r| r == "sampler"));
+    assert!(
+        v["required"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|r| r == "sampler")
+    );
+}
+
+#[test]
+fn docs_show_the_example_plugin_verbatim() {
+    let doc = read(&root(), "docs/plugins.md");
+    for file in [
+        "plugins/farthest-point/src/lib.rs",
+        "plugins/farthest-point/Cargo.toml",
+    ] {
+        let src = read(&root(), file);
+        assert!(
+            doc.contains(&src),
+            "docs/plugins.md is out of date with {file}"
+        );
+    }
 }

@@ -109,10 +109,24 @@ fn real_main() -> Result<()> {
             let reg = Registry::scan(&dirs);
             let mut rows: Vec<_> = reg.plugins().collect();
             rows.sort_by(|a, b| (a.0.role, &a.0.name).cmp(&(b.0.role, &b.0.name)));
-            println!("{:<22} {:<20} {:<8} {:<34} DESCRIPTION", "NAME", "ROLE", "VERSION", "LIBRARY");
+            println!(
+                "{:<22} {:<20} {:<8} {:<34} DESCRIPTION",
+                "NAME", "ROLE", "VERSION", "LIBRARY"
+            );
             for (p, lib) in &rows {
-                let file = lib.path.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
-                println!("{:<22} {:<20} {:<8} {:<34} {}", p.name, p.role.name(), p.version, file, p.description);
+                let file = lib
+                    .path
+                    .file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                println!(
+                    "{:<22} {:<20} {:<8} {:<34} {}",
+                    p.name,
+                    p.role.name(),
+                    p.version,
+                    file,
+                    p.description
+                );
                 if defaults {
                     for line in p.default_config.lines() {
                         println!("    {line}");
@@ -125,7 +139,10 @@ fn real_main() -> Result<()> {
             if rows.is_empty() {
                 eprintln!(
                     "no plugins found in: {}",
-                    dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ")
+                    dirs.iter()
+                        .map(|d| d.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 );
             }
             Ok(())
@@ -183,12 +200,22 @@ fn run(path: &Path, out: Option<PathBuf>, set: &[String], plugin_dirs: Vec<PathB
         progress: Some(progress),
     };
     println!("run directory: {}", out_dir.display());
-    let summary = experiment::run(&exp, &opts)
-        .with_context(|| format!("experiment `{}` failed; partial results in {}", exp.experiment.name, out_dir.display()))?;
+    let summary = experiment::run(&exp, &opts).with_context(|| {
+        format!(
+            "experiment `{}` failed; partial results in {}",
+            exp.experiment.name,
+            out_dir.display()
+        )
+    })?;
     for t in &summary.trials {
         println!(
             "trial {}: {} palpations, {} hits, {} reconstruction points, {:.2} s palpating (clock), {} safety events",
-            t.trial, t.palpations, t.hits, t.reconstruction_points, t.palpation_time_s, t.safety_events
+            t.trial,
+            t.palpations,
+            t.hits,
+            t.reconstruction_points,
+            t.palpation_time_s,
+            t.safety_events
         );
     }
     println!(

@@ -139,7 +139,9 @@ impl Handler<Palpate> for ControlActor {
         };
         Box::pin(async move {
             if !sent {
-                return Err(RuntimeError::Internal("the control thread has stopped".into()));
+                return Err(RuntimeError::Internal(
+                    "the control thread has stopped".into(),
+                ));
             }
             rx.await
                 .map_err(|_| RuntimeError::Internal("the control thread died".into()))?

@@ -319,7 +319,10 @@ impl Experiment {
             err_at(&key, msg)
         })?;
         if experiment.trials == 0 {
-            return Err(err_at("experiment.trials", "trials must be at least 1".into()));
+            return Err(err_at(
+                "experiment.trials",
+                "trials must be at least 1".into(),
+            ));
         }
         let plugins: PluginsSection = section(&table, "plugins", &err_at)?;
         let control: ControlSection = section(&table, "control", &err_at)?;
@@ -564,7 +567,11 @@ pub fn merge(base: &mut Table, over: Table) {
 }
 
 /// Applies one `key.path=value` override; the value is TOML, or a bare string.
-fn apply_override(table: &mut Table, spec: &str, sources: &mut SourceMap) -> Result<(), ConfigError> {
+fn apply_override(
+    table: &mut Table,
+    spec: &str,
+    sources: &mut SourceMap,
+) -> Result<(), ConfigError> {
     let bad = |message: String| ConfigError::Override {
         spec: spec.to_string(),
         message,
@@ -598,10 +605,7 @@ fn apply_override(table: &mut Table, spec: &str, sources: &mut SourceMap) -> Res
         cur = match entry {
             Value::Table(t) => t,
             _ => {
-                return Err(bad(format!(
-                    "`{}` is not a table",
-                    parts[..=i].join(".")
-                )));
+                return Err(bad(format!("`{}` is not a table", parts[..=i].join("."))));
             }
         };
     }
@@ -664,7 +668,10 @@ plugin = "c"
         assert_eq!(e.experiment.seed, 0, "defaults fill what no file sets");
         let s = &e.roles[&Role::Sampler];
         assert_eq!(s.plugin, "z");
-        assert!(s.config.is_empty(), "a swapped plugin drops the base's keys");
+        assert!(
+            s.config.is_empty(),
+            "a swapped plugin drops the base's keys"
+        );
         let same = write(
             dir.path(),
             "same.toml",
@@ -672,7 +679,11 @@ plugin = "c"
         );
         let e = Experiment::load(&same, &[]).unwrap();
         let s = &e.roles[&Role::Sampler];
-        assert_eq!(s.config.get("x"), Some(&Value::Integer(1)), "base keys survive");
+        assert_eq!(
+            s.config.get("x"),
+            Some(&Value::Integer(1)),
+            "base keys survive"
+        );
         assert_eq!(s.config.get("y"), Some(&Value::Integer(2)));
         let e = Experiment::load(&same, &["sampler.plugin=q".into()]).unwrap();
         assert!(e.roles[&Role::Sampler].config.is_empty());
@@ -702,7 +713,9 @@ plugin = "c"
         let p = write(
             dir.path(),
             "x.toml",
-            &format!("[experiment]\nname = \"b\"\npalpations = 5\n{ROLES}\n[samplr]\nplugin = \"a\"\n"),
+            &format!(
+                "[experiment]\nname = \"b\"\npalpations = 5\n{ROLES}\n[samplr]\nplugin = \"a\"\n"
+            ),
         );
         let err = Experiment::load(&p, &[]).unwrap_err();
         assert!(err.to_string().contains("unknown key `samplr`"), "{err}");

@@ -166,9 +166,14 @@ pub enum LoadError {
 fn not_found_message(name: &str, role: Role, available: &[String], skipped: &[String]) -> String {
     let mut s = format!("no {role} plugin named `{name}`");
     if available.is_empty() {
-        s.push_str(&format!("; no {role} plugins were found (check [plugins] paths)"));
+        s.push_str(&format!(
+            "; no {role} plugins were found (check [plugins] paths)"
+        ));
     } else {
-        s.push_str(&format!("; available {role} plugins: {}", available.join(", ")));
+        s.push_str(&format!(
+            "; available {role} plugins: {}",
+            available.join(", ")
+        ));
     }
     for k in skipped {
         s.push_str(&format!("\n  skipped: {k}"));
@@ -189,7 +194,10 @@ pub enum Failure {
 
 /// A failed call into a plugin, naming the plugin and the call.
 #[derive(Clone, Debug, Error, PartialEq)]
-#[error("plugin `{plugin}` ({role}) failed in `{call}`: {}{message}", failure_prefix(failure))]
+#[error(
+    "plugin `{plugin}` ({role}) failed in `{call}`: {}{message}",
+    failure_prefix(failure)
+)]
 pub struct CallError {
     /// The plugin's name.
     pub plugin: String,

@@ -221,7 +221,11 @@ pub fn provenance(exp: &Experiment, resolved: &Resolved) -> serde_json::Value {
     let git = |args: &[&str]| {
         std::process::Command::new("git")
             .args(args)
-            .current_dir(if dir.as_os_str().is_empty() { Path::new(".") } else { dir })
+            .current_dir(if dir.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                dir
+            })
             .output()
             .ok()
             .filter(|o| o.status.success())
@@ -291,7 +295,8 @@ pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeErr
                                 break;
                             }
                             let t0 = Instant::now();
-                            let r = run_trial(exp, resolved, t, &trial_dir(t), opts.progress.clone());
+                            let r =
+                                run_trial(exp, resolved, t, &trial_dir(t), opts.progress.clone());
                             out.push((t, r, t0.elapsed().as_secs_f64()));
                         }
                         out
@@ -310,7 +315,9 @@ pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeErr
                 },
                 Err(e) => results.push((
                     u32::MAX,
-                    Err(RuntimeError::Internal(format!("cannot start a trial thread: {e}"))),
+                    Err(RuntimeError::Internal(format!(
+                        "cannot start a trial thread: {e}"
+                    ))),
                     0.0,
                 )),
             }
@@ -325,7 +332,10 @@ pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeErr
     });
     write(
         &dir.join("timing.json"),
-        &format!("{}\n", serde_json::to_string_pretty(&timing).unwrap_or_default()),
+        &format!(
+            "{}\n",
+            serde_json::to_string_pretty(&timing).unwrap_or_default()
+        ),
     )?;
     let mut trials = Vec::new();
     for (_, r, _) in results {
@@ -353,7 +363,9 @@ pub fn run_trial(
         let result = drive(exp, resolved, trial, seed, dir, &recorder, progress).await;
         let summary = match &result {
             Ok(s) => json!({"status": "ok", "trial": s}),
-            Err(e) => json!({"status": "failed", "error": e.to_string(), "trial": trial, "seed": seed}),
+            Err(e) => {
+                json!({"status": "failed", "error": e.to_string(), "trial": trial, "seed": seed})
+            }
         };
         let flushed = recorder.send(Record::Summary(summary)).await;
         let result = result?;
@@ -387,10 +399,13 @@ async fn drive(
     if let Some(world) = plugins.world.as_mut()
         && let Some(gt) = world.ground_truth()?
     {
-        ask(recorder, Record::Mesh {
-            name: "ground_truth",
-            mesh: gt,
-        })
+        ask(
+            recorder,
+            Record::Mesh {
+                name: "ground_truth",
+                mesh: gt,
+            },
+        )
         .await?;
     }
     let Plugins {
@@ -406,28 +421,45 @@ async fn drive(
 
     let sensing = SensingActor(scene).start();
     let cloud = ask(&sensing, Capture).await?;
-    ask(recorder, event(json!({"event": "capture", "points": cloud.len()}))).await?;
-    ask(recorder, Record::Points {
-        name: "scan",
-        points: cloud.clone(),
-    })
+    ask(
+        recorder,
+        event(json!({"event": "capture", "points": cloud.len()})),
+    )
+    .await?;
+    ask(
+        recorder,
+        Record::Points {
+            name: "scan",
+            points: cloud.clone(),
+        },
+    )
     .await?;
 
     let reg = RegistrationActor(registration).start();
     let registered = ask(&reg, Register(cloud)).await?;
     let grid = Arc::new(registered.grid);
     let valid = grid.cells.iter().filter(|c| c.valid != 0).count();
-    ask(recorder, event(json!({"event": "register", "cells": grid.cells.len(), "valid_cells": valid}))).await?;
-    ask(recorder, Record::Grid((*grid).clone())).await?;
-    ask(recorder, Record::Mesh {
-        name: "surface_mesh",
-        mesh: registered.surface_mesh,
-    })
+    ask(
+        recorder,
+        event(json!({"event": "register", "cells": grid.cells.len(), "valid_cells": valid})),
+    )
     .await?;
-    ask(recorder, Record::Mesh {
-        name: "roi_mesh",
-        mesh: registered.roi_mesh,
-    })
+    ask(recorder, Record::Grid((*grid).clone())).await?;
+    ask(
+        recorder,
+        Record::Mesh {
+            name: "surface_mesh",
+            mesh: registered.surface_mesh,
+        },
+    )
+    .await?;
+    ask(
+        recorder,
+        Record::Mesh {
+            name: "roi_mesh",
+            mesh: registered.roi_mesh,
+        },
+    )
     .await?;
 
     // Validated when the config was loaded.

@@ -141,10 +141,12 @@ fn open(path: &Path) -> Result<Library, LoadError> {
         message: e.to_string(),
     })?;
     // SAFETY: the version symbol's signature is fixed for all ABI versions.
-    let version_fn = unsafe { lib.get::<abi::AbiVersionFn>(abi::ABI_VERSION_SYMBOL) }
-        .map_err(|_| LoadError::NotAPlugin {
-            path: path.to_path_buf(),
-            symbol: abi::ABI_VERSION_SYMBOL,
+    let version_fn =
+        unsafe { lib.get::<abi::AbiVersionFn>(abi::ABI_VERSION_SYMBOL) }.map_err(|_| {
+            LoadError::NotAPlugin {
+                path: path.to_path_buf(),
+                symbol: abi::ABI_VERSION_SYMBOL,
+            }
         })?;
     // SAFETY: as above.
     let found = unsafe { version_fn() };

@@ -148,10 +148,7 @@ fn check_mesh(inst: &Instance, call: &'static str, mesh: &Mesh) -> Result<(), Ca
     }
     let n = mesh.vertices.len() as u32;
     if let Some(t) = mesh.triangles.iter().find(|t| t.iter().any(|&i| i >= n)) {
-        return Err(inst.invalid(
-            call,
-            format!("triangle {t:?} indexes past {n} vertices"),
-        ));
+        return Err(inst.invalid(call, format!("triangle {t:?} indexes past {n} vertices")));
     }
     Ok(())
 }
@@ -200,7 +197,9 @@ impl SceneHandle {
         // SAFETY: the view is valid until the next call on this instance.
         let points = unsafe { out.as_slice() }.to_vec();
         if let Some(i) = points.iter().position(|p| !p.is_finite()) {
-            return Err(self.0.non_finite("capture", &format!("point {i} is {:?}", points[i])));
+            return Err(self
+                .0
+                .non_finite("capture", &format!("point {i} is {:?}", points[i])));
         }
         Ok(points)
     }
@@ -348,7 +347,8 @@ impl SamplerHandle {
         let abi_grid = AbiGrid::new(grid);
         let mut out = AbiProposal::default();
         // SAFETY: valid instance; inputs outlive the call.
-        let st = unsafe { (self.1.propose)(self.0.ptr, &abi_grid, AbiSlice::new(history), &mut out) };
+        let st =
+            unsafe { (self.1.propose)(self.0.ptr, &abi_grid, AbiSlice::new(history), &mut out) };
         self.0.check("propose", st)?;
         if out.exhausted != 0 {
             return Ok(Proposal::Exhausted);
@@ -360,7 +360,11 @@ impl SamplerHandle {
                 .invalid("propose", format!("cell {} is masked out", out.cell))),
             None => Err(self.0.invalid(
                 "propose",
-                format!("cell {} is outside the {}-cell grid", out.cell, grid.cells.len()),
+                format!(
+                    "cell {} is outside the {}-cell grid",
+                    out.cell,
+                    grid.cells.len()
+                ),
             )),
         }
     }
@@ -389,7 +393,9 @@ impl SamplerHandle {
             .iter()
             .position(|e| !(e.mean.is_finite() && e.std.is_finite() && e.p_tumor.is_finite()))
         {
-            return Err(self.0.non_finite("estimate", &format!("cell {i}: {:?}", est[i])));
+            return Err(self
+                .0
+                .non_finite("estimate", &format!("cell {i}: {:?}", est[i])));
         }
         Ok(est)
     }
@@ -421,7 +427,9 @@ impl StrategyHandle {
         let st = unsafe { (self.1.step)(self.0.ptr, input, &mut out) };
         self.0.check("step", st)?;
         if out.emit_waypoint != 0 && !out.waypoint.is_finite() {
-            return Err(self.0.non_finite("step", &format!("waypoint {:?}", out.waypoint)));
+            return Err(self
+                .0
+                .non_finite("step", &format!("waypoint {:?}", out.waypoint)));
         }
         Ok(out)
     }

@@ -172,16 +172,25 @@ impl Recorder {
             Record::Points { name, points } => {
                 self.write_file(&format!("{name}.ply"), &ply_ascii(&points, &[], None))
             }
-            Record::Mesh { name, mesh } => {
-                self.write_file(&format!("{name}.ply"), &ply_ascii(&mesh.vertices, &mesh.triangles, None))
-            }
+            Record::Mesh { name, mesh } => self.write_file(
+                &format!("{name}.ply"),
+                &ply_ascii(&mesh.vertices, &mesh.triangles, None),
+            ),
             Record::Grid(grid) => {
                 self.grid = Some(grid.info);
                 let mut s = String::from("cell,u,v,valid,x_m,y_m,z_m,nx,ny,nz\n");
                 for (i, c) in grid.cells.iter().enumerate() {
                     s.push_str(&format!(
                         "{i},{},{},{},{},{},{},{},{},{}\n",
-                        c.u, c.v, c.valid, c.point.x, c.point.y, c.point.z, c.normal.x, c.normal.y, c.normal.z
+                        c.u,
+                        c.v,
+                        c.valid,
+                        c.point.x,
+                        c.point.y,
+                        c.point.z,
+                        c.normal.x,
+                        c.normal.y,
+                        c.normal.z
                     ));
                 }
                 self.write_file("grid.csv", &s)?;
@@ -204,10 +213,7 @@ impl Recorder {
                 let header = "cell,u,v,mean_n_per_m,std_n_per_m,p_tumor\n";
                 self.write_file("estimate.csv", &format!("{header}{s}"))?;
                 if history {
-                    let rows: String = s
-                        .lines()
-                        .map(|l| format!("{palpations},{l}\n"))
-                        .collect();
+                    let rows: String = s.lines().map(|l| format!("{palpations},{l}\n")).collect();
                     self.append(
                         "estimates.csv",
                         "palpations,cell,u,v,mean_n_per_m,std_n_per_m,p_tumor\n",
@@ -251,7 +257,10 @@ pub fn ply_ascii(points: &[Vec3], triangles: &[[u32; 3]], normals: Option<&[Vec3
     ));
     for (i, p) in points.iter().enumerate() {
         match normals.and_then(|n| n.get(i)) {
-            Some(n) => s.push_str(&format!("{} {} {} {} {} {}\n", p.x, p.y, p.z, n.x, n.y, n.z)),
+            Some(n) => s.push_str(&format!(
+                "{} {} {} {} {} {}\n",
+                p.x, p.y, p.z, n.x, n.y, n.z
+            )),
             None => s.push_str(&format!("{} {} {}\n", p.x, p.y, p.z)),
         }
     }

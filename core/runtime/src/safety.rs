@@ -320,7 +320,10 @@ mod tests {
             Verdict::Retract
         );
         let nan = RobotCommand::wrench(Vec3::new(f64::NAN, 0.0, 0.0), Quat::IDENTITY);
-        assert_eq!(s.filter(&nan, &input(Vec3::ZERO, Vec3::ZERO)), Verdict::Retract);
+        assert_eq!(
+            s.filter(&nan, &input(Vec3::ZERO, Vec3::ZERO)),
+            Verdict::Retract
+        );
         assert_eq!(
             s.filter(&ok, &input(Vec3::ZERO, Vec3::new(0.2, 0.0, 0.0))),
             Verdict::Retract
@@ -354,7 +357,10 @@ mod tests {
         i.t = 0.04;
         assert!(s.check_state(&i).is_none());
         i.t = 0.06;
-        assert!(matches!(s.check_state(&i), Some(Cause::SensorDropout { .. })));
+        assert!(matches!(
+            s.check_state(&i),
+            Some(Cause::SensorDropout { .. })
+        ));
     }
 
     #[test]

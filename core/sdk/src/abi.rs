@@ -234,8 +234,11 @@ pub struct CreateContext {
 }
 
 /// Creates an instance from TOML config text; writes the opaque instance to `out`.
-pub type CreateFn =
-    unsafe extern "C" fn(config: AbiStr, ctx: *const CreateContext, out: *mut *mut c_void) -> Status;
+pub type CreateFn = unsafe extern "C" fn(
+    config: AbiStr,
+    ctx: *const CreateContext,
+    out: *mut *mut c_void,
+) -> Status;
 /// Destroys an instance created by the same descriptor's `create`.
 pub type DestroyFn = unsafe extern "C" fn(instance: *mut c_void);
 
@@ -320,8 +323,11 @@ pub struct RobotVtable {
 #[derive(Clone, Copy, Debug)]
 pub struct RegistrationVtable {
     /// Registers a cloud; writes views of the result to `out`.
-    pub register:
-        unsafe extern "C" fn(*mut c_void, cloud: AbiSlice<Vec3>, out: *mut AbiRegistration) -> Status,
+    pub register: unsafe extern "C" fn(
+        *mut c_void,
+        cloud: AbiSlice<Vec3>,
+        out: *mut AbiRegistration,
+    ) -> Status,
 }
 
 /// Functions of a sampler.
@@ -356,8 +362,11 @@ pub struct StrategyVtable {
         input: *const ControlInput,
     ) -> Status,
     /// One tick.
-    pub step:
-        unsafe extern "C" fn(*mut c_void, input: *const ControlInput, out: *mut StrategyStep) -> Status,
+    pub step: unsafe extern "C" fn(
+        *mut c_void,
+        input: *const ControlInput,
+        out: *mut StrategyStep,
+    ) -> Status,
     /// The finished palpation's outcome.
     pub outcome: unsafe extern "C" fn(*mut c_void, out: *mut Observation) -> Status,
 }

@@ -288,7 +288,11 @@ pub mod world {
         }
     }
 
-    unsafe extern "C" fn ground_truth(inst: *mut c_void, out: *mut AbiMesh, has: *mut u8) -> Status {
+    unsafe extern "C" fn ground_truth(
+        inst: *mut c_void,
+        out: *mut AbiMesh,
+        has: *mut u8,
+    ) -> Status {
         // SAFETY: forwarded from the host.
         unsafe {
             guard::<WorldSlot>(inst, "ground_truth", |slot, scratch| {
@@ -381,7 +385,11 @@ pub mod robot {
         // SAFETY: forwarded from the host.
         unsafe { guard::<T>(inst, "command", |p, _| p.command(read_in(cmd)?)) }
     }
-    unsafe extern "C" fn step<T: Robot>(inst: *mut c_void, dt: f64, out: *mut RobotState) -> Status {
+    unsafe extern "C" fn step<T: Robot>(
+        inst: *mut c_void,
+        dt: f64,
+        out: *mut RobotState,
+    ) -> Status {
         // SAFETY: forwarded from the host.
         unsafe { guard::<T>(inst, "step", |p, _| write_out(out, p.step(dt)?)) }
     }
@@ -523,7 +531,11 @@ pub mod strategy {
         input: *const ControlInput,
     ) -> Status {
         // SAFETY: forwarded from the host.
-        unsafe { guard::<T>(inst, "begin", |p, _| p.begin(read_in(target)?, read_in(input)?)) }
+        unsafe {
+            guard::<T>(inst, "begin", |p, _| {
+                p.begin(read_in(target)?, read_in(input)?)
+            })
+        }
     }
     unsafe extern "C" fn step<T: PalpationStrategy>(
         inst: *mut c_void,
@@ -531,7 +543,11 @@ pub mod strategy {
         out: *mut StrategyStep,
     ) -> Status {
         // SAFETY: forwarded from the host.
-        unsafe { guard::<T>(inst, "step", |p, _| write_out(out, p.step(read_in(input)?)?)) }
+        unsafe {
+            guard::<T>(inst, "step", |p, _| {
+                write_out(out, p.step(read_in(input)?)?)
+            })
+        }
     }
     unsafe extern "C" fn outcome<T: PalpationStrategy>(
         inst: *mut c_void,

@@ -33,7 +33,7 @@ impl Plugin for FarthestPoint {
     const DESCRIPTION: &'static str = "Space-filling: the cell farthest from all palpated cells";
 
     fn new(config: Self::Config, _ctx: &Context) -> PluginResult<Self> {
-        if !(config.min_spacing_m >= 0.0) {
+        if !(config.min_spacing_m.is_finite() && config.min_spacing_m >= 0.0) {
             return Err(PluginError::config("min_spacing_m", "must be ≥ 0 (metres)"));
         }
         Ok(Self {
@@ -61,7 +61,10 @@ impl Sampler for FarthestPoint {
                 let (cu, cv) = (grid.info.nu as f64 / 2.0, grid.info.nv as f64 / 2.0);
                 -((cell.u as f64 - cu).powi(2) + (cell.v as f64 - cv).powi(2))
             } else {
-                let nearest = palpated.iter().map(|p| dist2(cell, p)).fold(f64::INFINITY, f64::min);
+                let nearest = palpated
+                    .iter()
+                    .map(|p| dist2(cell, p))
+                    .fold(f64::INFINITY, f64::min);
                 if nearest == 0.0 || nearest < min2 {
                     continue;
                 }

@@ -46,7 +46,10 @@ impl Plugin for ScriptedSampler {
         if !["panic", "error", "nan"].contains(&cfg.fail_with.as_str()) {
             return Err(PluginError::config(
                 "fail_with",
-                format!("unknown failure `{}`; use panic, error or nan", cfg.fail_with),
+                format!(
+                    "unknown failure `{}`; use panic, error or nan",
+                    cfg.fail_with
+                ),
             ));
         }
         Ok(Self {
@@ -74,7 +77,9 @@ impl Sampler for ScriptedSampler {
         }
         let n = history.len();
         let next = if self.cfg.cells.is_empty() {
-            grid.valid_indices().step_by(self.cfg.stride as usize).nth(n)
+            grid.valid_indices()
+                .step_by(self.cfg.stride as usize)
+                .nth(n)
         } else {
             self.cfg.cells.get(n).copied()
         };

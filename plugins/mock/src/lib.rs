@@ -52,7 +52,7 @@ impl Plugin for MockScene {
     const NAME: &'static str = "mock-scene";
     const DESCRIPTION: &'static str = "Fixed scene: a flat square patch of points";
     fn new(config: Self::Config, _: &Context) -> PluginResult<Self> {
-        if !(config.spacing_m > 0.0 && config.size_m > 0.0) {
+        if !(config.spacing_m.is_finite() && config.spacing_m > 0.0 && config.size_m > 0.0) {
             return Err(PluginError::config(
                 "spacing_m",
                 "size_m and spacing_m must be positive",
@@ -104,8 +104,11 @@ impl Plugin for MockRegistration {
     const NAME: &'static str = "mock-registration";
     const DESCRIPTION: &'static str = "Axis-aligned grid over the cloud, normals up";
     fn new(config: Self::Config, _: &Context) -> PluginResult<Self> {
-        if !(config.spacing_m > 0.0) {
-            return Err(PluginError::config("spacing_m", "spacing_m must be positive"));
+        if !(config.spacing_m.is_finite() && config.spacing_m > 0.0) {
+            return Err(PluginError::config(
+                "spacing_m",
+                "spacing_m must be positive",
+            ));
         }
         Ok(Self(config))
     }
@@ -113,7 +116,9 @@ impl Plugin for MockRegistration {
 
 impl Registration for MockRegistration {
     fn register(&mut self, cloud: &[Vec3]) -> PluginResult<RegistrationResult> {
-        let first = cloud.first().ok_or_else(|| PluginError::input("empty cloud"))?;
+        let first = cloud
+            .first()
+            .ok_or_else(|| PluginError::input("empty cloud"))?;
         let (mut lo, mut hi) = (*first, *first);
         for p in cloud {
             lo = Vec3::new(lo.x.min(p.x), lo.y.min(p.y), lo.z.min(p.z));
@@ -376,7 +381,7 @@ impl PalpationStrategy for MockStrategy {
                 orientation: Quat::IDENTITY,
             })
         };
-        let emit = self.cfg.waypoint_every > 0 && self.tick % self.cfg.waypoint_every == 0;
+        let emit = self.cfg.waypoint_every > 0 && self.tick.is_multiple_of(self.cfg.waypoint_every);
         Ok(StrategyStep {
             command,
             status: if self.tick >= self.cfg.ticks {
