@@ -151,7 +151,7 @@ pub enum LoadError {
         /// The role it plays.
         actual: Role,
     },
-    /// Two libraries export the same plugin name.
+    /// Two libraries in the same directory export the same plugin name.
     #[error("plugin `{name}` is exported by two libraries: {} and {}", first.display(), second.display())]
     Duplicate {
         /// The plugin name.

@@ -333,11 +333,21 @@ fn pick<'a>(
             continue;
         }
         if let Some((_, first)) = &found {
-            return Err(LoadError::Duplicate {
-                name: name.to_string(),
-                first: first.path.clone(),
-                second: lib.path.clone(),
-            });
+            // Directories are searched in priority order: a later one's plugin is shadowed,
+            // but two libraries in one directory claiming a name is a conflict.
+            if first.path.parent() == lib.path.parent() {
+                return Err(LoadError::Duplicate {
+                    name: name.to_string(),
+                    first: first.path.clone(),
+                    second: lib.path.clone(),
+                });
+            }
+            tracing::debug!(
+                "plugin `{name}` in {} is shadowed by {}",
+                lib.path.display(),
+                first.path.display()
+            );
+            continue;
         }
         found = Some((p.clone(), lib.clone()));
     }
