@@ -250,6 +250,14 @@ pub enum RuntimeError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// Encoding an output file failed.
+    #[error("cannot write {}: {message}", path.display())]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
     /// An actor or thread stopped unexpectedly.
     #[error("runtime failure: {0}")]
     Internal(String),

@@ -18,8 +18,17 @@ use actix::prelude::*;
 use seebelow_sdk::*;
 use serde::Serialize;
 
+use seebelow_geometry::io;
+
 use crate::control::PalpationReport;
 use crate::error::RuntimeError;
+
+fn output(path: &Path, e: impl std::fmt::Display) -> RuntimeError {
+    RuntimeError::Output {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
 
 /// One thing to record.
 #[derive(Message)]
@@ -170,12 +179,13 @@ impl Recorder {
                 self.append("safety.jsonl", "", &s)
             }
             Record::Points { name, points } => {
-                self.write_file(&format!("{name}.ply"), &ply_ascii(&points, &[], None))
+                let path = self.dir.join(format!("{name}.ply"));
+                io::write_points_ply(&path, &points, None).map_err(|e| output(&path, e))
             }
-            Record::Mesh { name, mesh } => self.write_file(
-                &format!("{name}.ply"),
-                &ply_ascii(&mesh.vertices, &mesh.triangles, None),
-            ),
+            Record::Mesh { name, mesh } => {
+                let path = self.dir.join(format!("{name}.ply"));
+                io::write_mesh_ply(&path, &mesh).map_err(|e| output(&path, e))
+            }
             Record::Grid(grid) => {
                 self.grid = Some(grid.info);
                 let mut s = String::from("cell,u,v,valid,x_m,y_m,z_m,nx,ny,nz\n");
@@ -194,10 +204,8 @@ impl Recorder {
                     ));
                 }
                 self.write_file("grid.csv", &s)?;
-                let valid: Vec<&GridCell> = grid.cells.iter().filter(|c| c.valid != 0).collect();
-                let pts: Vec<Vec3> = valid.iter().map(|c| c.point).collect();
-                let nrm: Vec<Vec3> = valid.iter().map(|c| c.normal).collect();
-                self.write_file("grid.ply", &ply_ascii(&pts, &[], Some(&nrm)))
+                let path = self.dir.join("grid.ply");
+                io::write_grid_ply(&path, &grid).map_err(|e| output(&path, e))
             }
             Record::Estimate {
                 palpations,
@@ -239,33 +247,4 @@ impl Handler<Record> for Recorder {
     fn handle(&mut self, msg: Record, _: &mut Self::Context) -> Self::Result {
         self.record(msg)
     }
-}
-
-/// An ASCII PLY file of points (with optional normals) and triangles.
-pub fn ply_ascii(points: &[Vec3], triangles: &[[u32; 3]], normals: Option<&[Vec3]>) -> String {
-    let mut s = String::from("ply\nformat ascii 1.0\ncomment seebelow, units: metres\n");
-    s.push_str(&format!(
-        "element vertex {}\nproperty double x\nproperty double y\nproperty double z\n",
-        points.len()
-    ));
-    if normals.is_some() {
-        s.push_str("property double nx\nproperty double ny\nproperty double nz\n");
-    }
-    s.push_str(&format!(
-        "element face {}\nproperty list uchar int vertex_indices\nend_header\n",
-        triangles.len()
-    ));
-    for (i, p) in points.iter().enumerate() {
-        match normals.and_then(|n| n.get(i)) {
-            Some(n) => s.push_str(&format!(
-                "{} {} {} {} {} {}\n",
-                p.x, p.y, p.z, n.x, n.y, n.z
-            )),
-            None => s.push_str(&format!("{} {} {}\n", p.x, p.y, p.z)),
-        }
-    }
-    for t in triangles {
-        s.push_str(&format!("3 {} {} {}\n", t[0], t[1], t[2]));
-    }
-    s
 }
