@@ -5,11 +5,12 @@
 
 const FRAC_1_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
 
-/// `ln erfc(x)` for `x ≥ 0` (Numerical Recipes' Chebyshev fit, relative error < 1.2e-7 on
-/// `erfc`), without underflow for large `x`.
-fn ln_erfc_pos(x: f64) -> f64 {
+/// `(t, q)` with `erfc(x) = t·e^q` for `x ≥ 0` (Numerical Recipes' Chebyshev fit, relative
+/// error < 1.2e-7 on `erfc`).
+#[inline]
+fn erfc_parts(x: f64) -> (f64, f64) {
     let t = 1.0 / (1.0 + 0.5 * x);
-    let poly = -x * x - 1.265_512_23
+    let q = -x * x - 1.265_512_23
         + t * (1.000_023_68
             + t * (0.374_091_96
                 + t * (0.096_784_18
@@ -17,16 +18,20 @@ fn ln_erfc_pos(x: f64) -> f64 {
                         + t * (0.278_868_07
                             + t * (-1.135_203_98
                                 + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
-    t.ln() + poly
+    (t, q)
+}
+
+/// `ln erfc(x)` for `x ≥ 0`, without underflow for large `x`.
+fn ln_erfc_pos(x: f64) -> f64 {
+    let (t, q) = erfc_parts(x);
+    t.ln() + q
 }
 
 /// The complementary error function (relative error < 1.2e-7).
 pub fn erfc(x: f64) -> f64 {
-    if x >= 0.0 {
-        ln_erfc_pos(x).exp()
-    } else {
-        2.0 - ln_erfc_pos(-x).exp()
-    }
+    let (t, q) = erfc_parts(x.abs());
+    let e = t * q.exp();
+    if x >= 0.0 { e } else { 2.0 - e }
 }
 
 /// Standard normal density φ(z).
@@ -53,7 +58,7 @@ pub fn ln_norm_cdf(z: f64) -> f64 {
 /// `EI = (μ − best − ξ) Φ(z) + σ φ(z)`, `z = (μ − best − ξ)/σ`; `max(0, μ − best − ξ)` at σ = 0.
 pub fn expected_improvement(mu: f64, sigma: f64, best: f64, xi: f64) -> f64 {
     let imp = mu - best - xi;
-    if !(sigma > 1e-12) {
+    if sigma.is_nan() || sigma <= 1e-12 {
         return imp.max(0.0);
     }
     let z = imp / sigma;
@@ -68,7 +73,7 @@ pub fn upper_confidence_bound(mu: f64, sigma: f64, beta: f64) -> f64 {
 /// Probability that the latent value exceeds `threshold`: `Φ((μ − threshold)/σ)`
 /// (a step at σ = 0).
 pub fn prob_above(mu: f64, sigma: f64, threshold: f64) -> f64 {
-    if !(sigma > 1e-12) {
+    if sigma.is_nan() || sigma <= 1e-12 {
         return if mu > threshold { 1.0 } else { 0.0 };
     }
     norm_cdf((mu - threshold) / sigma)
@@ -76,8 +81,12 @@ pub fn prob_above(mu: f64, sigma: f64, threshold: f64) -> f64 {
 
 /// `ln P(f > threshold)`, finite far into the tail; `−inf` only for a certain "below" at σ = 0.
 pub fn ln_prob_above(mu: f64, sigma: f64, threshold: f64) -> f64 {
-    if !(sigma > 1e-12) {
-        return if mu > threshold { 0.0 } else { f64::NEG_INFINITY };
+    if sigma.is_nan() || sigma <= 1e-12 {
+        return if mu > threshold {
+            0.0
+        } else {
+            f64::NEG_INFINITY
+        };
     }
     ln_norm_cdf((mu - threshold) / sigma)
 }
@@ -158,7 +167,10 @@ mod tests {
         }
         // Far tail: Φ(−10) = 7.619853024160527e-24.
         let ln = ln_norm_cdf(-10.0);
-        assert!((ln - 7.619_853_024_160_527e-24f64.ln()).abs() < 1e-5, "{ln}");
+        assert!(
+            (ln - 7.619_853_024_160_527e-24f64.ln()).abs() < 1e-5,
+            "{ln}"
+        );
         assert!(ln_norm_cdf(-40.0).is_finite());
         assert!((ln_norm_cdf(3.0) - 0.998_650_101_968_369_9f64.ln()).abs() < 1e-7);
     }

@@ -167,12 +167,11 @@ fn sigmoid(z: f64) -> f64 {
     1.0 / (1.0 + (-z).exp())
 }
 
+/// An objective: value and gradient at a point, `None` where it cannot be evaluated.
+type Objective<'a> = dyn FnMut(&[f64]) -> Option<(f64, Vec<f64>)> + 'a;
+
 /// Minimises `f` with L-BFGS from `x0`; returns the end point, its value and the evaluations.
-fn lbfgs(
-    f: &mut dyn FnMut(&[f64]) -> Option<(f64, Vec<f64>)>,
-    x0: Vec<f64>,
-    max_iters: usize,
-) -> Option<(Vec<f64>, f64, usize)> {
+fn lbfgs(f: &mut Objective<'_>, x0: Vec<f64>, max_iters: usize) -> Option<(Vec<f64>, f64, usize)> {
     const MEMORY: usize = 6;
     let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
     let mut evals = 1;
@@ -209,7 +208,7 @@ fn lbfgs(
         }
         let mut d: Vec<f64> = q.iter().map(|v| -v).collect();
         let mut slope = dot(&d, &g);
-        if !(slope < 0.0) {
+        if slope.is_nan() || slope >= 0.0 {
             hist.clear();
             d = g.iter().map(|v| -v / gnorm.max(1.0)).collect();
             slope = dot(&d, &g);

@@ -138,6 +138,14 @@ pub struct Gp {
     v: Vec<f64>,
     /// Column sums of squares of `v`.
     vsq: Vec<f64>,
+    /// `L⁻¹ y` (raw targets) and `L⁻¹ 1`.
+    zy: Vec<f64>,
+    z1: Vec<f64>,
+    /// `Vᵀ L⁻¹ y` and `Vᵀ L⁻¹ 1` per candidate: the posterior mean on normalised targets is
+    /// `(a − m·b)/s` for any centring `m` and scale `s`, so it costs O(N) however the
+    /// normalisation moves.
+    mean_a: Vec<f64>,
+    mean_b: Vec<f64>,
     jitter: f64,
     prior_mean: PriorMean,
     scale: TargetScale,
@@ -213,6 +221,10 @@ impl Gp {
             chol: Vec::new(),
             v: Vec::new(),
             vsq: vec![0.0; n_cand],
+            zy: Vec::new(),
+            z1: Vec::new(),
+            mean_a: vec![0.0; n_cand],
+            mean_b: vec![0.0; n_cand],
             jitter: 0.0,
             prior_mean,
             scale,
@@ -339,8 +351,21 @@ impl Gp {
         self.ys.clear();
         self.chol.clear();
         self.v.clear();
-        self.vsq.iter_mut().for_each(|x| *x = 0.0);
+        self.reset_sums();
         self.jitter = 0.0;
+    }
+
+    fn reset_sums(&mut self) {
+        for x in self
+            .vsq
+            .iter_mut()
+            .chain(self.mean_a.iter_mut())
+            .chain(self.mean_b.iter_mut())
+        {
+            *x = 0.0;
+        }
+        self.zy.clear();
+        self.z1.clear();
     }
 
     fn kernel_row(&self, x: [f64; 2], cell: Option<usize>, out: &mut [f64]) {
@@ -370,11 +395,15 @@ impl Gp {
         self.xs.push(x);
         self.xcell.push(cell);
         self.ys.push(y);
-        if !(d2 > PIVOT_FLOOR * kappa) {
+        if d2.is_nan() || d2 <= PIVOT_FLOOR * kappa {
             // Numerically a duplicate of the span of earlier inputs: refactor with jitter.
             return self.rebuild();
         }
         let d = d2.sqrt();
+        let zy_new = (y - dot(&l, &self.zy)) / d;
+        let z1_new = (1.0 - l.iter().zip(&self.z1).map(|(a, b)| a * b).sum::<f64>()) / d;
+        self.zy.push(zy_new);
+        self.z1.push(z1_new);
         self.chol.extend_from_slice(&l);
         self.chol.push(d);
         let nc = self.cand.len();
@@ -386,9 +415,16 @@ impl Gp {
             }
         }
         let inv_d = 1.0 / d;
-        for (r, s) in row.iter_mut().zip(self.vsq.iter_mut()) {
+        for (((r, s), a), b) in row
+            .iter_mut()
+            .zip(self.vsq.iter_mut())
+            .zip(self.mean_a.iter_mut())
+            .zip(self.mean_b.iter_mut())
+        {
             *r *= inv_d;
             *s += *r * *r;
+            *a += zy_new * *r;
+            *b += z1_new * *r;
         }
         self.v.extend_from_slice(&row);
         debug_assert_eq!(self.v.len(), (n + 1) * nc);
@@ -401,7 +437,7 @@ impl Gp {
         let nc = self.cand.len();
         self.chol.clear();
         self.v.clear();
-        self.vsq.iter_mut().for_each(|x| *x = 0.0);
+        self.reset_sums();
         self.jitter = 0.0;
         if n == 0 {
             return Ok(());
@@ -423,8 +459,7 @@ impl Gp {
                 a[(i, i)] += h.noise_var + jitter;
             }
             let floor = PIVOT_FLOOR * (h.signal_var + h.noise_var + jitter);
-            if cholesky_lower(a.as_mut()).is_ok() && (0..n).all(|i| a[(i, i)] * a[(i, i)] > floor)
-            {
+            if cholesky_lower(a.as_mut()).is_ok() && (0..n).all(|i| a[(i, i)] * a[(i, i)] > floor) {
                 break a;
             }
             jitter = if jitter == 0.0 {
@@ -454,9 +489,20 @@ impl Gp {
             let rhs = MatMut::from_row_major_slice_mut(&mut self.v, n, nc);
             solve_lower_triangular_in_place(l.as_ref(), rhs, Par::Seq);
         }
+        self.zy = self.forward_solve(&self.ys);
+        self.z1 = self.forward_solve(&vec![1.0; n]);
         for i in 0..n {
-            for (s, r) in self.vsq.iter_mut().zip(&self.v[i * nc..(i + 1) * nc]) {
+            let (zy, z1) = (self.zy[i], self.z1[i]);
+            for (((s, a), b), r) in self
+                .vsq
+                .iter_mut()
+                .zip(self.mean_a.iter_mut())
+                .zip(self.mean_b.iter_mut())
+                .zip(&self.v[i * nc..(i + 1) * nc])
+            {
                 *s += r * r;
+                *a += zy * r;
+                *b += z1 * r;
             }
         }
         Ok(())
@@ -495,14 +541,16 @@ impl Gp {
         self.backward_solve(&beta)
     }
 
-    /// Posterior mean and variance at every candidate, in normalised units (O(n·N)).
+    /// Posterior mean and variance at every candidate, in normalised units (O(N)).
     pub fn posterior_normalised(&self) -> (Vec<f64>, Vec<f64>) {
-        let nc = self.cand.len();
-        let mut mean = vec![0.0; nc];
-        let beta = self.forward_solve(&self.normalised_targets());
-        for (i, b) in beta.iter().enumerate() {
-            axpy(&mut mean, *b, &self.v[i * nc..(i + 1) * nc]);
-        }
+        let nm = self.normalisation();
+        let inv_s = 1.0 / nm.scale;
+        let mean = self
+            .mean_a
+            .iter()
+            .zip(&self.mean_b)
+            .map(|(a, b)| (a - nm.mean * b) * inv_s)
+            .collect();
         let sf = self.kernel.hyper.signal_var;
         let var = self.vsq.iter().map(|s| (sf - s).max(0.0)).collect();
         (mean, var)
@@ -545,6 +593,12 @@ impl Gp {
         }
         d
     }
+}
+
+/// `a·b`.
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// `y += a·x`.

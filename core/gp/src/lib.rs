@@ -17,8 +17,8 @@ pub mod fit;
 pub mod gp;
 pub mod kernel;
 pub mod linalg;
-pub mod sampling;
 pub mod samplers;
+pub mod sampling;
 
 pub use error::{GpError, GpResult};
 pub use fit::{FitOptions, FitReport, HyperBounds, log_marginal_likelihood};

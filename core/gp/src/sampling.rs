@@ -113,8 +113,16 @@ impl GpConfig {
         positive(&k("noise_var"), self.noise_var, "normalised units²")?;
         positive(&k("min_scale"), self.min_scale, "N/m")?;
         bounds(&k("length_scale_bounds"), self.length_scale_bounds, "m")?;
-        bounds(&k("signal_var_bounds"), self.signal_var_bounds, "normalised units²")?;
-        bounds(&k("noise_var_bounds"), self.noise_var_bounds, "normalised units²")?;
+        bounds(
+            &k("signal_var_bounds"),
+            self.signal_var_bounds,
+            "normalised units²",
+        )?;
+        bounds(
+            &k("noise_var_bounds"),
+            self.noise_var_bounds,
+            "normalised units²",
+        )?;
         if self.restarts == 0 {
             return Err(PluginError::config(k("restarts"), "must be at least 1"));
         }
@@ -173,7 +181,8 @@ pub fn validate_grid(grid: &GridView<'_>, need_valid: bool) -> PluginResult<()> 
         )));
     }
     let (dx, dy) = (grid.info.dx, grid.info.dy);
-    if !grid.cells.is_empty() && !(dx.is_finite() && dx > 0.0 && dy.is_finite() && dy > 0.0) {
+    let spacing_ok = dx.is_finite() && dx > 0.0 && dy.is_finite() && dy > 0.0;
+    if !grid.cells.is_empty() && !spacing_ok {
         return Err(PluginError::input(format!(
             "grid spacing must be finite and positive, got {dx} x {dy} m"
         )));

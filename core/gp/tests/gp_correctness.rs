@@ -67,7 +67,10 @@ fn posterior_matches_closed_form_on_points() {
     for kind in KINDS {
         let h = Hyper::new(1.7, 0.25, 0.05).unwrap();
         let xs = rand_points(&mut rng, 15, 1.0);
-        let y: Vec<f64> = xs.iter().map(|p| (3.0 * p[0]).sin() + p[1] * p[1]).collect();
+        let y: Vec<f64> = xs
+            .iter()
+            .map(|p| (3.0 * p[0]).sin() + p[1] * p[1])
+            .collect();
         let cands = rand_points(&mut rng, 40, 1.2);
         let mut gp = raw_gp(kind, h, Candidates::Points(cands.clone()));
         for (x, yi) in xs.iter().zip(&y) {
@@ -248,7 +251,16 @@ fn bad_inputs_are_errors() {
         dx: 0.001,
         dy: 0.001,
     };
-    assert!(Gp::new(KernelKind::Matern52, h, bad, PriorMean::SampleMean, TargetScale::Fixed(1.0)).is_err());
+    assert!(
+        Gp::new(
+            KernelKind::Matern52,
+            h,
+            bad,
+            PriorMean::SampleMean,
+            TargetScale::Fixed(1.0)
+        )
+        .is_err()
+    );
     assert!(gp.fit(&opts(3)).is_err()); // no data
 }
 
@@ -281,7 +293,11 @@ fn likelihood_gradient_matches_finite_differences() {
                 log_marginal_likelihood(kind, hh, &xs, &y).unwrap().0
             };
             let fd = (bump(eps) - bump(-eps)) / (2.0 * eps);
-            assert!((g[p] - fd).abs() < 1e-5 * (1.0 + fd.abs()), "{kind:?} p{p}: {} vs {fd}", g[p]);
+            assert!(
+                (g[p] - fd).abs() < 1e-5 * (1.0 + fd.abs()),
+                "{kind:?} p{p}: {} vs {fd}",
+                g[p]
+            );
         }
         // The value itself against the closed form −½yᵀK⁻¹y − ½ln|K| − n/2 ln 2π.
         let n = xs.len();

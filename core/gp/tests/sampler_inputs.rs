@@ -82,38 +82,42 @@ fn check_sampler<S: Sampler>(name: &str, seed: u64) {
     // An empty grid and a fully masked grid are bad input.
     let mut s = mk();
     let empty = grid(0, 0, |_, _| true);
-    assert_eq!(s.propose(&empty.view(), &[]).unwrap_err().kind, ErrorKind::Input);
+    assert_eq!(
+        s.propose(&empty.view(), &[]).unwrap_err().kind,
+        ErrorKind::Input
+    );
     let masked = grid(4, 4, |_, _| false);
-    assert_eq!(s.propose(&masked.view(), &[]).unwrap_err().kind, ErrorKind::Input);
+    assert_eq!(
+        s.propose(&masked.view(), &[]).unwrap_err().kind,
+        ErrorKind::Input
+    );
     assert!(s.estimate(&empty.view()).unwrap().is_empty());
     // A grid whose cells disagree with its info.
     let mut broken = grid(4, 4, |_, _| true);
     broken.cells.pop();
-    assert_eq!(s.propose(&broken.view(), &[]).unwrap_err().kind, ErrorKind::Input);
+    assert_eq!(
+        s.propose(&broken.view(), &[]).unwrap_err().kind,
+        ErrorKind::Input
+    );
 
     // Every valid cell once, then exhausted; masked cells never proposed; deterministic.
-    let g = grid(6, 5, |u, v| !(u == 0 && v == 4) && !(u == 3 && v == 2));
+    let g = grid(6, 5, |u, v| !((u == 0 && v == 4) || (u == 3 && v == 2)));
     let run = || {
         let mut s = mk();
         let mut history = Vec::new();
         let mut seen = Vec::new();
-        loop {
-            match s.propose(&g.view(), &history).unwrap() {
-                Proposal::Cell(c) => {
-                    assert_eq!(g.cells[c as usize].valid, 1, "{name}: masked cell {c}");
-                    assert!(!seen.contains(&c), "{name}: revisited {c}");
-                    seen.push(c);
-                    let o = obs(c, k_at(&g, c));
-                    history.push(o);
-                    s.observe(&o).unwrap();
-                    let est = s.estimate(&g.view()).unwrap();
-                    assert_eq!(est.len(), g.cells.len());
-                    for e in &est {
-                        assert!(e.mean.is_finite() && e.std.is_finite() && e.std >= 0.0);
-                        assert!((0.0..=1.0).contains(&e.p_tumor), "{name}");
-                    }
-                }
-                Proposal::Exhausted => break,
+        while let Proposal::Cell(c) = s.propose(&g.view(), &history).unwrap() {
+            assert_eq!(g.cells[c as usize].valid, 1, "{name}: masked cell {c}");
+            assert!(!seen.contains(&c), "{name}: revisited {c}");
+            seen.push(c);
+            let o = obs(c, k_at(&g, c));
+            history.push(o);
+            s.observe(&o).unwrap();
+            let est = s.estimate(&g.view()).unwrap();
+            assert_eq!(est.len(), g.cells.len());
+            for e in &est {
+                assert!(e.mean.is_finite() && e.std.is_finite() && e.std >= 0.0);
+                assert!((0.0..=1.0).contains(&e.p_tumor), "{name}");
             }
         }
         seen
@@ -181,7 +185,10 @@ fn config_error<S: Plugin>(text: &str) -> seebelow_sdk::PluginError {
 
 #[test]
 fn bad_config_values_name_their_key() {
-    for text in ["[gp]\nlength_scale = 0.0\n", "[gp]\nlength_scale = -0.002\n"] {
+    for text in [
+        "[gp]\nlength_scale = 0.0\n",
+        "[gp]\nlength_scale = -0.002\n",
+    ] {
         for e in [
             config_error::<BoEiSampler>(text),
             config_error::<BoUcbSampler>(text),

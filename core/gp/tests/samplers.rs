@@ -5,15 +5,14 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use seebelow_gp::sampling::{GpConfig, Surrogate};
 use seebelow_gp::samplers::bo_ei::BoEiSampler;
 use seebelow_gp::samplers::bo_ucb::BoUcbSampler;
 use seebelow_gp::samplers::coverage::CoverageSampler;
 use seebelow_gp::samplers::lse::LseSampler;
 use seebelow_gp::samplers::random::RandomSampler;
+use seebelow_gp::sampling::{GpConfig, Surrogate};
 use seebelow_sdk::{
-    Context, Grid, GridCell, GridInfo, GridView, Observation, Plugin, Pose, Proposal, Sampler,
-    Vec3,
+    Context, Grid, GridCell, GridInfo, GridView, Observation, Plugin, Pose, Proposal, Sampler, Vec3,
 };
 
 const N: u32 = 40;
@@ -59,7 +58,10 @@ impl Field {
     fn new(seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
         let span = (N - 1) as f64 * D - 2.0 * R;
-        let centre = (R + rng.random::<f64>() * span, R + rng.random::<f64>() * span);
+        let centre = (
+            R + rng.random::<f64>() * span,
+            R + rng.random::<f64>() * span,
+        );
         Field { centre, rng }
     }
     fn dist(&self, g: &GridView<'_>, cell: u32) -> f64 {

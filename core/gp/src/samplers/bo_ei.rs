@@ -93,4 +93,3 @@ impl Sampler for BoEiSampler {
         self.core.estimate(grid)
     }
 }
-

@@ -93,4 +93,3 @@ impl Sampler for BoUcbSampler {
         self.core.estimate(grid)
     }
 }
-

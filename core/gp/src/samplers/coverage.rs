@@ -106,4 +106,3 @@ impl Sampler for CoverageSampler {
         self.core.estimate(grid)
     }
 }
-

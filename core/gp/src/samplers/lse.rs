@@ -59,6 +59,7 @@ struct LseState {
 }
 
 impl LseState {
+    #[allow(clippy::needless_range_loop)]
     fn choose(&mut self, s: &Surrogate, beta: f64, eps: f64) -> Option<u32> {
         let post = s.posterior();
         let n = post.mean.len();
@@ -72,7 +73,10 @@ impl LseState {
         let w = beta.sqrt();
         let mut amb = vec![0.0; n];
         for j in 0..n {
-            let (qlo, qhi) = (post.mean[j] - w * post.std[j], post.mean[j] + w * post.std[j]);
+            let (qlo, qhi) = (
+                post.mean[j] - w * post.std[j],
+                post.mean[j] + w * post.std[j],
+            );
             let (mut lo, mut hi) = (self.lo[j].max(qlo), self.hi[j].min(qhi));
             if lo > hi {
                 (lo, hi) = (qlo, qhi);
@@ -149,4 +153,3 @@ impl Sampler for LseSampler {
         self.core.estimate(grid)
     }
 }
-

@@ -1,9 +1,9 @@
 //! The `random` sampler: uniform random search over the unvisited valid cells (the
 //! paper's baseline).
 
+use crate::sampling::{DEFAULT_STIFFNESS_THRESHOLD, Tracker, validate_grid, validate_threshold};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use crate::sampling::{DEFAULT_STIFFNESS_THRESHOLD, Tracker, validate_grid, validate_threshold};
 use seebelow_sdk::{
     CellEstimate, Context, GridView, Observation, Plugin, PluginResult, Proposal, Sampler,
 };
@@ -111,4 +111,3 @@ impl Sampler for RandomSampler {
             .collect())
     }
 }
-
