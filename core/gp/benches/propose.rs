@@ -91,7 +91,8 @@ fn bench_sampler<S: Sampler + Clone>(c: &mut Criterion, name: &str, s: S) {
                 s.observe(&obs[99]).unwrap();
                 let p = s.propose(&g.view(), &obs).unwrap();
                 assert!(matches!(p, Proposal::Cell(_)));
-                black_box(p)
+                // Returned, so the 10⁶-float state is dropped outside the timing.
+                (black_box(p), s)
             },
             BatchSize::LargeInput,
         )
@@ -164,7 +165,7 @@ fn primitives(c: &mut Criterion) {
             |mut g| {
                 g.push_candidate(obs[99].cell as usize, obs[99].stiffness)
                     .unwrap();
-                black_box(g.n_obs())
+                g
             },
             BatchSize::LargeInput,
         )

@@ -134,8 +134,9 @@ pub struct Gp {
     ys: Vec<f64>,
     /// Packed lower-triangular Cholesky factor, row i at `i(i+1)/2`.
     chol: Vec<f64>,
-    /// `L⁻¹ K(X, C)`, row-major n × N.
-    v: Vec<f64>,
+    /// `L⁻¹ K(X, C)`, one row of N per observation (rows are separate allocations, so
+    /// appending one never copies the others).
+    v: Vec<Vec<f64>>,
     /// Column sums of squares of `v`.
     vsq: Vec<f64>,
     /// `L⁻¹ y` (raw targets) and `L⁻¹ 1`.
@@ -261,8 +262,7 @@ impl Gp {
     }
     /// `L⁻¹ K(X, C)` row `i` (for inspection and tests).
     pub fn v_row(&self, i: usize) -> &[f64] {
-        let n = self.cand.len();
-        &self.v[i * n..(i + 1) * n]
+        &self.v[i]
     }
     /// The Cholesky factor as a dense row-major n × n matrix (for inspection and tests).
     pub fn cholesky_dense(&self) -> Vec<f64> {
@@ -409,9 +409,9 @@ impl Gp {
         let nc = self.cand.len();
         let mut row = vec![0.0; nc];
         self.kernel_row(x, cell, &mut row);
-        for (i, li) in l.iter().enumerate() {
+        for (li, vi) in l.iter().zip(&self.v) {
             if *li != 0.0 {
-                axpy(&mut row, -li, &self.v[i * nc..(i + 1) * nc]);
+                axpy(&mut row, -li, vi);
             }
         }
         let inv_d = 1.0 / d;
@@ -426,8 +426,8 @@ impl Gp {
             *a += zy_new * *r;
             *b += z1_new * *r;
         }
-        self.v.extend_from_slice(&row);
-        debug_assert_eq!(self.v.len(), (n + 1) * nc);
+        self.v.push(row);
+        debug_assert_eq!(self.v.len(), n + 1);
         Ok(())
     }
 
@@ -478,17 +478,15 @@ impl Gp {
                 self.chol.push(l[(i, j)]);
             }
         }
-        self.v.resize(n * nc, 0.0);
-        for i in 0..n {
-            let (x, c) = (self.xs[i], self.xcell[i]);
-            let mut row = std::mem::take(&mut self.v);
-            self.kernel_row(x, c, &mut row[i * nc..(i + 1) * nc]);
-            self.v = row;
+        let mut buf = vec![0.0; n * nc];
+        for (i, row) in buf.chunks_mut(nc).enumerate() {
+            self.kernel_row(self.xs[i], self.xcell[i], row);
         }
         {
-            let rhs = MatMut::from_row_major_slice_mut(&mut self.v, n, nc);
+            let rhs = MatMut::from_row_major_slice_mut(&mut buf, n, nc);
             solve_lower_triangular_in_place(l.as_ref(), rhs, Par::Seq);
         }
+        self.v = buf.chunks(nc).map(<[f64]>::to_vec).collect();
         self.zy = self.forward_solve(&self.ys);
         self.z1 = self.forward_solve(&vec![1.0; n]);
         for i in 0..n {
@@ -498,7 +496,7 @@ impl Gp {
                 .iter_mut()
                 .zip(self.mean_a.iter_mut())
                 .zip(self.mean_b.iter_mut())
-                .zip(&self.v[i * nc..(i + 1) * nc])
+                .zip(&self.v[i])
             {
                 *s += r * r;
                 *a += zy * r;
