@@ -13,11 +13,14 @@
 //! * [`grid`]: the uniform (u, v) surface grid interpolated with Sibson's C1 natural-neighbour
 //!   scheme.
 //! * [`sample`]: seeded area-weighted sampling of mesh surfaces.
+//! * [`eval`]: F-score, Chamfer distance and centroid error of a reconstruction against the
+//!   ground truth, in the world frame and centred.
 //! * [`pipeline`]: the whole registration stage, cloud to [`seebelow_sdk::RegistrationResult`].
 //! * [`synth`]: analytic surfaces and a depth-camera model for tests and benchmarks.
 
 pub mod cloud;
 pub mod error;
+pub mod eval;
 pub mod grid;
 pub mod io;
 pub mod mesh;

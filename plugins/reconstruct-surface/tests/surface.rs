@@ -1,0 +1,322 @@
+//! `surface-2.5d` through its trait: hemisphere caps with a known tip offset, planes, tilted
+//! grid frames, degenerate inputs and config errors.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use seebelow_geometry::eval::{EvalParams, evaluate};
+use seebelow_plugin_reconstruct_surface::{Surface25d, Surface25dConfig};
+use seebelow_sdk::{
+    Context, ErrorKind, GridInfo, Mesh, Plugin, Pose, Quat, Reconstructor, Vec3, parse_config,
+};
+
+const R: f64 = 0.01;
+const OFFSET: f64 = 0.005;
+const MAX_POLAR: f64 = 1.2; // rad, ≈ 69°: the slope the palpation still reaches
+
+struct Scene {
+    centre: Vector3<f64>,
+    rot: UnitQuaternion<f64>,
+}
+
+impl Scene {
+    fn to_base(&self, local: Vector3<f64>) -> Vec3 {
+        Vec3::from(self.centre + self.rot * local)
+    }
+    fn grid(&self) -> GridInfo {
+        GridInfo {
+            nu: 20,
+            nv: 20,
+            dx: 0.002,
+            dy: 0.002,
+            frame: Pose {
+                // The lattice origin sits at a corner, 20 mm off the cap's axis.
+                position: self.to_base(Vector3::new(-0.02, -0.02, -0.003)),
+                orientation: Quat::from(self.rot),
+            },
+        }
+    }
+    /// The true cap (polar angle ≤ MAX_POLAR) as a fine mesh.
+    fn cap(&self) -> Mesh {
+        let (rings, sectors) = (24u32, 96u32);
+        let mut vertices = vec![self.to_base(Vector3::new(0.0, 0.0, R))];
+        for i in 1..=rings {
+            let polar = MAX_POLAR * i as f64 / rings as f64;
+            for j in 0..sectors {
+                let az = std::f64::consts::TAU * j as f64 / sectors as f64;
+                vertices.push(self.to_base(
+                    R * Vector3::new(polar.sin() * az.cos(), polar.sin() * az.sin(), polar.cos()),
+                ));
+            }
+        }
+        let id = |i: u32, j: u32| 1 + (i - 1) * sectors + j % sectors;
+        let mut triangles = Vec::new();
+        for j in 0..sectors {
+            triangles.push([0, id(1, j), id(1, j + 1)]);
+        }
+        for i in 1..rings {
+            for j in 0..sectors {
+                triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        Mesh {
+            vertices,
+            triangles,
+        }
+    }
+    /// Tip-centre points: uniform by area over the cap's directions, at radius R + OFFSET,
+    /// with 0.2 mm Gaussian noise.
+    fn tip_points(&self, n: usize, seed: u64) -> Vec<Vec3> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, 0.0002).unwrap();
+        let c0 = MAX_POLAR.cos();
+        (0..n)
+            .map(|_| {
+                let cz = c0 + (1.0 - c0) * rng.random::<f64>();
+                let s = (1.0 - cz * cz).sqrt();
+                let az = std::f64::consts::TAU * rng.random::<f64>();
+                let d = Vector3::new(s * az.cos(), s * az.sin(), cz);
+                let e = Vector3::new(
+                    noise.sample(&mut rng),
+                    noise.sample(&mut rng),
+                    noise.sample(&mut rng),
+                );
+                self.to_base((R + OFFSET) * d + e)
+            })
+            .collect()
+    }
+}
+
+fn upright() -> Scene {
+    Scene {
+        centre: Vector3::new(0.5, 0.02, -0.015),
+        rot: UnitQuaternion::identity(),
+    }
+}
+
+fn tilted() -> Scene {
+    Scene {
+        centre: Vector3::new(0.45, -0.03, 0.01),
+        rot: UnitQuaternion::from_euler_angles(0.35, -0.2, 0.8),
+    }
+}
+
+fn plugin(text: &str) -> Surface25d {
+    let cfg: Surface25dConfig = parse_config(text).expect("config");
+    Surface25d::new(cfg, &Context::new(3, 0)).expect("plugin")
+}
+
+fn tri_normal(m: &Mesh, t: &[u32; 3]) -> Vector3<f64> {
+    let [a, b, c] = t.map(|i| m.vertices[i as usize].na());
+    (b - a).cross(&(c - a)).normalize()
+}
+
+#[test]
+fn offset_corrected_cap_scores_above_point_nine() {
+    for scene in [upright(), tilted()] {
+        let points = scene.tip_points(400, 5);
+        let truth = scene.cap();
+        let params = EvalParams::default();
+
+        let corrected = plugin("offset_correction_m = 0.005\n")
+            .reconstruct(&points, &scene.grid())
+            .unwrap();
+        assert!(
+            corrected.triangles.len() > 500,
+            "{}",
+            corrected.triangles.len()
+        );
+        let e = evaluate(&corrected, &truth, &params).unwrap();
+        eprintln!("corrected: world {:?}\ncentred {:?}", e.world, e.centred);
+        assert!(e.world.fscore > 0.9, "{:?}", e.world);
+        assert!(e.centred.fscore > 0.9, "{:?}", e.centred);
+        assert!(e.world.chamfer_m < 1e-3, "{:?}", e.world);
+
+        // Raw tip centres sit 5 mm off the truth: nothing is within 3 mm in the world frame.
+        let raw = plugin("").reconstruct(&points, &scene.grid()).unwrap();
+        let e = evaluate(&raw, &truth, &params).unwrap();
+        eprintln!("raw: world {:?}\ncentred {:?}", e.world, e.centred);
+        assert!(e.world.fscore < 0.1, "{:?}", e.world);
+        assert!(e.world.chamfer_m > 4e-3, "{:?}", e.world);
+    }
+}
+
+#[test]
+fn triangles_face_out_of_the_grid_plane_and_respect_the_edge_limit() {
+    let scene = tilted();
+    let points = scene.tip_points(300, 9);
+    let m = plugin("max_edge_length_m = 0.006\n")
+        .reconstruct(&points, &scene.grid())
+        .unwrap();
+    let n = scene.rot * Vector3::z();
+    for t in &m.triangles {
+        assert!(tri_normal(&m, t).dot(&n) > 85f64.to_radians().cos() - 1e-12);
+        for k in 0..3 {
+            let e = m.vertices[t[k] as usize].na() - m.vertices[t[(k + 1) % 3] as usize].na();
+            assert!(e.norm() <= 0.006);
+        }
+    }
+    // Every vertex is an input point and every vertex is used.
+    let mut used = vec![false; m.vertices.len()];
+    for t in &m.triangles {
+        for &i in t {
+            used[i as usize] = true;
+        }
+    }
+    assert!(used.iter().all(|&u| u));
+    assert!(m.vertices.iter().all(|v| points.contains(v)));
+}
+
+/// A square lattice of `n × n` points with spacing `s` at height `h` in the scene's frame.
+fn plane_points(scene: &Scene, n: usize, s: f64, h: f64) -> Vec<Vec3> {
+    let mut p = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            p.push(scene.to_base(Vector3::new(i as f64 * s, j as f64 * s, h)));
+        }
+    }
+    p
+}
+
+#[test]
+fn a_plane_offset_by_d_comes_back_to_the_plane() {
+    let scene = tilted();
+    let points = plane_points(&scene, 12, 0.002, 0.004);
+    for dir in ["surface_normal", "grid_normal"] {
+        let m = plugin(&format!(
+            "offset_correction_m = 0.004\noffset_direction = \"{dir}\"\n"
+        ))
+        .reconstruct(&points, &scene.grid())
+        .unwrap();
+        // 11 × 11 squares, two triangles each.
+        assert_eq!(m.triangles.len(), 242, "{dir}");
+        for v in &m.vertices {
+            let local = scene.rot.inverse_transform_vector(&(v.na() - scene.centre));
+            assert!(local.z.abs() < 1e-12, "{dir}: {}", local.z);
+        }
+    }
+}
+
+#[test]
+fn clusters_farther_apart_than_the_edge_limit_are_not_bridged() {
+    let scene = upright();
+    let mut points = plane_points(&scene, 5, 0.002, 0.0);
+    let far: Vec<Vec3> = plane_points(&scene, 5, 0.002, 0.0)
+        .into_iter()
+        .map(|p| Vec3::new(p.x + 0.03, p.y, p.z))
+        .collect();
+    points.extend(far);
+    let m = plugin("").reconstruct(&points, &scene.grid()).unwrap();
+    assert_eq!(m.triangles.len(), 2 * 32);
+    for t in &m.triangles {
+        let xs = t.map(|i| m.vertices[i as usize].x);
+        let left = xs.iter().filter(|&&x| x < scene.centre.x + 0.015).count();
+        assert!(left == 0 || left == 3);
+    }
+}
+
+#[test]
+fn smoothing_reduces_height_noise_on_a_plane() {
+    let scene = upright();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let noise = Normal::new(0.0, 0.0005).unwrap();
+    let points: Vec<Vec3> = plane_points(&scene, 20, 0.001, 0.0)
+        .into_iter()
+        .map(|p| Vec3::new(p.x, p.y, p.z + noise.sample(&mut rng)))
+        .collect();
+    let rms = |m: &Mesh| {
+        (m.vertices
+            .iter()
+            .map(|v| (v.z - scene.centre.z).powi(2))
+            .sum::<f64>()
+            / m.vertices.len() as f64)
+            .sqrt()
+    };
+    let raw = plugin("").reconstruct(&points, &scene.grid()).unwrap();
+    let smooth = plugin("smoothing_iterations = 10\n")
+        .reconstruct(&points, &scene.grid())
+        .unwrap();
+    assert_eq!(raw.triangles, smooth.triangles);
+    assert!(
+        rms(&smooth) < 0.6 * rms(&raw),
+        "{} vs {}",
+        rms(&smooth),
+        rms(&raw)
+    );
+}
+
+#[test]
+fn degenerate_inputs_give_vertex_only_meshes() {
+    let scene = upright();
+    let grid = scene.grid();
+    let mut p = plugin("offset_correction_m = 0.005\n");
+    let empty = p.reconstruct(&[], &grid).unwrap();
+    assert!(empty.is_empty());
+    let two = [Vec3::new(0.5, 0.0, 0.01), Vec3::new(0.501, 0.0, 0.01)];
+    let m = p.reconstruct(&two, &grid).unwrap();
+    assert!(m.triangles.is_empty());
+    // Moved 5 mm along −grid normal (base −z for the upright scene).
+    assert_eq!(m.vertices.len(), 2);
+    assert!((m.vertices[0].z - 0.005).abs() < 1e-15);
+    let line: Vec<Vec3> = (0..10)
+        .map(|i| Vec3::new(0.5 + i as f64 * 0.001, 0.0, 0.0))
+        .collect();
+    let m = p.reconstruct(&line, &grid).unwrap();
+    assert!(m.triangles.is_empty() && m.vertices.len() == 10);
+    // Three points farther apart than the edge limit.
+    let sparse = [
+        Vec3::new(0.5, 0.0, 0.0),
+        Vec3::new(0.52, 0.0, 0.0),
+        Vec3::new(0.5, 0.02, 0.0),
+    ];
+    let m = p.reconstruct(&sparse, &grid).unwrap();
+    assert!(m.triangles.is_empty() && m.vertices.len() == 3);
+}
+
+#[test]
+fn non_finite_points_and_frames_are_input_errors() {
+    let scene = upright();
+    let mut p = plugin("");
+    let mut pts = plane_points(&scene, 3, 0.002, 0.0);
+    pts[4].y = f64::NAN;
+    let err = p.reconstruct(&pts, &scene.grid()).unwrap_err();
+    assert_eq!(err.kind, ErrorKind::Input);
+    assert!(err.message.contains("point 4"), "{}", err.message);
+    let mut grid = scene.grid();
+    grid.frame.orientation = Quat {
+        w: 0.0,
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+    };
+    let err = p
+        .reconstruct(&plane_points(&scene, 3, 0.002, 0.0), &grid)
+        .unwrap_err();
+    assert_eq!(err.kind, ErrorKind::Input);
+}
+
+#[test]
+fn config_defaults_round_trip_and_bad_keys_are_named() {
+    let text = seebelow_sdk::toml::to_string(&Surface25dConfig::default()).unwrap();
+    let back: Surface25dConfig = parse_config(&text).unwrap();
+    assert_eq!(back, Surface25dConfig::default());
+    assert_eq!(back.offset_correction_m, 0.0);
+    let err = parse_config::<Surface25dConfig>("bogus = 1\n").unwrap_err();
+    assert_eq!(err.key.as_deref(), Some("bogus"));
+    for (text, key) in [
+        ("max_edge_length_m = 0.0\n", "max_edge_length_m"),
+        ("max_tilt_rad = 2.0\n", "max_tilt_rad"),
+        ("taubin_lambda = 1.5\n", "taubin_lambda"),
+        ("taubin_mu = -0.4\n", "taubin_mu"),
+        ("offset_correction_m = -0.001\n", "offset_correction_m"),
+    ] {
+        let cfg: Surface25dConfig = parse_config(text).unwrap();
+        let err = Surface25d::new(cfg, &Context::new(0, 0)).unwrap_err();
+        assert_eq!(err.kind, ErrorKind::Config);
+        assert_eq!(err.key.as_deref(), Some(key), "{text}");
+    }
+    let err = parse_config::<Surface25dConfig>("offset_direction = \"sideways\"\n").unwrap_err();
+    assert_eq!(err.key.as_deref(), Some("offset_direction"));
+}
