@@ -188,3 +188,84 @@ fn docs_show_the_example_plugin_verbatim() {
         );
     }
 }
+
+#[test]
+fn sharded_sweeps_merge_into_the_same_summary_as_one_sweep() {
+    let whole = tempfile::tempdir().unwrap();
+    let parts = [tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap()];
+    let sweep_dir = path("tests/configs/sweep");
+    let out = cli(&[
+        "sweep",
+        sweep_dir.to_str().unwrap(),
+        "--out",
+        whole.path().to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for (k, p) in parts.iter().enumerate() {
+        let shard = format!("{}/2", k + 1);
+        let out = cli(&[
+            "sweep",
+            sweep_dir.to_str().unwrap(),
+            "--shard",
+            &shard,
+            "--out",
+            p.path().to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    // 5 trials dealt round-robin: shard 1 gets items 0, 2, 4 and shard 2 gets 1, 3.
+    let count = |d: &std::path::Path| {
+        ["a-scripted", "b-farthest"]
+            .iter()
+            .map(|v| {
+                std::fs::read_dir(d.join(v))
+                    .map(|r| r.filter(|e| e.as_ref().unwrap().path().is_dir()).count())
+                    .unwrap_or(0)
+            })
+            .sum::<usize>()
+    };
+    assert_eq!((count(parts[0].path()), count(parts[1].path())), (3, 2));
+    let merged = tempfile::tempdir().unwrap();
+    let out = cli(&[
+        "merge",
+        parts[0].path().to_str().unwrap(),
+        parts[1].path().to_str().unwrap(),
+        "--out",
+        merged.path().to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        read(whole.path(), "summary.md"),
+        read(merged.path(), "summary.md")
+    );
+    assert_eq!(
+        read(whole.path(), "summary.json"),
+        read(merged.path(), "summary.json")
+    );
+    let md = read(whole.path(), "summary.md");
+    assert!(
+        md.contains("| a-scripted | mock-sampler | mock-strategy | 12 | 3 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| b-farthest | farthest-point | mock-strategy | 12 | 2 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| 0.50 | 0.75 |"),
+        "reference numbers are quoted: {md}"
+    );
+    assert!(!md.contains("never-run"));
+}

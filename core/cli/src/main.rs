@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use seebelow_runtime::experiment::{self, Progress, RunOptions};
 use seebelow_runtime::loader::{self, Registry};
-use seebelow_runtime::{Experiment, config};
+use seebelow_runtime::{Experiment, config, sweep};
 
 /// Autonomous robotic palpation experiments.
 #[derive(Parser)]
@@ -54,6 +54,33 @@ enum Command {
         /// Also print each plugin's default config.
         #[arg(long)]
         defaults: bool,
+    },
+    /// Run several experiment files (variants) × their trials and summarise them.
+    Sweep {
+        /// Experiment files, or directories of them (files starting with `_` are skipped).
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+        /// Output directory (default: runs/sweep-<UTC time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Run only shard K of N (work items are the variants' trials, dealt round-robin).
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+        /// Override a config key in every variant (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Extra plugin directory (repeatable).
+        #[arg(long = "plugin-path", value_name = "DIR")]
+        plugin_path: Vec<PathBuf>,
+    },
+    /// Merge sweep outputs (for example the shards of one sweep) into one summary.
+    Merge {
+        /// Sweep output directories.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Where to write summary.json and summary.md.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Print the JSON Schema of experiment files.
     Schema,
@@ -147,11 +174,88 @@ fn real_main() -> Result<()> {
             }
             Ok(())
         }
+        Command::Sweep {
+            paths,
+            out,
+            shard,
+            set,
+            plugin_path,
+        } => sweep_cmd(&paths, out, shard.as_deref(), &set, &plugin_path),
+        Command::Merge { dirs, out } => {
+            let summary = sweep::merge(&dirs)?;
+            sweep::write_summary(&summary, &out)?;
+            print!("{}", sweep::markdown(&summary));
+            println!("\nsummary: {}", out.join("summary.md").display());
+            Ok(())
+        }
         Command::Schema => {
             println!("{}", config::json_schema());
             Ok(())
         }
     }
+}
+
+fn progress_fn(total: u64) -> experiment::ProgressFn {
+    if std::io::stderr().is_terminal() {
+        let bar = ProgressBar::new(total);
+        bar.set_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} palpations {elapsed_precise}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Arc::new(move |_: &Progress| bar.inc(1))
+    } else {
+        Arc::new(|p: &Progress| {
+            if p.palpations == p.budget || p.palpations % 10 == 0 {
+                eprintln!("trial {} palpation {}/{}", p.trial, p.palpations, p.budget);
+            }
+        })
+    }
+}
+
+fn sweep_cmd(
+    paths: &[PathBuf],
+    out: Option<PathBuf>,
+    shard: Option<&str>,
+    set: &[String],
+    plugin_dirs: &[PathBuf],
+) -> Result<()> {
+    let shard = match shard {
+        Some(s) => sweep::Shard::parse(s).map_err(anyhow::Error::msg)?,
+        None => sweep::Shard::ALL,
+    };
+    let files = sweep::collect(paths)?;
+    anyhow::ensure!(!files.is_empty(), "no experiment files in the given paths");
+    let variants = sweep::load_variants(&files, set, plugin_dirs)?;
+    let out = out.unwrap_or_else(|| default_out("sweep"));
+    let total: u64 = variants
+        .iter()
+        .map(|v| u64::from(v.exp.experiment.trials) * u64::from(v.exp.experiment.palpations))
+        .sum::<u64>()
+        / u64::from(shard.count);
+    println!("sweep directory: {}", out.display());
+    let start = std::time::Instant::now();
+    let (ran, failures) = sweep::run(&variants, &out, shard, Some(progress_fn(total)))?;
+    println!(
+        "{ran} trials of {} variants in {:.1} s wall",
+        variants.len(),
+        start.elapsed().as_secs_f64()
+    );
+    if shard == sweep::Shard::ALL {
+        let summary = sweep::merge(std::slice::from_ref(&out))?;
+        sweep::write_summary(&summary, &out)?;
+        print!("{}", sweep::markdown(&summary));
+        println!("\nsummary: {}", out.join("summary.md").display());
+    } else {
+        println!(
+            "shard {}/{} done; combine the shards with `seebelow merge DIR... --out DIR`",
+            shard.index, shard.count
+        );
+    }
+    for f in &failures {
+        eprintln!("failed: {f}");
+    }
+    anyhow::ensure!(failures.is_empty(), "{} trials failed", failures.len());
+    Ok(())
 }
 
 fn default_out(name: &str) -> PathBuf {
@@ -182,18 +286,7 @@ fn run(path: &Path, out: Option<PathBuf>, set: &[String], plugin_dirs: Vec<PathB
     let exp = Experiment::load(path, set)?;
     let out_dir = out.unwrap_or_else(|| default_out(&exp.experiment.name));
     let total = u64::from(exp.experiment.trials) * u64::from(exp.experiment.palpations);
-    let progress: experiment::ProgressFn = if std::io::stderr().is_terminal() {
-        let bar = ProgressBar::new(total);
-        bar.set_style(
-            ProgressStyle::with_template("{bar:40} {pos}/{len} palpations {elapsed_precise}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        Arc::new(move |_: &Progress| bar.inc(1))
-    } else {
-        Arc::new(|p: &Progress| {
-            eprintln!("trial {} palpation {}/{}", p.trial, p.palpations, p.budget);
-        })
-    };
+    let progress = progress_fn(total);
     let opts = RunOptions {
         out_dir: out_dir.clone(),
         plugin_dirs,

@@ -42,6 +42,48 @@ pub struct ExperimentSection {
     /// Clock mode.
     #[serde(default)]
     pub clock: ClockMode,
+    /// Published results this variant is compared with (quoted in sweep summaries).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<Reference>,
+}
+
+/// Published results for comparison, quoted as published.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Reference {
+    /// Where the numbers come from (e.g. "SeeBelow Table 1, hardware").
+    pub source: String,
+    /// Published mean F-score.
+    #[serde(default)]
+    pub mean_f: Option<f64>,
+    /// Published maximum F-score.
+    #[serde(default)]
+    pub max_f: Option<f64>,
+    /// Published number of palpations.
+    #[serde(default)]
+    pub palpations: Option<u32>,
+}
+
+/// `[evaluation]`: how reconstructions are scored against the world's ground truth.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationSection {
+    /// F-score radius r (m).
+    pub radius_m: f64,
+    /// Points sampled uniformly by area from each surface.
+    pub samples: usize,
+    /// Seed of the sampling.
+    pub seed: u64,
+}
+
+impl Default for EvaluationSection {
+    fn default() -> Self {
+        Self {
+            radius_m: 0.003,
+            samples: 10_000,
+            seed: 0,
+        }
+    }
 }
 
 fn one() -> u32 {
@@ -187,6 +229,7 @@ struct ExperimentSchema {
     safety: Option<SafetySection>,
     sensing: Option<SensingSection>,
     recorder: Option<RecorderSection>,
+    evaluation: Option<EvaluationSection>,
     world: Option<RoleTableSchema>,
     scene: RoleTableSchema,
     force_sensor: RoleTableSchema,
@@ -246,14 +289,17 @@ pub struct Experiment {
     pub sensing: SensingSection,
     /// `[recorder]`.
     pub recorder: RecorderSection,
+    /// `[evaluation]`.
+    pub evaluation: EvaluationSection,
     /// One table per role that the experiment names (world is optional).
     pub roles: BTreeMap<Role, RoleTable>,
     /// Where each key came from.
     pub sources: SourceMap,
 }
 
-const CORE_SECTIONS: [&str; 7] = [
+const CORE_SECTIONS: [&str; 8] = [
     "experiment",
+    "evaluation",
     "plugins",
     "control",
     "safety",
@@ -339,6 +385,19 @@ impl Experiment {
         let sensing: SensingSection = section(&table, "sensing", &err_at)?;
         crate::sensing::Sensing::new(&sensing).map_err(|(key, message)| err_at(&key, message))?;
         let recorder: RecorderSection = section(&table, "recorder", &err_at)?;
+        let evaluation: EvaluationSection = section(&table, "evaluation", &err_at)?;
+        if !(evaluation.radius_m.is_finite() && evaluation.radius_m > 0.0) {
+            return Err(err_at(
+                "evaluation.radius_m",
+                "radius_m must be positive".into(),
+            ));
+        }
+        if evaluation.samples == 0 {
+            return Err(err_at(
+                "evaluation.samples",
+                "samples must be at least 1".into(),
+            ));
+        }
 
         let base_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let mut roles = BTreeMap::new();
@@ -406,6 +465,7 @@ impl Experiment {
             safety,
             sensing,
             recorder,
+            evaluation,
             roles,
             sources,
         })

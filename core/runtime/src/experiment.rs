@@ -266,63 +266,19 @@ pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeErr
     write(&dir.join("provenance.json"), &format!("{prov}\n"))?;
 
     let n = exp.experiment.trials;
-    let trial_dir = |t: u32| {
-        if n == 1 {
-            dir.clone()
-        } else {
-            dir.join(format!("trial-{t:03}"))
-        }
-    };
-    let workers = std::thread::available_parallelism()
-        .map_or(1, |p| p.get())
-        .min(n as usize)
-        .max(1);
-    let next = std::sync::atomic::AtomicU32::new(0);
-    let mut results: Vec<(u32, Result<TrialSummary, RuntimeError>, f64)> = Vec::new();
-    std::thread::scope(|s| {
-        let handles: Vec<_> = (0..workers)
-            .map(|w| {
-                let next = &next;
-                let resolved = &resolved;
-                let trial_dir = &trial_dir;
-                std::thread::Builder::new()
-                    .name(format!("trial-worker-{w}"))
-                    .spawn_scoped(s, move || {
-                        let mut out = Vec::new();
-                        loop {
-                            let t = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                            if t >= n {
-                                break;
-                            }
-                            let t0 = Instant::now();
-                            let r =
-                                run_trial(exp, resolved, t, &trial_dir(t), opts.progress.clone());
-                            out.push((t, r, t0.elapsed().as_secs_f64()));
-                        }
-                        out
-                    })
-            })
-            .collect();
-        for h in handles {
-            match h {
-                Ok(h) => match h.join() {
-                    Ok(r) => results.extend(r),
-                    Err(_) => results.push((
-                        u32::MAX,
-                        Err(RuntimeError::Internal("a trial thread panicked".into())),
-                        0.0,
-                    )),
-                },
-                Err(e) => results.push((
-                    u32::MAX,
-                    Err(RuntimeError::Internal(format!(
-                        "cannot start a trial thread: {e}"
-                    ))),
-                    0.0,
-                )),
-            }
-        }
-    });
+    let units: Vec<Unit<'_>> = (0..n)
+        .map(|trial| Unit {
+            exp,
+            resolved: &resolved,
+            trial,
+            dir: if n == 1 {
+                dir.clone()
+            } else {
+                dir.join(format!("trial-{trial:03}"))
+            },
+        })
+        .collect();
+    let (mut results, workers) = run_units(&units, opts.progress.clone());
     results.sort_by_key(|r| r.0);
     let wall_s = start.elapsed().as_secs_f64();
     let timing = json!({
@@ -346,6 +302,67 @@ pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeErr
         trials,
         wall_s,
     })
+}
+
+/// One trial of one experiment, to run.
+pub struct Unit<'a> {
+    /// The experiment.
+    pub exp: &'a Experiment,
+    /// Its resolved plugins.
+    pub resolved: &'a Resolved,
+    /// Trial number.
+    pub trial: u32,
+    /// The trial's directory.
+    pub dir: PathBuf,
+}
+
+/// The outcome of one unit: its index in the input, its result, and its wall time (s).
+pub type UnitResult = (u32, Result<TrialSummary, RuntimeError>, f64);
+
+/// Runs units on a pool of worker threads (one per core); results sorted by unit index.
+pub fn run_units(units: &[Unit<'_>], progress: Option<ProgressFn>) -> (Vec<UnitResult>, usize) {
+    let n = units.len() as u32;
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |p| p.get())
+        .min(units.len())
+        .max(1);
+    let next = std::sync::atomic::AtomicU32::new(0);
+    let mut results: Vec<UnitResult> = Vec::new();
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..workers)
+            .map(|w| {
+                let next = &next;
+                let progress = progress.clone();
+                std::thread::Builder::new()
+                    .name(format!("trial-worker-{w}"))
+                    .spawn_scoped(s, move || {
+                        let mut out = Vec::new();
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                            let Some(u) = units.get(i as usize) else {
+                                break;
+                            };
+                            let t0 = Instant::now();
+                            let r = run_trial(u.exp, u.resolved, u.trial, &u.dir, progress.clone());
+                            out.push((i, r, t0.elapsed().as_secs_f64()));
+                        }
+                        out
+                    })
+            })
+            .collect();
+        for h in handles {
+            let failed = |m: String| (n, Err(RuntimeError::Internal(m)), 0.0);
+            match h {
+                Ok(h) => match h.join() {
+                    Ok(r) => results.extend(r),
+                    Err(_) => results.push(failed("a trial thread panicked".into())),
+                },
+                Err(e) => results.push(failed(format!("cannot start a trial thread: {e}"))),
+            }
+        }
+    });
+    results.sort_by_key(|r| r.0);
+    (results, workers)
 }
 
 /// Runs one trial on its own actor system.

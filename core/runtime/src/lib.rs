@@ -15,6 +15,7 @@ pub mod plugin;
 pub mod recorder;
 pub mod safety;
 pub mod sensing;
+pub mod sweep;
 
 pub use config::Experiment;
 pub use error::{CallError, ConfigError, LoadError, RuntimeError};

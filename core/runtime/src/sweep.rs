@@ -1,0 +1,449 @@
+//! Sweeps: many experiment files (variants) × their trials, optionally sharded across machines,
+//! merged into one summary (`summary.json`, `summary.md`).
+//!
+//! Layout: `<out>/<variant>/config.resolved.toml`, `<out>/<variant>/provenance.json` and
+//! `<out>/<variant>/trial-XXX/…` (one run directory per trial). A shard writes only its own trial
+//! directories; `merge` reads any number of such trees and summarises every trial it finds, so
+//! the union of all shards merges into the same summary as one unsharded sweep.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::config::Experiment;
+use crate::error::RuntimeError;
+use crate::experiment::{ProgressFn, Resolved, Unit, provenance, resolve, run_units};
+
+/// Which part of a sweep to run: shard `index` (1-based) of `count`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// 1-based shard number.
+    pub index: u32,
+    /// Number of shards.
+    pub count: u32,
+}
+
+impl Shard {
+    /// The whole sweep.
+    pub const ALL: Shard = Shard { index: 1, count: 1 };
+
+    /// Parses `K/N` (1 ≤ K ≤ N).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (k, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("shard `{s}`: expected K/N, e.g. 2/4"))?;
+        let k: u32 = k
+            .trim()
+            .parse()
+            .map_err(|_| format!("shard `{s}`: K is not a number"))?;
+        let n: u32 = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("shard `{s}`: N is not a number"))?;
+        if n == 0 || k == 0 || k > n {
+            return Err(format!("shard `{s}`: need 1 ≤ K ≤ N"));
+        }
+        Ok(Shard { index: k, count: n })
+    }
+
+    /// True when work item `i` (0-based, over all variants' trials) belongs to this shard.
+    pub fn owns(&self, i: usize) -> bool {
+        i % self.count as usize == (self.index - 1) as usize
+    }
+}
+
+/// The experiment files named by `paths`: files as given, directories expanded to their
+/// `*.toml` files (sorted), skipping files whose name starts with `_` (shared bases).
+pub fn collect(paths: &[PathBuf]) -> Result<Vec<PathBuf>, RuntimeError> {
+    let mut files = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(p)
+                .map_err(|e| RuntimeError::io(p, e))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| {
+                    f.extension().is_some_and(|x| x == "toml")
+                        && f.file_name()
+                            .and_then(|n| n.to_str())
+                            .is_some_and(|n| !n.starts_with('_'))
+                })
+                .collect();
+            found.sort();
+            files.extend(found);
+        } else {
+            files.push(p.clone());
+        }
+    }
+    Ok(files)
+}
+
+/// One variant of a sweep.
+pub struct Variant {
+    /// The experiment.
+    pub exp: Experiment,
+    /// Its plugins.
+    pub resolved: Resolved,
+}
+
+/// Loads and resolves every variant; names must be unique.
+pub fn load_variants(
+    files: &[PathBuf],
+    overrides: &[String],
+    plugin_dirs: &[PathBuf],
+) -> Result<Vec<Variant>, RuntimeError> {
+    let mut variants: Vec<Variant> = Vec::new();
+    for f in files {
+        let exp = Experiment::load(f, overrides)?;
+        if let Some(other) = variants
+            .iter()
+            .find(|v| v.exp.experiment.name == exp.experiment.name)
+        {
+            return Err(RuntimeError::Internal(format!(
+                "variants {} and {} share the experiment name `{}`",
+                other.exp.path.display(),
+                f.display(),
+                exp.experiment.name
+            )));
+        }
+        let resolved = resolve(&exp, plugin_dirs)?;
+        variants.push(Variant { exp, resolved });
+    }
+    Ok(variants)
+}
+
+/// Runs this shard's trials of every variant into `out`; returns how many trials ran.
+///
+/// Trials that fail are recorded (their `summary.json` says why) and counted; the sweep goes on.
+pub fn run(
+    variants: &[Variant],
+    out: &Path,
+    shard: Shard,
+    progress: Option<ProgressFn>,
+) -> Result<(usize, Vec<String>), RuntimeError> {
+    let mut units = Vec::new();
+    let mut i = 0usize;
+    for v in variants {
+        let vdir = out.join(&v.exp.experiment.name);
+        std::fs::create_dir_all(&vdir).map_err(|e| RuntimeError::io(&vdir, e))?;
+        write(&vdir.join("config.resolved.toml"), &v.exp.resolved_toml())?;
+        let prov =
+            serde_json::to_string_pretty(&provenance(&v.exp, &v.resolved)).unwrap_or_default();
+        write(&vdir.join("provenance.json"), &format!("{prov}\n"))?;
+        for trial in 0..v.exp.experiment.trials {
+            if shard.owns(i) {
+                units.push(Unit {
+                    exp: &v.exp,
+                    resolved: &v.resolved,
+                    trial,
+                    dir: vdir.join(format!("trial-{trial:03}")),
+                });
+            }
+            i += 1;
+        }
+    }
+    let (results, _) = run_units(&units, progress);
+    let failures = results
+        .iter()
+        .filter_map(|(i, r, _)| {
+            r.as_ref().err().map(|e| {
+                let u = units.get(*i as usize);
+                format!(
+                    "{} trial {}: {e}",
+                    u.map_or("?", |u| u.exp.experiment.name.as_str()),
+                    u.map_or(0, |u| u.trial)
+                )
+            })
+        })
+        .collect();
+    Ok((units.len(), failures))
+}
+
+fn write(path: &Path, text: &str) -> Result<(), RuntimeError> {
+    std::fs::write(path, text).map_err(|e| RuntimeError::io(path, e))
+}
+
+/// Statistics of one metric over trials.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct Stat {
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (0 for one value).
+    pub std: f64,
+    /// Maximum.
+    pub max: f64,
+    /// Minimum.
+    pub min: f64,
+    /// Number of values.
+    pub n: usize,
+}
+
+impl Stat {
+    /// Statistics of `v` (None when empty).
+    pub fn of(v: &[f64]) -> Option<Stat> {
+        if v.is_empty() {
+            return None;
+        }
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let var = if v.len() > 1 {
+            v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+        } else {
+            0.0
+        };
+        Some(Stat {
+            mean,
+            std: var.sqrt(),
+            max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            min: v.iter().copied().fold(f64::INFINITY, f64::min),
+            n: v.len(),
+        })
+    }
+}
+
+/// One variant's summary.
+#[derive(Clone, Debug, Serialize)]
+pub struct VariantSummary {
+    /// Experiment name.
+    pub name: String,
+    /// Description.
+    pub description: String,
+    /// Sampler plugin.
+    pub sampler: String,
+    /// Strategy plugin.
+    pub strategy: String,
+    /// Palpation budget per trial.
+    pub budget: u32,
+    /// Trials found.
+    pub trials: usize,
+    /// Trials that failed.
+    pub failed: usize,
+    /// Palpations per trial.
+    pub palpations: Option<Stat>,
+    /// Hits per trial.
+    pub hits: Option<Stat>,
+    /// World-frame F-score.
+    pub fscore_world: Option<Stat>,
+    /// Centred F-score.
+    pub fscore_centred: Option<Stat>,
+    /// World-frame Chamfer distance (m).
+    pub chamfer_world_m: Option<Stat>,
+    /// Centroid error (m).
+    pub centroid_error_m: Option<Stat>,
+    /// World-frame F-score after the tip-offset correction, when computed.
+    pub fscore_world_corrected: Option<Stat>,
+    /// Published reference results, quoted from the config.
+    pub reference: Option<Value>,
+    /// Every trial's world-frame F-score, in trial order.
+    pub fscores_world: Vec<f64>,
+}
+
+/// The summary of a sweep.
+#[derive(Clone, Debug, Serialize)]
+pub struct SweepSummary {
+    /// One entry per variant, in name order.
+    pub variants: Vec<VariantSummary>,
+}
+
+fn num(v: &Value, path: &[&str]) -> Option<f64> {
+    let mut cur = v;
+    for p in path {
+        cur = cur.get(p)?;
+    }
+    cur.as_f64()
+}
+
+/// Reads every `<dir>/<variant>/trial-*/summary.json` under `dirs` and summarises per variant.
+pub fn merge(dirs: &[PathBuf]) -> Result<SweepSummary, RuntimeError> {
+    // variant name → (config table, trial number → summary); later dirs never double-count.
+    let mut found: BTreeMap<String, (toml::Table, BTreeMap<String, Value>)> = BTreeMap::new();
+    for dir in dirs {
+        let entries = std::fs::read_dir(dir).map_err(|e| RuntimeError::io(dir, e))?;
+        let mut vdirs: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        vdirs.sort();
+        for vdir in vdirs {
+            let cfg_path = vdir.join("config.resolved.toml");
+            let Ok(text) = std::fs::read_to_string(&cfg_path) else {
+                continue;
+            };
+            let table: toml::Table = toml::from_str(&text).map_err(|e| RuntimeError::Output {
+                path: cfg_path.clone(),
+                message: e.to_string(),
+            })?;
+            let Some(name) = vdir.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+                continue;
+            };
+            let entry = found
+                .entry(name)
+                .or_insert_with(|| (table, BTreeMap::new()));
+            let mut tdirs: Vec<PathBuf> = std::fs::read_dir(&vdir)
+                .map_err(|e| RuntimeError::io(&vdir, e))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.file_name()
+                        .and_then(|n| n.to_str())
+                        .is_some_and(|n| n.starts_with("trial-"))
+                })
+                .collect();
+            tdirs.sort();
+            for tdir in tdirs {
+                let sp = tdir.join("summary.json");
+                let Ok(text) = std::fs::read_to_string(&sp) else {
+                    continue;
+                };
+                let v: Value = serde_json::from_str(&text).map_err(|e| RuntimeError::Output {
+                    path: sp.clone(),
+                    message: e.to_string(),
+                })?;
+                let key = tdir
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                entry.1.entry(key).or_insert(v);
+            }
+        }
+    }
+    let mut variants = Vec::new();
+    for (name, (cfg, trials)) in found {
+        let get = |t: &str, k: &str| {
+            cfg.get(t)
+                .and_then(|t| t.get(k))
+                .and_then(|v| v.as_str())
+                .unwrap_or("")
+                .to_string()
+        };
+        let ok: Vec<&Value> = trials.values().filter(|v| v["status"] == "ok").collect();
+        let collect =
+            |path: &[&str]| -> Vec<f64> { ok.iter().filter_map(|v| num(v, path)).collect() };
+        let fscores_world = collect(&["evaluation", "world", "fscore"]);
+        variants.push(VariantSummary {
+            description: get("experiment", "description"),
+            sampler: get("sampler", "plugin"),
+            strategy: get("strategy", "plugin"),
+            budget: cfg
+                .get("experiment")
+                .and_then(|e| e.get("palpations"))
+                .and_then(|p| p.as_integer())
+                .unwrap_or(0) as u32,
+            trials: trials.len(),
+            failed: trials.len() - ok.len(),
+            palpations: Stat::of(&collect(&["trial", "palpations"])),
+            hits: Stat::of(&collect(&["trial", "hits"])),
+            fscore_world: Stat::of(&fscores_world),
+            fscore_centred: Stat::of(&collect(&["evaluation", "centred", "fscore"])),
+            chamfer_world_m: Stat::of(&collect(&["evaluation", "world", "chamfer_m"])),
+            centroid_error_m: Stat::of(&collect(&["evaluation", "world", "centroid_error_m"])),
+            fscore_world_corrected: Stat::of(&collect(&[
+                "evaluation_corrected",
+                "world",
+                "fscore",
+            ])),
+            reference: cfg
+                .get("experiment")
+                .and_then(|e| e.get("reference"))
+                .and_then(|r| serde_json::to_value(r).ok()),
+            fscores_world,
+            name,
+        });
+    }
+    Ok(SweepSummary { variants })
+}
+
+fn fmt_stat(s: &Option<Stat>, digits: usize) -> (String, String) {
+    match s {
+        Some(s) => (
+            format!("{:.*} ± {:.*}", digits, s.mean, digits, s.std),
+            format!("{:.*}", digits, s.max),
+        ),
+        None => ("–".into(), "–".into()),
+    }
+}
+
+/// The summary as a Markdown report.
+pub fn markdown(summary: &SweepSummary) -> String {
+    let mut s = String::from("# Sweep summary\n\n");
+    s.push_str(
+        "F-scores at r = 3 mm (unless a variant's `[evaluation]` says otherwise), over the trials \
+         that finished. **World** scores the reconstruction where it was found (localisation \
+         counts); **centred** moves both surfaces to their own centroids first, the protocol of \
+         the paper's evaluation. Simulated results; the paper's numbers are quoted as published \
+         and are **hardware results**.\n\n",
+    );
+    s.push_str("| variant | sampler | strategy | #P | trials | F world mean ± sd | F world max | F centred mean ± sd | F centred max | Chamfer (mm) | hits | paper mean (hw) | paper max (hw) |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for v in &summary.variants {
+        let (wm, wx) = fmt_stat(&v.fscore_world, 2);
+        let (cm, cx) = fmt_stat(&v.fscore_centred, 2);
+        let chamfer = v
+            .chamfer_world_m
+            .as_ref()
+            .map_or("–".into(), |c| format!("{:.1}", c.mean * 1000.0));
+        let hits = v
+            .hits
+            .as_ref()
+            .map_or("–".into(), |h| format!("{:.1}", h.mean));
+        let r = |k: &str| {
+            v.reference
+                .as_ref()
+                .and_then(|r| r.get(k))
+                .and_then(|x| x.as_f64())
+                .map_or("–".into(), |x| format!("{x:.2}"))
+        };
+        let trials = if v.failed > 0 {
+            format!("{} ({} failed)", v.trials, v.failed)
+        } else {
+            v.trials.to_string()
+        };
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            v.name,
+            v.sampler,
+            v.strategy,
+            v.budget,
+            trials,
+            wm,
+            wx,
+            cm,
+            cx,
+            chamfer,
+            hits,
+            r("mean_f"),
+            r("max_f")
+        ));
+    }
+    s
+}
+
+/// Writes `summary.json` and `summary.md` into `out`.
+pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeError> {
+    std::fs::create_dir_all(out).map_err(|e| RuntimeError::io(out, e))?;
+    let json = serde_json::to_string_pretty(summary).unwrap_or_default();
+    write(&out.join("summary.json"), &format!("{json}\n"))?;
+    write(&out.join("summary.md"), &markdown(summary))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_partition_the_work() {
+        let shards: Vec<Shard> = (1..=3).map(|k| Shard { index: k, count: 3 }).collect();
+        for i in 0..20 {
+            assert_eq!(shards.iter().filter(|s| s.owns(i)).count(), 1);
+        }
+        assert!(Shard::parse("0/3").is_err());
+        assert!(Shard::parse("4/3").is_err());
+        assert_eq!(Shard::parse("2/3"), Ok(Shard { index: 2, count: 3 }));
+    }
+
+    #[test]
+    fn stats_match_hand_computation() {
+        let s = Stat::of(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+        assert_eq!(s.mean, 2.5);
+        assert!((s.std - (5.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert_eq!((s.min, s.max, s.n), (1.0, 4.0, 4));
+        assert!(Stat::of(&[]).is_none());
+    }
+}
