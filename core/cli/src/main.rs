@@ -310,6 +310,18 @@ fn run(path: &Path, out: Option<PathBuf>, set: &[String], plugin_dirs: Vec<PathB
             t.palpation_time_s,
             t.safety_events
         );
+        if let Some(e) = &t.evaluation {
+            println!(
+                "  F-score (r = {:.1} mm): world {:.3} (P {:.3}, R {:.3}), centred {:.3}; Chamfer {:.2} mm; centroid error {:.2} mm",
+                e.radius_m * 1e3,
+                e.world.fscore,
+                e.world.precision,
+                e.world.recall,
+                e.centred.fscore,
+                e.world.chamfer_m * 1e3,
+                e.world.centroid_error_m * 1e3
+            );
+        }
     }
     println!(
         "done in {:.2} s wall; run directory: {}",

@@ -5,6 +5,7 @@
 //! tick.
 
 use std::thread::JoinHandle;
+use std::time::Instant;
 
 use crossbeam::channel::{Receiver, Sender};
 use seebelow_sdk::*;
@@ -53,6 +54,11 @@ pub struct PalpationReport {
     pub aborted: bool,
     /// True when the palpation hit `max_palpation_s`.
     pub timed_out: bool,
+    /// Largest measured force (norm of the valid compensated samples, N) over the palpation,
+    /// including any retract.
+    pub max_measured_force_n: f64,
+    /// Largest force (norm, N) sent to the robot in wrench mode, after the safety stage.
+    pub max_commanded_force_n: f64,
 }
 
 /// The devices and the strategy the loop drives.
@@ -95,18 +101,42 @@ impl ControlLoop {
         self.input(state)
     }
 
-    /// Backs the tip off along the tool axis until it has moved the retract distance.
+    /// Backs the tip off along the tool axis by the retract distance, moving the pose target
+    /// at half the speed limit, while watching the measured force; records a
+    /// [`Cause::Retracted`] event.
     fn retract(&mut self, mut input: ControlInput) -> Result<u64, CallError> {
-        let cmd = self.safety.retract_command(&input.robot.pose);
-        let start = input.robot.pose.position.na();
-        let goal = self.safety.retract_distance() * 0.95;
+        let from = input.robot.pose;
+        let start = from.position.na();
+        let distance = self.safety.retract_distance();
+        let speed = 0.5 * self.safety.max_speed();
+        let axis = from.z_axis().na();
+        let t0 = input.t;
         let end = input.t + self.max_retract_s;
         let mut ticks = 0;
-        while (input.robot.pose.position.na() - start).norm() < goal && input.t < end {
+        let mut max_force: f64 = 0.0;
+        let backed = |p: &nalgebra::Vector3<f64>| -(p - start).dot(&axis);
+        while backed(&input.robot.pose.position.na()) < distance * 0.95 && input.t < end {
+            let s = (speed * (input.t - t0 + self.clock.dt())).min(distance);
+            let cmd = self.safety.retract_command_by(&from, s);
             input = self.advance(&cmd)?;
+            // Faults and limits are recorded by the retract's own event; keep watching forces.
+            let _ = self.safety.check_state(&input);
+            if input.force.valid != 0 {
+                max_force = max_force.max(input.force.force.norm());
+            }
             ticks += 1;
         }
         self.robot.command(&RobotCommand::hold())?;
+        let to = input.robot.pose.position;
+        self.safety.record(
+            input.t,
+            Cause::Retracted {
+                from: [start.x, start.y, start.z],
+                to: [to.x, to.y, to.z],
+                distance_m: backed(&to.na()),
+                max_force_n: max_force,
+            },
+        );
         Ok(ticks)
     }
 
@@ -123,14 +153,29 @@ impl ControlLoop {
         let mut aborted = false;
         let mut timed_out = false;
         loop {
-            let step = self.strategy.step(&input)?;
+            let started = Instant::now();
+            let step = match self.strategy.step(&input) {
+                Ok(step) => step,
+                Err(e) => {
+                    // The watchdog: a failing strategy leaves the robot retracted.
+                    self.safety.record(
+                        input.t,
+                        Cause::StrategyFailed {
+                            message: e.to_string(),
+                        },
+                    );
+                    self.retract(input)?;
+                    return Err(e.into());
+                }
+            };
+            let elapsed = started.elapsed().as_secs_f64();
             if step.emit_waypoint != 0 {
                 waypoints.push(Waypoint {
                     t: input.t,
                     p: step.waypoint,
                 });
             }
-            let cmd = match self.safety.filter(&step.command, &input) {
+            let cmd = match self.safety.filter_timed(&step.command, &input, elapsed) {
                 Verdict::Pass(cmd) => cmd,
                 Verdict::Retract => {
                     aborted = true;
@@ -151,16 +196,6 @@ impl ControlLoop {
             }
         }
         let events = std::mem::take(&mut self.safety.events);
-        if events.iter().any(|e| e.cause == Cause::NonFiniteCommand) {
-            return Err(RuntimeError::Call(CallError {
-                plugin: self.strategy.name().to_string(),
-                role: Role::PalpationStrategy,
-                call: "step",
-                failure: crate::error::Failure::NonFinite,
-                message: "command is not finite; the safety stage retracted the robot".into(),
-                key: None,
-            }));
-        }
         let mut observation = self.strategy.outcome()?;
         observation.cell = req.cell_index;
         Ok(PalpationReport {
@@ -171,6 +206,8 @@ impl ControlLoop {
             overruns: self.clock.overruns() - overruns0,
             aborted,
             timed_out,
+            max_measured_force_n: self.safety.max_measured_force,
+            max_commanded_force_n: self.safety.max_commanded_force,
         })
     }
 }

@@ -7,6 +7,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use actix::prelude::*;
+use seebelow_geometry::eval::{EvalParams, Evaluation, Scores, evaluate};
 use seebelow_sdk::*;
 use serde_json::json;
 
@@ -72,6 +73,9 @@ pub struct TrialSummary {
     pub overruns: u64,
     /// Safety interventions.
     pub safety_events: usize,
+    /// Scores of the reconstruction against the world's ground truth, when it has one.
+    #[serde(skip)]
+    pub evaluation: Option<Evaluation>,
 }
 
 /// The result of an experiment.
@@ -365,6 +369,40 @@ pub fn run_units(units: &[Unit<'_>], progress: Option<ProgressFn>) -> (Vec<UnitR
     (results, workers)
 }
 
+/// Scores a reconstruction against the ground truth; no reconstruction at all scores F = 0.
+fn score(exp: &Experiment, mesh: &Mesh, gt: &Mesh) -> Result<Evaluation, RuntimeError> {
+    let params = EvalParams {
+        radius_m: exp.evaluation.radius_m,
+        samples: exp.evaluation.samples,
+        seed: exp.evaluation.seed,
+    };
+    if mesh.vertices.is_empty() {
+        let nothing = Scores {
+            precision: 0.0,
+            recall: 0.0,
+            fscore: 0.0,
+            chamfer_m: f64::NAN,
+            centroid_error_m: f64::NAN,
+        };
+        let gt_points = if gt.triangles.is_empty() {
+            gt.vertices.len()
+        } else {
+            params.samples
+        };
+        return Ok(Evaluation {
+            radius_m: params.radius_m,
+            samples: params.samples,
+            reconstruction_points: 0,
+            ground_truth_points: gt_points,
+            reconstruction_source: seebelow_geometry::eval::PointSource::Points,
+            ground_truth_source: seebelow_geometry::eval::PointSource::SampledMesh,
+            world: nothing,
+            centred: nothing,
+        });
+    }
+    evaluate(mesh, gt, &params).map_err(|e| RuntimeError::Internal(format!("evaluation: {e}")))
+}
+
 /// Runs one trial on its own actor system.
 pub fn run_trial(
     exp: &Experiment,
@@ -379,7 +417,7 @@ pub fn run_trial(
         let recorder = Recorder::new(dir)?.start();
         let result = drive(exp, resolved, trial, seed, dir, &recorder, progress).await;
         let summary = match &result {
-            Ok(s) => json!({"status": "ok", "trial": s}),
+            Ok(s) => json!({"status": "ok", "trial": s, "evaluation": s.evaluation}),
             Err(e) => {
                 json!({"status": "failed", "error": e.to_string(), "trial": trial, "seed": seed})
             }
@@ -413,14 +451,16 @@ async fn drive(
 ) -> Result<TrialSummary, RuntimeError> {
     let event = |v: serde_json::Value| Record::Event(v);
     let mut plugins = create_plugins(exp, resolved, trial, seed, dir)?;
-    if let Some(world) = plugins.world.as_mut()
-        && let Some(gt) = world.ground_truth()?
-    {
+    let ground_truth = match plugins.world.as_mut() {
+        Some(world) => world.ground_truth()?,
+        None => None,
+    };
+    if let Some(gt) = &ground_truth {
         ask(
             recorder,
             Record::Mesh {
                 name: "ground_truth",
-                mesh: gt,
+                mesh: gt.clone(),
             },
         )
         .await?;
@@ -523,6 +563,7 @@ async fn drive(
         palpation_time_s: 0.0,
         overruns: 0,
         safety_events: 0,
+        evaluation: None,
     };
     let mut points = Vec::new();
     let budget = exp.experiment.palpations;
@@ -602,6 +643,11 @@ async fn drive(
         .await?;
         summary.reconstruction_points = points.len();
         summary.reconstruction_triangles = mesh.triangles.len();
+        if let Some(gt) = &ground_truth {
+            let e = score(exp, &mesh, gt)?;
+            ask(recorder, event(json!({"event": "evaluate", "fscore_world": e.world.fscore, "fscore_centred": e.centred.fscore}))).await?;
+            summary.evaluation = Some(e);
+        }
         ask(recorder, event(json!({"event": "reconstruct", "points": points.len(), "triangles": mesh.triangles.len()}))).await?;
         ask(recorder, Record::Points {
             name: "reconstruction_points",

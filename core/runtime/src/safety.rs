@@ -1,18 +1,37 @@
 //! The safety stage: every command from a strategy passes through it before the robot sees it.
 //!
-//! Rules, in order:
-//! 1. a robot fault, a measured force above the hard limit, the tip outside the workspace, or a
-//!    force-sensor dropout longer than the timeout → retract at once;
-//! 2. a non-finite command (the watchdog) → retract, and the experiment stops;
+//! Rules, checked every control tick, in order:
+//! 1. a robot fault, a measured force above `hard_force_limit_n`, the tip outside the workspace
+//!    (the ROI box plus `workspace_margin_m`), a tip speed above twice `max_speed_m_s`, or a
+//!    force-sensor dropout longer than `sensor_timeout_s` → retract at once;
+//! 2. the watchdog: a strategy that takes longer than its tick budget ([`SafetyStage::watchdog_s`])
+//!    to answer, fails, or produces a non-finite command → retract (the palpation is aborted);
 //! 3. a commanded force above `max_command_force_n` (f_adm) is scaled down to it;
-//! 4. a pose target outside the workspace is clamped into it; a pose target further than
-//!    `max_speed · dt` ahead of the tip is pulled in so the commanded motion respects the speed
-//!    limit.
+//! 4. tip speed: in wrench mode, above the speed limit (`max_speed_m_s`, or
+//!    [`CONTACT_SPEED_M_S`] while the measured force is above [`CONTACT_FORCE_N`]) the part of
+//!    the commanded force that would speed the tip up is removed and a braking force
+//!    `−BRAKE_DAMPING·(|v| − limit)·v̂` added (the total still within f_adm);
+//! 5. a pose target outside the workspace is clamped into it; a pose target further than
+//!    `max_speed · 50 ms` ahead of the tip is pulled in so the commanded motion respects the
+//!    speed limit.
+//!
+//! Every intervention is recorded with its cause (the recorder writes them to `safety.jsonl`).
 
 use seebelow_sdk::*;
 use serde::Serialize;
 
 use crate::config::SafetySection;
+
+/// Measured force (N) above which the tip counts as in contact for the speed limit.
+pub const CONTACT_FORCE_N: f64 = 1.0;
+/// Tip speed limit while in contact (m/s).
+pub const CONTACT_SPEED_M_S: f64 = 0.08;
+/// Damping of the braking force applied above the speed limit (N·s/m).
+pub const BRAKE_DAMPING: f64 = 200.0;
+/// A measured tip speed above this multiple of `max_speed_m_s` retracts.
+pub const OVERSPEED_FACTOR: f64 = 2.0;
+/// Default wall-clock budget of one strategy tick (s); see [`SafetyStage::watchdog_s`].
+pub const DEFAULT_WATCHDOG_S: f64 = 0.25;
 
 /// Why the safety stage stepped in.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -33,6 +52,11 @@ pub enum Cause {
         /// Tip position (m).
         position: [f64; 3],
     },
+    /// The tip moved faster than `OVERSPEED_FACTOR · max_speed_m_s`.
+    Overspeed {
+        /// Measured tip speed (m/s).
+        speed_m_s: f64,
+    },
     /// The force sensor gave no valid sample for too long.
     SensorDropout {
         /// Length of the dropout (s).
@@ -40,13 +64,41 @@ pub enum Cause {
     },
     /// The strategy produced a non-finite command.
     NonFiniteCommand,
+    /// The strategy took longer than its tick budget to answer.
+    Watchdog {
+        /// Wall time the strategy's tick took (s).
+        elapsed_s: f64,
+    },
+    /// The strategy failed (returned an error or panicked) during a tick.
+    StrategyFailed {
+        /// The error.
+        message: String,
+    },
     /// The commanded force was clamped to f_adm.
     ForceClamped {
         /// Commanded force before clamping (N).
         commanded_n: f64,
     },
+    /// A wrench command was limited because the tip was over the speed limit.
+    SpeedLimited {
+        /// Measured tip speed (m/s).
+        speed_m_s: f64,
+        /// The limit that applied (m/s).
+        limit_m_s: f64,
+    },
     /// A pose target was pulled into the workspace or within the speed limit.
     TargetLimited,
+    /// A retract finished (recorded after every retract the runtime commands).
+    Retracted {
+        /// Tip position when the retract started (m).
+        from: [f64; 3],
+        /// Tip position when it ended (m).
+        to: [f64; 3],
+        /// Distance backed off along the tool axis (m).
+        distance_m: f64,
+        /// Largest measured force during the retract (N).
+        max_force_n: f64,
+    },
 }
 
 impl Cause {
@@ -57,8 +109,11 @@ impl Cause {
             Cause::RobotFault { .. }
                 | Cause::ForceLimit { .. }
                 | Cause::Workspace { .. }
+                | Cause::Overspeed { .. }
                 | Cause::SensorDropout { .. }
                 | Cause::NonFiniteCommand
+                | Cause::Watchdog { .. }
+                | Cause::StrategyFailed { .. }
         )
     }
 }
@@ -130,6 +185,12 @@ pub struct SafetyStage {
     cfg: SafetySection,
     workspace: Option<Workspace>,
     last_valid_force_t: Option<f64>,
+    /// Wall-clock budget of one strategy tick (s); a slower answer retracts.
+    pub watchdog_s: f64,
+    /// Largest measured force (norm of valid samples) in the current palpation (N).
+    pub max_measured_force: f64,
+    /// Largest commanded force (norm, wrench mode, after filtering) in the current palpation (N).
+    pub max_commanded_force: f64,
     /// Every intervention so far in the current palpation.
     pub events: Vec<SafetyEvent>,
 }
@@ -141,6 +202,9 @@ impl SafetyStage {
             cfg,
             workspace,
             last_valid_force_t: None,
+            watchdog_s: DEFAULT_WATCHDOG_S,
+            max_measured_force: 0.0,
+            max_commanded_force: 0.0,
             events: Vec::new(),
         }
     }
@@ -155,6 +219,11 @@ impl SafetyStage {
         self.cfg.retract_distance_m
     }
 
+    /// The speed limit away from contact (m/s).
+    pub fn max_speed(&self) -> f64 {
+        self.cfg.max_speed_m_s
+    }
+
     /// The workspace box, if any.
     pub fn workspace(&self) -> Option<Workspace> {
         self.workspace
@@ -164,10 +233,23 @@ impl SafetyStage {
     pub fn begin_palpation(&mut self, t: f64) {
         self.events.clear();
         self.last_valid_force_t = Some(t);
+        self.max_measured_force = 0.0;
+        self.max_commanded_force = 0.0;
     }
 
-    fn record(&mut self, t: f64, cause: Cause) {
+    /// Records an intervention.
+    pub fn record(&mut self, t: f64, cause: Cause) {
         self.events.push(SafetyEvent { t, cause });
+    }
+
+    fn record_once(&mut self, t: f64, cause: Cause) {
+        let same = self
+            .events
+            .last()
+            .is_some_and(|e| std::mem::discriminant(&e.cause) == std::mem::discriminant(&cause));
+        if !same {
+            self.record(t, cause);
+        }
     }
 
     /// Checks the measured state alone (run every tick, also while retracting).
@@ -181,7 +263,10 @@ impl SafetyStage {
         if input.force.valid != 0 {
             self.last_valid_force_t = Some(t);
             let f = input.force.force.norm();
-            if f > self.cfg.hard_force_limit_n {
+            if f.is_finite() {
+                self.max_measured_force = self.max_measured_force.max(f);
+            }
+            if !(f <= self.cfg.hard_force_limit_n) {
                 return Some(Cause::ForceLimit { force_n: f });
             }
         } else if let Some(last) = self.last_valid_force_t
@@ -197,13 +282,31 @@ impl SafetyStage {
                 position: [p.x, p.y, p.z],
             });
         }
+        let speed = input.robot.twist.linear.norm();
+        if speed > OVERSPEED_FACTOR * self.cfg.max_speed_m_s {
+            return Some(Cause::Overspeed { speed_m_s: speed });
+        }
         None
     }
 
-    /// Filters one strategy command.
+    /// Filters one strategy command (no watchdog timing; see [`SafetyStage::filter_timed`]).
     pub fn filter(&mut self, command: &RobotCommand, input: &ControlInput) -> Verdict {
+        self.filter_timed(command, input, 0.0)
+    }
+
+    /// Filters one strategy command that took `elapsed_s` of wall time to compute.
+    pub fn filter_timed(
+        &mut self,
+        command: &RobotCommand,
+        input: &ControlInput,
+        elapsed_s: f64,
+    ) -> Verdict {
         if let Some(cause) = self.check_state(input) {
             self.record(input.t, cause);
+            return Verdict::Retract;
+        }
+        if elapsed_s > self.watchdog_s {
+            self.record(input.t, Cause::Watchdog { elapsed_s });
             return Verdict::Retract;
         }
         if !command.is_finite() {
@@ -213,14 +316,46 @@ impl SafetyStage {
         let mut cmd = *command;
         match cmd.mode {
             CommandMode::Wrench => {
-                let f = cmd.wrench.force.norm();
                 let limit = self.cfg.max_command_force_n;
-                if f > limit {
-                    let s = limit / f;
-                    let w = cmd.wrench.force;
-                    cmd.wrench.force = Vec3::new(w.x * s, w.y * s, w.z * s);
-                    self.record(input.t, Cause::ForceClamped { commanded_n: f });
+                let mut f = cmd.wrench.force.na();
+                let commanded = f.norm();
+                if commanded > limit {
+                    f *= limit / commanded;
+                    self.record(
+                        input.t,
+                        Cause::ForceClamped {
+                            commanded_n: commanded,
+                        },
+                    );
                 }
+                let v = input.robot.twist.linear.na();
+                let speed = v.norm();
+                let in_contact =
+                    input.force.valid != 0 && input.force.force.norm() > CONTACT_FORCE_N;
+                let v_lim = if in_contact {
+                    CONTACT_SPEED_M_S.min(self.cfg.max_speed_m_s)
+                } else {
+                    self.cfg.max_speed_m_s
+                };
+                if speed > v_lim {
+                    let dir = v / speed;
+                    let along = f.dot(&dir);
+                    let brake = BRAKE_DAMPING * (speed - v_lim);
+                    f += dir * (-along.max(0.0) - brake);
+                    let n = f.norm();
+                    if n > limit {
+                        f *= limit / n;
+                    }
+                    self.record_once(
+                        input.t,
+                        Cause::SpeedLimited {
+                            speed_m_s: speed,
+                            limit_m_s: v_lim,
+                        },
+                    );
+                }
+                cmd.wrench.force = Vec3::from(f);
+                self.max_commanded_force = self.max_commanded_force.max(f.norm());
             }
             CommandMode::Pose => {
                 let mut target = cmd.target.position;
@@ -237,13 +372,7 @@ impl SafetyStage {
                 }
                 if target != cmd.target.position {
                     cmd.target.position = target;
-                    if self
-                        .events
-                        .last()
-                        .is_none_or(|e| e.cause != Cause::TargetLimited)
-                    {
-                        self.record(input.t, Cause::TargetLimited);
-                    }
+                    self.record_once(input.t, Cause::TargetLimited);
                 }
             }
             CommandMode::Hold => {}
@@ -251,11 +380,17 @@ impl SafetyStage {
         Verdict::Pass(cmd)
     }
 
-    /// The command that backs the tip off along the tool axis from `from`.
+    /// The command that backs the tip off along the tool axis from `from` by the full
+    /// retract distance.
     pub fn retract_command(&self, from: &Pose) -> RobotCommand {
+        self.retract_command_by(from, self.cfg.retract_distance_m)
+    }
+
+    /// The command that backs the tip off along the tool axis from `from` by `distance` (m).
+    pub fn retract_command_by(&self, from: &Pose, distance: f64) -> RobotCommand {
         let axis = from.z_axis();
         let p = from.position;
-        let d = self.cfg.retract_distance_m;
+        let d = distance;
         RobotCommand::pose(Pose {
             position: Vec3::new(p.x - axis.x * d, p.y - axis.y * d, p.z - axis.z * d),
             orientation: from.orientation,
