@@ -499,6 +499,85 @@ mod tests {
     }
 
     #[test]
+    fn a_slow_strategy_trips_the_watchdog() {
+        let mut s = stage();
+        let ok = RobotCommand::hold();
+        let i = input(Vec3::ZERO, Vec3::ZERO);
+        assert!(matches!(s.filter_timed(&ok, &i, 0.001), Verdict::Pass(_)));
+        assert_eq!(
+            s.filter_timed(&ok, &i, s.watchdog_s * 1.5),
+            Verdict::Retract
+        );
+        assert!(
+            matches!(s.events[0].cause, Cause::Watchdog { elapsed_s } if elapsed_s > s.watchdog_s)
+        );
+        assert!(s.events[0].cause.retracts());
+    }
+
+    #[test]
+    fn over_the_speed_limit_a_wrench_can_only_brake() {
+        let mut s = stage();
+        // Free space, moving at 0.15 m/s along −z, commanded 8 N along −z and 3 N along x.
+        let mut i = input(Vec3::ZERO, Vec3::ZERO);
+        i.robot.twist.linear = Vec3::new(0.0, 0.0, -0.15);
+        let cmd = RobotCommand::wrench(Vec3::new(3.0, 0.0, -8.0), Quat::IDENTITY);
+        let Verdict::Pass(out) = s.filter(&cmd, &i) else {
+            panic!()
+        };
+        // the push along the velocity is gone and a brake of 200 · 0.05 = 10 N added,
+        // the total limited to 10 N
+        let f = out.wrench.force;
+        let expect = Vec3::new(3.0, 0.0, 10.0);
+        let scale = 10.0 / expect.norm();
+        assert!(
+            (f.x - 3.0 * scale).abs() < 1e-9 && (f.z - 10.0 * scale).abs() < 1e-9,
+            "{f:?}"
+        );
+        assert!(
+            matches!(s.events[0].cause, Cause::SpeedLimited { limit_m_s, .. } if limit_m_s == 0.1)
+        );
+        // in contact the lower limit applies
+        let mut i = input(Vec3::new(0.0, 0.0, -3.0), Vec3::ZERO);
+        i.robot.twist.linear = Vec3::new(0.0, 0.0, -0.09);
+        let Verdict::Pass(out) = s.filter(&cmd, &i) else {
+            panic!()
+        };
+        assert!(out.wrench.force.z > 0.0);
+        // under the limit nothing changes
+        i.robot.twist.linear = Vec3::new(0.0, 0.0, -0.05);
+        let Verdict::Pass(out) = s.filter(&cmd, &i) else {
+            panic!()
+        };
+        assert_eq!(out.wrench.force, cmd.wrench.force);
+        // the largest force sent so far is the clamped first one
+        assert!((s.max_commanded_force - 10.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn overspeed_and_nan_force_retract() {
+        let mut s = stage();
+        let mut i = input(Vec3::ZERO, Vec3::ZERO);
+        i.robot.twist.linear = Vec3::new(0.25, 0.0, 0.0);
+        assert_eq!(s.filter(&RobotCommand::hold(), &i), Verdict::Retract);
+        assert!(matches!(s.events[0].cause, Cause::Overspeed { .. }));
+        let i = input(Vec3::new(f64::NAN, 0.0, 0.0), Vec3::ZERO);
+        assert_eq!(s.filter(&RobotCommand::hold(), &i), Verdict::Retract);
+        assert!(matches!(s.events[1].cause, Cause::ForceLimit { .. }));
+    }
+
+    #[test]
+    fn the_largest_measured_force_is_tracked_per_palpation() {
+        let mut s = stage();
+        s.begin_palpation(0.0);
+        for f in [1.0, 7.5, 3.0] {
+            s.check_state(&input(Vec3::new(0.0, 0.0, -f), Vec3::ZERO));
+        }
+        assert_eq!(s.max_measured_force, 7.5);
+        s.begin_palpation(1.0);
+        assert_eq!(s.max_measured_force, 0.0);
+    }
+
+    #[test]
     fn retract_backs_off_along_the_tool_axis() {
         let s = stage();
         // tool z = −x (rotation of +90° about y maps z to +x; −90° maps z to −x)

@@ -1,0 +1,685 @@
+//! One palpation as a state machine: approach → descend → indent → [contour] → retract → done.
+//!
+//! * **approach**: lift along the target's normal if the tip is below the approach plane, then a
+//!   minimum-jerk move to `approach_height_m` above the cell along its normal while the tool
+//!   turns so that its axis is `−n`; it ends once the tip is there and aligned.
+//! * **descend**: the set point moves along `−n` at `descend_speed_m_s` until `f_z` reaches
+//!   `contact_force_n` (first contact, recorded), or gives up after `approach_height_m +
+//!   max_displacement_m` of travel without contact.
+//! * **indent**: the set point moves on at `indent_speed_m_s`; it stops at `f_z ≥ f_thres` or
+//!   `d_z ≥ max_displacement_m` (or when the tip stalls). The cell is a hit when
+//!   `f_z > f_thres` and `d_z < d_thres`; `k = f_z / d_z` at the stop.
+//! * **contour** (contour following only, hits only): the clamped impedance law with the
+//!   minimum-jerk oscillation and a steady push along `−n`, until `d_z > d_thres` and
+//!   `f_z < f_thres` (the tumor–muscle boundary) or the timeout.
+//! * **retract**: a minimum-jerk move back along `+n` to `approach_height_m` above the contact
+//!   plane, then done.
+//!
+//! Every motion is commanded as a Cartesian force (the robot's wrench mode) from the
+//! operational-space PD or, in contour following, the clamped impedance law. Units: SI.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use seebelow_sdk::types::{
+    ControlInput, GridCell, Observation, RobotCommand, StrategyStatus, StrategyStep, Vec3,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::impedance::{CartesianPd, ClampedImpedance};
+use crate::minjerk::{Move, Oscillation};
+use crate::probe::{Indentation, is_tumor, stiffness};
+use crate::{ControlError, check_nonneg, check_pos};
+
+/// Probing parameters (`[strategy.probe]`), shared by both strategies.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProbeConfig {
+    /// Height above the cell, along its normal, where descents start and retracts end (m).
+    pub approach_height_m: f64,
+    /// Peak speed of approach moves (m/s).
+    pub approach_speed_m_s: f64,
+    /// Speed of the set point from the approach height down to first contact (m/s).
+    pub descend_speed_m_s: f64,
+    /// Speed of the set point while indenting (m/s).
+    pub indent_speed_m_s: f64,
+    /// Peak speed of the retract move (m/s).
+    pub retract_speed_m_s: f64,
+    /// Force along the tool axis that marks first contact (N).
+    pub contact_force_n: f64,
+    /// Force threshold f_thres (N).
+    pub force_threshold_n: f64,
+    /// Displacement threshold d_thres (m): hits stop before it.
+    pub depth_threshold_m: f64,
+    /// Maximum probe displacement since contact (m).
+    pub max_displacement_m: f64,
+    /// Largest angle between the tool axis and `−n` at which the descent may start (rad).
+    pub align_tolerance_rad: f64,
+    /// Operational-space stiffness K_p (N/m).
+    pub kp_n_per_m: f64,
+    /// Operational-space damping K_d (N·s/m).
+    pub kd_n_s_per_m: f64,
+    /// Largest force the operational-space controller commands (N).
+    pub max_force_n: f64,
+}
+
+impl Default for ProbeConfig {
+    fn default() -> Self {
+        Self {
+            approach_height_m: 0.010,
+            approach_speed_m_s: 0.05,
+            descend_speed_m_s: 0.01,
+            indent_speed_m_s: 0.01,
+            retract_speed_m_s: 0.05,
+            contact_force_n: 0.1,
+            force_threshold_n: 5.0,
+            depth_threshold_m: DEFAULT_DEPTH_THRESHOLD_M,
+            max_displacement_m: 0.021,
+            align_tolerance_rad: 0.02,
+            kp_n_per_m: 10_000.0,
+            kd_n_s_per_m: 270.0,
+            max_force_n: 8.0,
+        }
+    }
+}
+
+/// Default d_thres (m), from the simulator's default layers (see `docs/control.md`).
+pub const DEFAULT_DEPTH_THRESHOLD_M: f64 = 0.015;
+
+impl ProbeConfig {
+    /// Checks every value, naming the first bad key.
+    pub fn validate(&self) -> Result<(), ControlError> {
+        check_pos("probe.approach_height_m", self.approach_height_m)?;
+        check_pos("probe.approach_speed_m_s", self.approach_speed_m_s)?;
+        check_pos("probe.descend_speed_m_s", self.descend_speed_m_s)?;
+        check_pos("probe.indent_speed_m_s", self.indent_speed_m_s)?;
+        check_pos("probe.retract_speed_m_s", self.retract_speed_m_s)?;
+        check_pos("probe.contact_force_n", self.contact_force_n)?;
+        check_pos("probe.force_threshold_n", self.force_threshold_n)?;
+        check_pos("probe.depth_threshold_m", self.depth_threshold_m)?;
+        check_pos("probe.max_displacement_m", self.max_displacement_m)?;
+        check_pos("probe.align_tolerance_rad", self.align_tolerance_rad)?;
+        check_nonneg("probe.kp_n_per_m", self.kp_n_per_m)?;
+        check_nonneg("probe.kd_n_s_per_m", self.kd_n_s_per_m)?;
+        check_pos("probe.max_force_n", self.max_force_n)?;
+        if self.contact_force_n >= self.force_threshold_n {
+            return Err(ControlError::config(
+                "probe.contact_force_n",
+                "contact_force_n must be below force_threshold_n",
+            ));
+        }
+        if self.kp_n_per_m <= 0.0 {
+            return Err(ControlError::config(
+                "probe.kp_n_per_m",
+                "kp_n_per_m must be positive",
+            ));
+        }
+        Ok(())
+    }
+
+    fn pd(&self) -> CartesianPd {
+        CartesianPd {
+            kp_n_per_m: self.kp_n_per_m,
+            kd_n_s_per_m: self.kd_n_s_per_m,
+            max_force_n: self.max_force_n,
+        }
+    }
+}
+
+/// Contour-following parameters (`[strategy.contour]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContourConfig {
+    /// Oscillation amplitude A (m).
+    pub amplitude_m: f64,
+    /// Period of one back-and-forth oscillation (s).
+    pub period_s: f64,
+    /// Phase lag of the y oscillation behind the x oscillation, as a fraction of the period.
+    pub phase_y: f64,
+    /// Rate at which the desired position `p_d = p(t) + Δp_xy(t)` is updated (Hz).
+    pub update_hz: f64,
+    /// Rate at which trace waypoints are emitted (Hz).
+    pub waypoint_hz: f64,
+    /// Impedance stiffness K_p (N/m).
+    pub kp_n_per_m: f64,
+    /// Impedance damping K_d (N·s/m).
+    pub kd_n_s_per_m: f64,
+    /// Pose-error bound E_thres (m).
+    pub e_thres_m: f64,
+    /// Depth of the desired position below the tip along `−n`: the steady push (m).
+    pub push_m: f64,
+    /// Longest contour following before it is ended (s).
+    pub timeout_s: f64,
+}
+
+impl Default for ContourConfig {
+    fn default() -> Self {
+        Self {
+            amplitude_m: 0.001,
+            period_s: 0.25,
+            phase_y: 0.25,
+            update_hz: 80.0,
+            waypoint_hz: 80.0,
+            kp_n_per_m: 100_000.0,
+            kd_n_s_per_m: 40.0,
+            e_thres_m: 5e-5,
+            push_m: 0.002,
+            timeout_s: 7.0,
+        }
+    }
+}
+
+impl ContourConfig {
+    /// Checks every value, naming the first bad key.
+    pub fn validate(&self) -> Result<(), ControlError> {
+        check_pos("contour.amplitude_m", self.amplitude_m)?;
+        check_pos("contour.period_s", self.period_s)?;
+        if !(self.phase_y.is_finite() && (0.0..1.0).contains(&self.phase_y)) {
+            return Err(ControlError::config(
+                "contour.phase_y",
+                "phase_y must be in [0, 1)",
+            ));
+        }
+        check_pos("contour.update_hz", self.update_hz)?;
+        check_pos("contour.waypoint_hz", self.waypoint_hz)?;
+        check_nonneg("contour.kp_n_per_m", self.kp_n_per_m)?;
+        check_nonneg("contour.kd_n_s_per_m", self.kd_n_s_per_m)?;
+        check_pos("contour.e_thres_m", self.e_thres_m)?;
+        check_nonneg("contour.push_m", self.push_m)?;
+        check_pos("contour.timeout_s", self.timeout_s)
+    }
+
+    /// The clamped impedance law at control period `period` (s).
+    pub fn law(&self, period: f64) -> ClampedImpedance {
+        ClampedImpedance {
+            kp: self.kp_n_per_m,
+            kd: self.kd_n_s_per_m,
+            e_thres: self.e_thres_m,
+            period,
+        }
+    }
+
+    /// The admissible force f_adm at control period `period` (s) (N).
+    pub fn f_adm(&self, period: f64) -> f64 {
+        self.law(period).f_adm()
+    }
+}
+
+/// Where a palpation is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Phase {
+    /// Not started.
+    #[default]
+    Idle,
+    /// Moving above the cell and aligning the tool.
+    Approach,
+    /// Moving down along `−n` until contact.
+    Descend,
+    /// Indenting until the force or displacement limit.
+    Indent,
+    /// Contour following on the tumor.
+    Contour,
+    /// Backing off along `+n`.
+    Retract,
+    /// Finished; the outcome is ready.
+    Done,
+}
+
+/// Why contour following ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ContourEnd {
+    /// `d_z > d_thres` and `f_z < f_thres`: the tumor–muscle boundary.
+    Boundary,
+    /// The timeout.
+    Timeout,
+}
+
+/// One palpation: call [`Palpation::begin`], then [`Palpation::step`] every control tick until
+/// it reports done, then read [`Palpation::outcome`].
+#[derive(Clone, Debug)]
+pub struct Palpation {
+    probe: ProbeConfig,
+    contour: Option<ContourConfig>,
+    phase: Phase,
+    t_begin: f64,
+    t_phase: f64,
+    t_last: f64,
+    normal: Vector3<f64>,
+    axis_x: Vector3<f64>,
+    axis_y: Vector3<f64>,
+    orientation: UnitQuaternion<f64>,
+    above: Vector3<f64>,
+    moves: Vec<Move>,
+    move_t0: f64,
+    set_point: Vector3<f64>,
+    ind: Indentation,
+    end_force: f64,
+    end_depth: f64,
+    hit: bool,
+    law: Option<ClampedImpedance>,
+    desired: Vector3<f64>,
+    next_update: f64,
+    next_waypoint: f64,
+    contour_end: Option<ContourEnd>,
+    waypoints: u32,
+}
+
+impl Palpation {
+    /// A palpation controller; `contour` enables contour following after hits.
+    pub fn new(probe: ProbeConfig, contour: Option<ContourConfig>) -> Result<Self, ControlError> {
+        probe.validate()?;
+        if let Some(c) = &contour {
+            c.validate()?;
+        }
+        Ok(Self {
+            probe,
+            contour,
+            phase: Phase::Idle,
+            t_begin: 0.0,
+            t_phase: 0.0,
+            t_last: 0.0,
+            normal: Vector3::z(),
+            axis_x: Vector3::x(),
+            axis_y: Vector3::y(),
+            orientation: UnitQuaternion::identity(),
+            above: Vector3::zeros(),
+            moves: Vec::new(),
+            move_t0: 0.0,
+            set_point: Vector3::zeros(),
+            ind: Indentation::new(-Vector3::z(), 0.1, Vector3::zeros()),
+            end_force: 0.0,
+            end_depth: 0.0,
+            hit: false,
+            law: None,
+            desired: Vector3::zeros(),
+            next_update: 0.0,
+            next_waypoint: 0.0,
+            contour_end: None,
+            waypoints: 0,
+        })
+    }
+
+    /// The probing parameters.
+    pub fn probe(&self) -> &ProbeConfig {
+        &self.probe
+    }
+
+    /// The contour-following parameters, when enabled.
+    pub fn contour(&self) -> Option<&ContourConfig> {
+        self.contour.as_ref()
+    }
+
+    /// The current phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// Why contour following ended, if it ran.
+    pub fn contour_end(&self) -> Option<ContourEnd> {
+        self.contour_end
+    }
+
+    /// Waypoints emitted in this palpation.
+    pub fn waypoints(&self) -> u32 {
+        self.waypoints
+    }
+
+    /// Starts a palpation of `target` from the state in `input`.
+    pub fn begin(&mut self, target: &GridCell, input: &ControlInput) -> Result<(), ControlError> {
+        let n = target.normal.na();
+        let n = n
+            .try_normalize(1e-9)
+            .filter(|v| v.iter().all(|c| c.is_finite()))
+            .ok_or_else(|| {
+                ControlError::input(format!(
+                    "cell normal {:?} is not a unit vector",
+                    target.normal
+                ))
+            })?;
+        if !target.point.is_finite() {
+            return Err(ControlError::input(format!(
+                "cell point {:?} is not finite",
+                target.point
+            )));
+        }
+        if !input.robot.pose.is_finite() {
+            return Err(ControlError::input("robot pose is not finite"));
+        }
+        if !(input.dt > 0.0 && input.dt.is_finite()) {
+            return Err(ControlError::input(format!(
+                "control period {} is not positive",
+                input.dt
+            )));
+        }
+        let (ax, ay) = tangent_axes(&n);
+        self.normal = n;
+        self.axis_x = ax;
+        self.axis_y = ay;
+        self.orientation = tool_orientation(&input.robot.pose.orientation.na(), &n);
+        self.above = target.point.na() + n * self.probe.approach_height_m;
+        let p = input.robot.pose.position.na();
+        // Lift to the approach plane first when the tip is below it.
+        let lift = p + n * (self.above - p).dot(&n).max(0.0);
+        let v = self.probe.approach_speed_m_s;
+        self.moves = vec![
+            Move::with_peak_speed(p, lift, v, 0.0),
+            Move::with_peak_speed(lift, self.above, v, 0.05),
+        ];
+        self.moves.retain(|m| m.duration > 0.0);
+        self.t_begin = input.t;
+        self.t_phase = input.t;
+        self.t_last = input.t;
+        self.move_t0 = input.t;
+        self.ind = Indentation::new(-n, self.probe.contact_force_n, p);
+        self.end_force = 0.0;
+        self.end_depth = 0.0;
+        self.hit = false;
+        self.law = self.contour.as_ref().map(|c| c.law(input.dt));
+        self.contour_end = None;
+        self.waypoints = 0;
+        self.set_point = p;
+        self.phase = Phase::Approach;
+        Ok(())
+    }
+
+    /// One control tick.
+    pub fn step(&mut self, input: &ControlInput) -> StrategyStep {
+        let t = input.t;
+        self.t_last = t;
+        let p = input.robot.pose.position.na();
+        let v = input.robot.twist.linear.na();
+        let f_z = -input.force.force.z;
+        let pd = self.probe.pd();
+        let mut waypoint = None;
+        let force = match self.phase {
+            Phase::Idle | Phase::Done => Vector3::zeros(),
+            Phase::Approach => {
+                let (p_d, v_d, finished) = self.track_moves(t);
+                let tool_z = input.robot.pose.orientation.na() * Vector3::z();
+                let aligned = tool_z.angle(&-self.normal) <= self.probe.align_tolerance_rad;
+                let there = (p - self.above).norm() < 1e-3;
+                let late = t - self.t_phase > self.total_move_time() + 3.0;
+                if finished && ((aligned && there) || late) {
+                    self.enter(Phase::Descend, t);
+                    self.set_point = self.above;
+                }
+                pd.force(&p, &v, &p_d, &v_d)
+            }
+            Phase::Descend => {
+                let axis = -self.normal;
+                let s = self.probe.descend_speed_m_s * (t - self.t_phase);
+                self.set_point = self.above + axis * s;
+                let v_d = axis * self.probe.descend_speed_m_s;
+                self.ind.update(&p, f_z);
+                if self.ind.contact.is_some() {
+                    self.enter(Phase::Indent, t);
+                } else if s > self.probe.approach_height_m + self.probe.max_displacement_m {
+                    // Nothing there: report no contact.
+                    self.finish_indent(0.0, 0.0, t, &p);
+                }
+                pd.force(&p, &v, &self.set_point, &v_d)
+            }
+            Phase::Indent => {
+                let axis = -self.normal;
+                let v_i = self.probe.indent_speed_m_s;
+                self.set_point += axis * (v_i * input.dt);
+                let d = self.ind.update(&p, f_z);
+                let lead = (self.set_point - p).dot(&axis);
+                let stalled = lead > self.probe.max_force_n / self.probe.kp_n_per_m + 0.005;
+                if f_z >= self.probe.force_threshold_n
+                    || d >= self.probe.max_displacement_m
+                    || stalled
+                {
+                    self.finish_indent(f_z, d, t, &p);
+                    if self.phase == Phase::Contour {
+                        waypoint = Some(p);
+                        self.waypoints += 1;
+                        self.next_waypoint = t + 1.0 / self.contour_cfg().waypoint_hz;
+                    }
+                }
+                pd.force(&p, &v, &self.set_point, &(axis * v_i))
+            }
+            Phase::Contour => {
+                let cfg = self.contour_cfg().clone();
+                let tc = t - self.t_phase;
+                if t + 1e-9 >= self.next_update {
+                    let dx = self.osc(&cfg).offset(tc);
+                    let dy = self.osc(&cfg).offset(tc + cfg.phase_y * cfg.period_s);
+                    self.desired =
+                        p + self.axis_x * dx + self.axis_y * dy - self.normal * cfg.push_m;
+                    self.next_update += 1.0 / cfg.update_hz;
+                }
+                if t + 1e-9 >= self.next_waypoint {
+                    waypoint = Some(p);
+                    self.waypoints += 1;
+                    self.next_waypoint += 1.0 / cfg.waypoint_hz;
+                }
+                let vx = self.osc(&cfg).velocity(tc);
+                let vy = self.osc(&cfg).velocity(tc + cfg.phase_y * cfg.period_s);
+                let v_d = self.axis_x * vx + self.axis_y * vy;
+                let d = self.ind.update(&p, f_z);
+                let end = if d > self.probe.depth_threshold_m && f_z < self.probe.force_threshold_n
+                {
+                    Some(ContourEnd::Boundary)
+                } else if tc >= cfg.timeout_s {
+                    Some(ContourEnd::Timeout)
+                } else {
+                    None
+                };
+                let law = self.law.unwrap_or_else(|| cfg.law(input.dt));
+                let f = law.force(&(self.desired - p), &(v_d - v));
+                if let Some(end) = end {
+                    self.contour_end = Some(end);
+                    if waypoint.is_none() {
+                        waypoint = Some(p);
+                        self.waypoints += 1;
+                    }
+                    self.start_retract(&p, t);
+                }
+                f
+            }
+            Phase::Retract => {
+                let (p_d, v_d, finished) = self.track_moves(t);
+                let there = (p - p_d).norm() < 1e-3;
+                if finished && (there || t - self.t_phase > self.total_move_time() + 1.0) {
+                    self.enter(Phase::Done, t);
+                }
+                pd.force(&p, &v, &p_d, &v_d)
+            }
+        };
+        let mut command = RobotCommand::wrench(Vec3::from(force), self.orientation.into());
+        command.target.position = Vec3::from(self.set_point);
+        StrategyStep {
+            command,
+            status: if self.phase == Phase::Done {
+                StrategyStatus::Done
+            } else {
+                StrategyStatus::Running
+            },
+            emit_waypoint: waypoint.is_some() as u8,
+            waypoint: waypoint.map_or(Vec3::ZERO, Vec3::from),
+        }
+    }
+
+    /// The observation so far (complete once the phase is [`Phase::Done`]); `cell` is 0.
+    pub fn outcome(&self) -> Observation {
+        let contact = self.ind.contact.unwrap_or(self.ind.deepest);
+        Observation {
+            cell: 0,
+            stiffness: stiffness(self.end_force, self.end_depth),
+            hit: self.hit as u8,
+            contact: Vec3::from(contact),
+            deepest: Vec3::from(self.ind.deepest),
+            max_force: self.ind.max_force,
+            displacement: self.end_depth,
+            duration: self.t_last - self.t_begin,
+        }
+    }
+
+    fn contour_cfg(&self) -> &ContourConfig {
+        // Only called in the contour phase, which is entered only with a config.
+        static DEFAULT: std::sync::OnceLock<ContourConfig> = std::sync::OnceLock::new();
+        self.contour
+            .as_ref()
+            .unwrap_or_else(|| DEFAULT.get_or_init(ContourConfig::default))
+    }
+
+    fn osc(&self, cfg: &ContourConfig) -> Oscillation {
+        Oscillation {
+            amplitude: cfg.amplitude_m,
+            period: cfg.period_s,
+        }
+    }
+
+    fn enter(&mut self, phase: Phase, t: f64) {
+        self.phase = phase;
+        self.t_phase = t;
+    }
+
+    fn total_move_time(&self) -> f64 {
+        self.moves.iter().map(|m| m.duration).sum()
+    }
+
+    /// Set point and its velocity along the queued moves, and whether they are all done.
+    fn track_moves(&self, t: f64) -> (Vector3<f64>, Vector3<f64>, bool) {
+        let mut s = t - self.move_t0;
+        for m in &self.moves {
+            if s < m.duration {
+                return (m.position(s), m.velocity(s), false);
+            }
+            s -= m.duration;
+        }
+        match self.moves.last() {
+            Some(m) => (m.to, Vector3::zeros(), true),
+            None => (self.set_point, Vector3::zeros(), true),
+        }
+    }
+
+    fn finish_indent(&mut self, f_z: f64, d: f64, t: f64, p: &Vector3<f64>) {
+        self.end_force = f_z;
+        self.end_depth = d;
+        self.hit = self.ind.contact.is_some()
+            && is_tumor(
+                f_z,
+                d,
+                self.probe.force_threshold_n,
+                self.probe.depth_threshold_m,
+            );
+        if self.hit && self.contour.is_some() {
+            self.enter(Phase::Contour, t);
+            self.next_update = t;
+            self.next_waypoint = t;
+            self.desired = self.set_point;
+        } else {
+            self.start_retract(p, t);
+        }
+    }
+
+    fn start_retract(&mut self, p: &Vector3<f64>, t: f64) {
+        // Back along +n to the approach height above the contact plane (or the start plane).
+        let reference = self
+            .ind
+            .contact
+            .unwrap_or(self.above - self.normal * self.probe.approach_height_m);
+        let rise = (reference - p).dot(&self.normal).max(0.0) + self.probe.approach_height_m;
+        let to = p + self.normal * rise;
+        self.moves = vec![Move::with_peak_speed(
+            *p,
+            to,
+            self.probe.retract_speed_m_s,
+            0.05,
+        )];
+        self.move_t0 = t;
+        self.set_point = to;
+        self.enter(Phase::Retract, t);
+    }
+}
+
+/// Tangent axes of a surface with unit normal `n`: the base x and y axes projected onto the
+/// tangent plane (Gram–Schmidt), so that they are the grid's axes for an axis-aligned grid.
+pub fn tangent_axes(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let x = Vector3::x() - n * n.x;
+    let x = x
+        .try_normalize(1e-6)
+        .unwrap_or_else(|| (Vector3::y() - n * n.y).normalize());
+    let y = n.cross(&x);
+    (x, y)
+}
+
+/// The tool orientation whose z axis is `−n`, reached from `current` by the shortest rotation.
+pub fn tool_orientation(current: &UnitQuaternion<f64>, n: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let z = current * Vector3::z();
+    let want = -n;
+    let turn = UnitQuaternion::rotation_between(&z, &want).unwrap_or_else(|| {
+        // Antiparallel: turn by π about any axis perpendicular to z.
+        let (ax, _) = tangent_axes(&z);
+        UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(ax), std::f64::consts::PI)
+    });
+    turn * current
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tool_orientation_points_the_probe_into_the_surface() {
+        let q0 = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+        for n in [
+            Vector3::z(),
+            Vector3::new(0.0, 0.3, 1.0).normalize(),
+            Vector3::new(-0.2, 0.1, 1.0).normalize(),
+            -Vector3::z(),
+        ] {
+            let q = tool_orientation(&q0, &n);
+            assert!((q * Vector3::z() + n).norm() < 1e-9, "{n:?}");
+        }
+        // already aligned: unchanged
+        let q = tool_orientation(&q0, &Vector3::z());
+        assert!(q.angle_to(&q0) < 1e-12);
+    }
+
+    #[test]
+    fn tangent_axes_are_orthonormal_and_follow_the_base_axes() {
+        let n = Vector3::new(0.0, 0.2, 1.0).normalize();
+        let (x, y) = tangent_axes(&n);
+        assert!(x.dot(&n).abs() < 1e-12 && y.dot(&n).abs() < 1e-12 && x.dot(&y).abs() < 1e-12);
+        assert!((x.norm() - 1.0).abs() < 1e-12 && (y.norm() - 1.0).abs() < 1e-12);
+        assert!((x - Vector3::x()).norm() < 1e-12);
+        let (x, y) = tangent_axes(&Vector3::z());
+        assert_eq!((x, y), (Vector3::x(), Vector3::y()));
+        let (x, _) = tangent_axes(&Vector3::x());
+        assert!(x.dot(&Vector3::x()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn configs_reject_bad_values_by_key() {
+        let p = ProbeConfig {
+            indent_speed_m_s: 0.0,
+            ..Default::default()
+        };
+        let e = Palpation::new(p, None).unwrap_err();
+        assert!(e.to_string().contains("probe.indent_speed_m_s"), "{e}");
+        let p = ProbeConfig {
+            contact_force_n: 6.0,
+            ..Default::default()
+        };
+        assert!(
+            Palpation::new(p, None)
+                .unwrap_err()
+                .to_string()
+                .contains("contact_force_n")
+        );
+        let c = ContourConfig {
+            e_thres_m: f64::NAN,
+            ..Default::default()
+        };
+        let e = Palpation::new(ProbeConfig::default(), Some(c)).unwrap_err();
+        assert!(e.to_string().contains("contour.e_thres_m"), "{e}");
+    }
+
+    #[test]
+    fn default_admissible_force_is_in_the_papers_range() {
+        let f = ContourConfig::default().f_adm(1e-3);
+        assert!((5.0..=10.0).contains(&f), "{f}");
+        assert!(ProbeConfig::default().max_force_n <= f);
+    }
+}

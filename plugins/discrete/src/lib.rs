@@ -1,0 +1,63 @@
+//! `discrete`: the paper's discrete probing strategy.
+//!
+//! Each palpation moves above the target cell along its normal, turns the probe to `−n`,
+//! descends to first contact (force threshold), indents until `f_z ≥ f_thres` or
+//! `d_z ≥ max_displacement_m`, retracts and reports the [`Observation`]: stiffness
+//! `k = f_z / d_z`, the tumor test `f_z > f_thres ∧ d_z < d_thres`, the contact and deepest
+//! points, the largest force, the displacement and the duration. It emits no waypoints: the
+//! runtime takes a hit's reconstruction point from `Observation.deepest`.
+//!
+//! The state machine and control laws are `seebelow_control::palpation`; parameters and
+//! equations are in `docs/control.md`.
+
+use seebelow_control::ControlError;
+use seebelow_control::palpation::{Palpation, ProbeConfig};
+use seebelow_sdk::serde::{Deserialize, Serialize};
+use seebelow_sdk::*;
+
+/// Config of [`Discrete`]: the `[strategy.probe]` table.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(crate = "seebelow_sdk::serde", deny_unknown_fields, default)]
+pub struct DiscreteConfig {
+    /// Probing parameters.
+    pub probe: ProbeConfig,
+}
+
+/// The discrete probing strategy.
+pub struct Discrete {
+    palpation: Palpation,
+}
+
+/// A control-stage error as a plugin error (config errors keep their key).
+pub fn plugin_error(e: ControlError) -> PluginError {
+    match e {
+        ControlError::Config { key, message } => PluginError::config(key, message),
+        ControlError::Input(m) => PluginError::input(m),
+    }
+}
+
+impl Plugin for Discrete {
+    type Config = DiscreteConfig;
+    const NAME: &'static str = "discrete";
+    const DESCRIPTION: &'static str =
+        "Discrete probing: indent along the normal to the force threshold, report stiffness";
+    fn new(config: Self::Config, _: &Context) -> PluginResult<Self> {
+        Ok(Self {
+            palpation: Palpation::new(config.probe, None).map_err(plugin_error)?,
+        })
+    }
+}
+
+impl PalpationStrategy for Discrete {
+    fn begin(&mut self, target: &GridCell, input: &ControlInput) -> PluginResult<()> {
+        self.palpation.begin(target, input).map_err(plugin_error)
+    }
+    fn step(&mut self, input: &ControlInput) -> PluginResult<StrategyStep> {
+        Ok(self.palpation.step(input))
+    }
+    fn outcome(&mut self) -> PluginResult<Observation> {
+        Ok(self.palpation.outcome())
+    }
+}
+
+seebelow_sdk::export_plugins!(strategy: Discrete);
