@@ -1,0 +1,343 @@
+//! `gp-height` through its trait: hemisphere caps with a known tip offset, planes, the
+//! footprint lattice, degenerate inputs and config errors.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use seebelow_geometry::eval::{EvalParams, evaluate};
+use seebelow_plugin_reconstruct_gp::{GpHeight, GpHeightConfig};
+use seebelow_sdk::{
+    Context, ErrorKind, GridInfo, Mesh, Plugin, Pose, Quat, Reconstructor, Vec3, parse_config,
+};
+
+const R: f64 = 0.01;
+const OFFSET: f64 = 0.005;
+const MAX_POLAR: f64 = 1.2; // rad, ≈ 69°: the slope the palpation still reaches
+
+struct Scene {
+    centre: Vector3<f64>,
+    rot: UnitQuaternion<f64>,
+}
+
+impl Scene {
+    fn to_base(&self, local: Vector3<f64>) -> Vec3 {
+        Vec3::from(self.centre + self.rot * local)
+    }
+    fn grid(&self) -> GridInfo {
+        GridInfo {
+            nu: 20,
+            nv: 20,
+            dx: 0.002,
+            dy: 0.002,
+            frame: Pose {
+                // The lattice origin sits at a corner, 20 mm off the cap's axis.
+                position: self.to_base(Vector3::new(-0.02, -0.02, -0.003)),
+                orientation: Quat::from(self.rot),
+            },
+        }
+    }
+    /// The true cap (polar angle ≤ MAX_POLAR) as a fine mesh.
+    fn cap(&self) -> Mesh {
+        let (rings, sectors) = (24u32, 96u32);
+        let mut vertices = vec![self.to_base(Vector3::new(0.0, 0.0, R))];
+        for i in 1..=rings {
+            let polar = MAX_POLAR * i as f64 / rings as f64;
+            for j in 0..sectors {
+                let az = std::f64::consts::TAU * j as f64 / sectors as f64;
+                vertices.push(self.to_base(
+                    R * Vector3::new(polar.sin() * az.cos(), polar.sin() * az.sin(), polar.cos()),
+                ));
+            }
+        }
+        let id = |i: u32, j: u32| 1 + (i - 1) * sectors + j % sectors;
+        let mut triangles = Vec::new();
+        for j in 0..sectors {
+            triangles.push([0, id(1, j), id(1, j + 1)]);
+        }
+        for i in 1..rings {
+            for j in 0..sectors {
+                triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        Mesh {
+            vertices,
+            triangles,
+        }
+    }
+    /// Tip-centre points: uniform by area over the cap's directions, at radius R + OFFSET,
+    /// with 0.2 mm Gaussian noise.
+    fn tip_points(&self, n: usize, seed: u64) -> Vec<Vec3> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, 0.0002).unwrap();
+        let c0 = MAX_POLAR.cos();
+        (0..n)
+            .map(|_| {
+                let cz = c0 + (1.0 - c0) * rng.random::<f64>();
+                let s = (1.0 - cz * cz).sqrt();
+                let az = std::f64::consts::TAU * rng.random::<f64>();
+                let d = Vector3::new(s * az.cos(), s * az.sin(), cz);
+                let e = Vector3::new(
+                    noise.sample(&mut rng),
+                    noise.sample(&mut rng),
+                    noise.sample(&mut rng),
+                );
+                self.to_base((R + OFFSET) * d + e)
+            })
+            .collect()
+    }
+}
+
+fn upright() -> Scene {
+    Scene {
+        centre: Vector3::new(0.5, 0.02, -0.015),
+        rot: UnitQuaternion::identity(),
+    }
+}
+
+fn tilted() -> Scene {
+    Scene {
+        centre: Vector3::new(0.45, -0.03, 0.01),
+        rot: UnitQuaternion::from_euler_angles(0.35, -0.2, 0.8),
+    }
+}
+
+fn plugin(text: &str) -> GpHeight {
+    let cfg: GpHeightConfig = parse_config(text).expect("config");
+    GpHeight::new(cfg, &Context::new(3, 0)).expect("plugin")
+}
+
+fn tri_normal(m: &Mesh, t: &[u32; 3]) -> Vector3<f64> {
+    let [a, b, c] = t.map(|i| m.vertices[i as usize].na());
+    (b - a).cross(&(c - a)).normalize()
+}
+
+/// A square lattice of `n × n` points with spacing `s` on the plane `h = ax + by + c` of the
+/// scene's frame.
+fn plane_points(scene: &Scene, n: usize, s: f64, (a, b, c): (f64, f64, f64)) -> Vec<Vec3> {
+    let mut p = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let (x, y) = (i as f64 * s, j as f64 * s);
+            p.push(scene.to_base(Vector3::new(x, y, a * x + b * y + c)));
+        }
+    }
+    p
+}
+
+#[test]
+fn offset_corrected_cap_scores_above_point_nine() {
+    for scene in [upright(), tilted()] {
+        let points = scene.tip_points(400, 5);
+        let truth = scene.cap();
+        let params = EvalParams::default();
+
+        let mut p = plugin("offset_correction_m = 0.005\n");
+        let corrected = p.reconstruct(&points, &scene.grid()).unwrap();
+        assert!(
+            corrected.triangles.len() > 500,
+            "{}",
+            corrected.triangles.len()
+        );
+        let e = evaluate(&corrected, &truth, &params).unwrap();
+        eprintln!(
+            "corrected: world {:?}\ncentred {:?}\nhyper {:?}",
+            e.world,
+            e.centred,
+            p.last_hyper()
+        );
+        assert!(e.world.fscore > 0.9, "{:?}", e.world);
+        assert!(e.centred.fscore > 0.9, "{:?}", e.centred);
+
+        let raw = plugin("").reconstruct(&points, &scene.grid()).unwrap();
+        let e = evaluate(&raw, &truth, &params).unwrap();
+        eprintln!("raw: world {:?}\ncentred {:?}", e.world, e.centred);
+        assert!(e.world.fscore < 0.1, "{:?}", e.world);
+    }
+}
+
+#[test]
+fn a_tilted_plane_is_reproduced_and_faces_outward() {
+    let scene = tilted();
+    let (a, b, c) = (0.2, -0.1, 0.004);
+    let points = plane_points(&scene, 12, 0.002, (a, b, c));
+    let m = plugin("").reconstruct(&points, &scene.grid()).unwrap();
+    assert!(!m.triangles.is_empty());
+    let mut worst: f64 = 0.0;
+    for v in &m.vertices {
+        let l = scene.rot.inverse_transform_vector(&(v.na() - scene.centre));
+        worst = worst.max((l.z - (a * l.x + b * l.y + c)).abs());
+    }
+    eprintln!("plane: worst height error {worst}");
+    assert!(worst < 0.1e-3, "{worst}");
+    let plane_n = scene.rot * Vector3::new(-a, -b, 1.0).normalize();
+    for t in &m.triangles {
+        assert!(tri_normal(&m, t).dot(&plane_n) > 0.999);
+    }
+}
+
+#[test]
+fn the_lattice_covers_the_footprint_only() {
+    let scene = upright();
+    let points = scene.tip_points(200, 8);
+    let fr = 0.002;
+    let s = 0.0005;
+    let m = plugin(&format!(
+        "footprint_radius_m = {fr}\nlattice_spacing_m = {s}\n"
+    ))
+    .reconstruct(&points, &scene.grid())
+    .unwrap();
+    let grid = scene.grid();
+    let to_plane = |p: &Vec3| {
+        let l = grid
+            .frame
+            .orientation
+            .na()
+            .inverse_transform_vector(&(p.na() - grid.frame.position.na()));
+        (l.x, l.y)
+    };
+    let pts: Vec<(f64, f64)> = points.iter().map(to_plane).collect();
+    for v in &m.vertices {
+        let (x, y) = to_plane(v);
+        // On the lattice: multiples of the spacing in the plane frame.
+        assert!(
+            ((x / s) - (x / s).round()).abs() < 1e-6 && ((y / s) - (y / s).round()).abs() < 1e-6
+        );
+        let d = pts
+            .iter()
+            .map(|(px, py)| ((px - x).powi(2) + (py - y).powi(2)).sqrt())
+            .fold(f64::INFINITY, f64::min);
+        assert!(d <= fr + 1e-12, "{d}");
+    }
+    // The points' plan is a disk of radius (R + OFFSET)·sin(MAX_POLAR) ≈ 14 mm; the lattice
+    // lies within it (convex hull) plus the footprint radius, and fills most of it.
+    let rim = (R + OFFSET) * MAX_POLAR.sin() + fr;
+    let max_nodes = std::f64::consts::PI * (rim + s).powi(2) / (s * s);
+    assert!(
+        (m.vertices.len() as f64) < max_nodes,
+        "{} vs {max_nodes}",
+        m.vertices.len()
+    );
+    assert!((m.vertices.len() as f64) > 0.8 * std::f64::consts::PI * (rim - fr).powi(2) / (s * s));
+}
+
+#[test]
+fn grid_normal_correction_moves_every_vertex_by_the_offset() {
+    let scene = tilted();
+    let points = plane_points(&scene, 10, 0.002, (0.1, 0.3, 0.0));
+    let raw = plugin("fit_hyper = false\n")
+        .reconstruct(&points, &scene.grid())
+        .unwrap();
+    let moved = plugin(
+        "fit_hyper = false\noffset_correction_m = 0.003\noffset_direction = \"grid_normal\"\n",
+    )
+    .reconstruct(&points, &scene.grid())
+    .unwrap();
+    assert_eq!(raw.triangles, moved.triangles);
+    let n = scene.rot * Vector3::z();
+    for (a, b) in raw.vertices.iter().zip(&moved.vertices) {
+        assert!(((a.na() - b.na()) - 0.003 * n).norm() < 1e-12);
+    }
+}
+
+#[test]
+fn fixed_hyper_parameters_are_used_as_given() {
+    let scene = upright();
+    let mut p = plugin("fit_hyper = false\nlength_scale_m = 0.007\nnoise_var = 0.01\n");
+    p.reconstruct(&scene.tip_points(50, 1), &scene.grid())
+        .unwrap();
+    let h = p.last_hyper().unwrap();
+    assert_eq!(
+        (h.length_scale, h.noise_var, h.signal_var),
+        (0.007, 0.01, 1.0)
+    );
+    let mut p = plugin("");
+    p.reconstruct(&scene.tip_points(50, 1), &scene.grid())
+        .unwrap();
+    let h = p.last_hyper().unwrap();
+    assert!(h.length_scale >= 0.001 && h.length_scale <= 0.05);
+}
+
+#[test]
+fn noisy_heights_are_smoothed_below_the_noise() {
+    let scene = upright();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let noise = Normal::new(0.0, 0.0005).unwrap();
+    let points: Vec<Vec3> = plane_points(&scene, 15, 0.0015, (0.0, 0.0, 0.0))
+        .into_iter()
+        .map(|p| Vec3::new(p.x, p.y, p.z + noise.sample(&mut rng)))
+        .collect();
+    let mut p = plugin("");
+    let m = p.reconstruct(&points, &scene.grid()).unwrap();
+    let rms = (m
+        .vertices
+        .iter()
+        .map(|v| (v.z - scene.centre.z).powi(2))
+        .sum::<f64>()
+        / m.vertices.len() as f64)
+        .sqrt();
+    eprintln!("noisy plane: surface rms {rms}, hyper {:?}", p.last_hyper());
+    // 225 samples of 0.5 mm noise: a flat fit is off by about 0.5/√225 = 0.03 mm.
+    assert!(rms < 0.1e-3, "{rms}");
+}
+
+#[test]
+fn degenerate_inputs_give_vertex_only_meshes_and_bad_ones_errors() {
+    let scene = upright();
+    let grid = scene.grid();
+    let mut p = plugin("offset_correction_m = 0.005\n");
+    assert!(p.reconstruct(&[], &grid).unwrap().is_empty());
+    let two = [Vec3::new(0.5, 0.0, 0.01), Vec3::new(0.501, 0.0, 0.01)];
+    let m = p.reconstruct(&two, &grid).unwrap();
+    assert!(m.triangles.is_empty());
+    assert!((m.vertices[1].z - 0.005).abs() < 1e-15);
+    assert!(p.last_hyper().is_none());
+    let line: Vec<Vec3> = (0..10)
+        .map(|i| Vec3::new(0.5 + i as f64 * 0.001, 0.0, 0.0))
+        .collect();
+    let m = p.reconstruct(&line, &grid).unwrap();
+    assert!(m.triangles.is_empty() && m.vertices.len() == 10);
+
+    let mut pts = scene.tip_points(10, 3);
+    pts[7].z = f64::INFINITY;
+    let err = p.reconstruct(&pts, &grid).unwrap_err();
+    assert_eq!(err.kind, ErrorKind::Input);
+    assert!(err.message.contains("point 7"), "{}", err.message);
+
+    let far = [
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(10.0, 0.0, 0.0),
+        Vec3::new(0.0, 10.0, 0.0),
+    ];
+    let err = p.reconstruct(&far, &grid).unwrap_err();
+    assert_eq!(err.kind, ErrorKind::Input);
+    assert!(err.message.contains("max_nodes"), "{}", err.message);
+}
+
+#[test]
+fn config_defaults_round_trip_and_bad_keys_are_named() {
+    let text = seebelow_sdk::toml::to_string(&GpHeightConfig::default()).unwrap();
+    let back: GpHeightConfig = parse_config(&text).unwrap();
+    assert_eq!(back, GpHeightConfig::default());
+    assert!(text.contains("kernel = \"matern52\""), "{text}");
+    let err = parse_config::<GpHeightConfig>("bogus = 1\n").unwrap_err();
+    assert_eq!(err.key.as_deref(), Some("bogus"));
+    for (text, key) in [
+        ("lattice_spacing_m = 0.0\n", "lattice_spacing_m"),
+        ("footprint_radius_m = -1.0\n", "footprint_radius_m"),
+        ("max_points = 2\n", "max_points"),
+        ("length_scale_m = nan\n", "length_scale_m"),
+        ("restarts = 0\n", "restarts"),
+        (
+            "length_scale_bounds_m = [0.01, 0.001]\n",
+            "length_scale_bounds_m",
+        ),
+        ("offset_correction_m = -0.001\n", "offset_correction_m"),
+    ] {
+        let cfg: GpHeightConfig = parse_config(text).unwrap();
+        let err = GpHeight::new(cfg, &Context::new(0, 0)).unwrap_err();
+        assert_eq!(err.kind, ErrorKind::Config);
+        assert_eq!(err.key.as_deref(), Some(key), "{text}");
+    }
+}
