@@ -1,0 +1,128 @@
+//! Writes the three plots on synthetic data into a directory (default `plots-demo`):
+//! `cargo run -p seebelow-plots --example demo -- OUT_DIR`.
+
+use seebelow_plots::{EstimateField, plot_estimate, plot_sweep, plot_waypoints};
+use seebelow_sdk::{CellEstimate, Grid, GridCell, GridInfo, Mesh, Pose, Vec3};
+
+fn grid(nu: u32, nv: u32) -> Grid {
+    let info = GridInfo {
+        nu,
+        nv,
+        dx: 0.002,
+        dy: 0.002,
+        frame: Pose::default(),
+    };
+    let cells = (0..info.len() as u32)
+        .map(|i| {
+            let (u, v) = info.uv(i);
+            GridCell {
+                u,
+                v,
+                point: Vec3::new(u as f64 * 0.002, v as f64 * 0.002, 0.0),
+                normal: Vec3::Z,
+                // A masked corner.
+                valid: u8::from(u + v > 3),
+            }
+        })
+        .collect();
+    Grid { info, cells }
+}
+
+fn estimates(g: &Grid) -> Vec<CellEstimate> {
+    g.cells
+        .iter()
+        .map(|c| {
+            let d = ((c.u as f64 - 12.0).powi(2) + (c.v as f64 - 8.0).powi(2)).sqrt();
+            let p = (-d * d / 20.0).exp();
+            CellEstimate {
+                mean: 200.0 + 3000.0 * p,
+                std: 50.0,
+                p_tumor: p,
+            }
+        })
+        .collect()
+}
+
+/// A 10 mm hemisphere as a ring mesh.
+fn cap(r: f64, lift: f64) -> Mesh {
+    let (rings, sectors) = (8u32, 32u32);
+    let mut vertices = vec![Vec3::new(0.5, 0.0, r + lift)];
+    for i in 1..=rings {
+        let polar = std::f64::consts::FRAC_PI_2 * i as f64 / rings as f64;
+        for j in 0..sectors {
+            let az = std::f64::consts::TAU * j as f64 / sectors as f64;
+            vertices.push(Vec3::new(
+                0.5 + r * polar.sin() * az.cos(),
+                r * polar.sin() * az.sin(),
+                r * polar.cos() + lift,
+            ));
+        }
+    }
+    let id = |i: u32, j: u32| 1 + (i - 1) * sectors + j % sectors;
+    let mut triangles = Vec::new();
+    for j in 0..sectors {
+        triangles.push([0, id(1, j), id(1, j + 1)]);
+    }
+    for i in 1..rings {
+        for j in 0..sectors {
+            triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    Mesh {
+        vertices,
+        triangles,
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let dir = std::path::PathBuf::from(std::env::args().nth(1).unwrap_or("plots-demo".into()));
+    std::fs::create_dir_all(&dir)?;
+    let g = grid(25, 18);
+    let est = estimates(&g);
+    let palpated = [
+        (12 + 8 * 25, true),
+        (13 + 8 * 25, true),
+        (11 + 9 * 25, true),
+        (2 + 15 * 25, false),
+        (20, false),
+        (24 + 17 * 25, false),
+    ];
+    plot_estimate(
+        dir.join("estimate_mean.png"),
+        &g,
+        &est,
+        &palpated,
+        EstimateField::Mean,
+    )?;
+    plot_estimate(
+        dir.join("estimate_p_tumor.png"),
+        &g,
+        &est,
+        &palpated,
+        EstimateField::PTumor,
+    )?;
+    let waypoints: Vec<Vec3> = (0..120)
+        .map(|i| {
+            let t = i as f64 * 0.15;
+            let rho = 0.002 + 0.0001 * i as f64;
+            let z = (0.015f64.powi(2) - rho * rho).sqrt();
+            Vec3::new(0.5 + rho * t.cos(), rho * t.sin(), z)
+        })
+        .collect();
+    plot_waypoints(
+        dir.join("waypoints.png"),
+        &waypoints,
+        Some(&cap(0.01, 0.0)),
+        Some(&cap(0.0105, 0.0005)),
+    )?;
+    let variants = vec![
+        ("random".to_string(), vec![0.61, 0.55, 0.7, 0.64, 0.58]),
+        ("bo-ei".to_string(), vec![0.81, 0.85, 0.78, 0.9, 0.83]),
+        ("lse".to_string(), vec![0.88]),
+        ("coverage".to_string(), vec![]),
+    ];
+    plot_sweep(dir.join("sweep.png"), &variants)?;
+    println!("wrote plots to {}", dir.display());
+    Ok(())
+}
