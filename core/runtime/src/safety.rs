@@ -1,16 +1,18 @@
 //! The safety stage: every command from a strategy passes through it before the robot sees it.
 //!
 //! Rules, checked every control tick, in order:
-//! 1. a robot fault, a measured force above `hard_force_limit_n`, the tip outside the workspace
-//!    (the ROI box plus `workspace_margin_m`), a tip speed above twice `max_speed_m_s`, or a
-//!    force-sensor dropout longer than `sensor_timeout_s` → retract at once;
+//! 1. a robot fault, a measured force above `hard_force_limit_n`, a tip speed above twice
+//!    `max_speed_m_s`, a force-sensor dropout longer than `sensor_timeout_s`, or the tip
+//!    outside the workspace (the ROI box plus `workspace_margin_m`) unless it is already moving
+//!    back and the command brings it back → retract at once;
 //! 2. the watchdog: a strategy that takes longer than its tick budget ([`SafetyStage::watchdog_s`])
 //!    to answer, fails, or produces a non-finite command → retract (the palpation is aborted);
 //! 3. a commanded force above `max_command_force_n` (f_adm) is scaled down to it;
-//! 4. tip speed: in wrench mode, above the speed limit (`max_speed_m_s`, or
-//!    [`CONTACT_SPEED_M_S`] while the measured force is above [`CONTACT_FORCE_N`]) the part of
-//!    the commanded force that would speed the tip up is removed and a braking force
-//!    `−BRAKE_DAMPING·(|v| − limit)·v̂` added (the total still within f_adm);
+//! 4. tip speed: in wrench mode, above `max_speed_m_s` the part of the commanded force that
+//!    would speed the tip up is removed and a braking force `−BRAKE_DAMPING·(|v| − limit)·v̂`
+//!    added; in contact (measured force above [`CONTACT_FORCE_N`]) the same is done for the
+//!    speed into the contact, against the measured reaction force, above [`PRESS_SPEED_M_S`]
+//!    (the total stays within f_adm);
 //! 5. a pose target outside the workspace is clamped into it; a pose target further than
 //!    `max_speed · 50 ms` ahead of the tip is pulled in so the commanded motion respects the
 //!    speed limit.
@@ -24,8 +26,8 @@ use crate::config::SafetySection;
 
 /// Measured force (N) above which the tip counts as in contact for the speed limit.
 pub const CONTACT_FORCE_N: f64 = 1.0;
-/// Tip speed limit while in contact (m/s).
-pub const CONTACT_SPEED_M_S: f64 = 0.08;
+/// Limit of the tip's speed into a contact, against the measured reaction force (m/s).
+pub const PRESS_SPEED_M_S: f64 = 0.02;
 /// Damping of the braking force applied above the speed limit (N·s/m).
 pub const BRAKE_DAMPING: f64 = 200.0;
 /// A measured tip speed above this multiple of `max_speed_m_s` retracts.
@@ -274,14 +276,6 @@ impl SafetyStage {
         {
             return Some(Cause::SensorDropout { seconds: t - last });
         }
-        let p = input.robot.pose.position;
-        if let Some(ws) = &self.workspace
-            && !ws.contains(&p)
-        {
-            return Some(Cause::Workspace {
-                position: [p.x, p.y, p.z],
-            });
-        }
         let speed = input.robot.twist.linear.norm();
         if speed > OVERSPEED_FACTOR * self.cfg.max_speed_m_s {
             return Some(Cause::Overspeed { speed_m_s: speed });
@@ -304,6 +298,28 @@ impl SafetyStage {
         if let Some(cause) = self.check_state(input) {
             self.record(input.t, cause);
             return Verdict::Retract;
+        }
+        // Outside the workspace only a command that brings the tip back passes.
+        let p = input.robot.pose.position;
+        if let Some(ws) = &self.workspace
+            && !ws.contains(&p)
+        {
+            let inward = ws.clamp(&p).na() - p.na();
+            let moving_out = input.robot.twist.linear.na().dot(&inward) < 0.0;
+            let returns = match command.mode {
+                CommandMode::Wrench => command.wrench.force.na().dot(&inward) > 0.0,
+                CommandMode::Pose => true,
+                CommandMode::Hold => false,
+            };
+            if moving_out || !returns {
+                self.record(
+                    input.t,
+                    Cause::Workspace {
+                        position: [p.x, p.y, p.z],
+                    },
+                );
+                return Verdict::Retract;
+            }
         }
         if elapsed_s > self.watchdog_s {
             self.record(input.t, Cause::Watchdog { elapsed_s });
@@ -330,22 +346,10 @@ impl SafetyStage {
                 }
                 let v = input.robot.twist.linear.na();
                 let speed = v.norm();
-                let in_contact =
-                    input.force.valid != 0 && input.force.force.norm() > CONTACT_FORCE_N;
-                let v_lim = if in_contact {
-                    CONTACT_SPEED_M_S.min(self.cfg.max_speed_m_s)
-                } else {
-                    self.cfg.max_speed_m_s
-                };
+                let v_lim = self.cfg.max_speed_m_s;
                 if speed > v_lim {
                     let dir = v / speed;
-                    let along = f.dot(&dir);
-                    let brake = BRAKE_DAMPING * (speed - v_lim);
-                    f += dir * (-along.max(0.0) - brake);
-                    let n = f.norm();
-                    if n > limit {
-                        f *= limit / n;
-                    }
+                    f += dir * (-f.dot(&dir).max(0.0) - BRAKE_DAMPING * (speed - v_lim));
                     self.record_once(
                         input.t,
                         Cause::SpeedLimited {
@@ -353,6 +357,30 @@ impl SafetyStage {
                             limit_m_s: v_lim,
                         },
                     );
+                }
+                // In contact, the speed into the contact (against the measured reaction force)
+                // is limited much more, so that the tip cannot hit a stiff inclusion hard.
+                let reaction = input.robot.pose.orientation.na() * input.force.force.na();
+                let fr = reaction.norm();
+                if input.force.valid != 0 && fr > CONTACT_FORCE_N && fr.is_finite() {
+                    let out = reaction / fr;
+                    let pressing = -v.dot(&out);
+                    if pressing > PRESS_SPEED_M_S {
+                        f += out
+                            * ((-f.dot(&out)).max(0.0)
+                                + BRAKE_DAMPING * (pressing - PRESS_SPEED_M_S));
+                        self.record_once(
+                            input.t,
+                            Cause::SpeedLimited {
+                                speed_m_s: pressing,
+                                limit_m_s: PRESS_SPEED_M_S,
+                            },
+                        );
+                    }
+                }
+                let n = f.norm();
+                if n > limit {
+                    f *= limit / n;
                 }
                 cmd.wrench.force = Vec3::from(f);
                 self.max_commanded_force = self.max_commanded_force.max(f.norm());
@@ -499,6 +527,21 @@ mod tests {
     }
 
     #[test]
+    fn outside_the_workspace_only_a_command_back_in_passes() {
+        let mut s = stage();
+        let i = input(Vec3::ZERO, Vec3::new(0.15, 0.0, 0.0));
+        let back = RobotCommand::wrench(Vec3::new(-2.0, 0.0, 0.0), Quat::IDENTITY);
+        let out = RobotCommand::wrench(Vec3::new(2.0, 0.0, 0.0), Quat::IDENTITY);
+        assert!(matches!(s.filter(&back, &i), Verdict::Pass(_)));
+        assert_eq!(s.filter(&out, &i), Verdict::Retract);
+        // still moving out: retract whatever the command
+        let mut i = i;
+        i.robot.twist.linear = Vec3::new(0.01, 0.0, 0.0);
+        assert_eq!(s.filter(&back, &i), Verdict::Retract);
+        assert_eq!(s.events.len(), 2);
+    }
+
+    #[test]
     fn a_slow_strategy_trips_the_watchdog() {
         let mut s = stage();
         let ok = RobotCommand::hold();
@@ -536,15 +579,22 @@ mod tests {
         assert!(
             matches!(s.events[0].cause, Cause::SpeedLimited { limit_m_s, .. } if limit_m_s == 0.1)
         );
-        // in contact the lower limit applies
-        let mut i = input(Vec3::new(0.0, 0.0, -3.0), Vec3::ZERO);
-        i.robot.twist.linear = Vec3::new(0.0, 0.0, -0.09);
+        // in contact (reaction 3 N along +z, identity tool orientation), pressing down at
+        // 0.05 m/s: the push along −z is removed and 200 · 0.03 = 6 N of brake added
+        let mut i = input(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO);
+        i.robot.twist.linear = Vec3::new(0.0, 0.0, -0.05);
         let Verdict::Pass(out) = s.filter(&cmd, &i) else {
             panic!()
         };
-        assert!(out.wrench.force.z > 0.0);
+        assert!((out.wrench.force.z - 6.0).abs() < 1e-9 && (out.wrench.force.x - 3.0).abs() < 1e-9);
+        // sliding sideways in contact is not limited
+        i.robot.twist.linear = Vec3::new(0.05, 0.0, 0.0);
+        let Verdict::Pass(out) = s.filter(&cmd, &i) else {
+            panic!()
+        };
+        assert_eq!(out.wrench.force, cmd.wrench.force);
         // under the limit nothing changes
-        i.robot.twist.linear = Vec3::new(0.0, 0.0, -0.05);
+        i.robot.twist.linear = Vec3::new(0.0, 0.0, -0.01);
         let Verdict::Pass(out) = s.filter(&cmd, &i) else {
             panic!()
         };

@@ -1,0 +1,143 @@
+//! The safety stage against a deliberately misbehaving strategy (`mock-bad-strategy`) on the
+//! simulated bench: every intervention is recorded with its cause, the robot ends retracted,
+//! and the measured force never exceeds the hard limit.
+
+#[path = "control_common.rs"]
+mod common;
+
+use common::*;
+use seebelow_integration::*;
+
+const HARD_LIMIT_N: f64 = 15.0;
+
+/// Runs the bad strategy with `behaviour`; returns the run dir and its safety events.
+fn run_bad(behaviour: &str, extra: &[&str]) -> (tempfile::TempDir, Vec<serde_json::Value>) {
+    let out = tempfile::tempdir().unwrap();
+    let b = format!("strategy.behaviour=\"{behaviour}\"");
+    let mut set = vec![b.as_str()];
+    set.extend_from_slice(extra);
+    run_into("tests/configs/control-bad.toml", &set, out.path()).unwrap();
+    let events = safety(out.path());
+    (out, events)
+}
+
+fn causes(events: &[serde_json::Value]) -> Vec<String> {
+    events
+        .iter()
+        .map(|e| e["cause"].as_str().unwrap_or("?").to_string())
+        .collect()
+}
+
+/// Every retract backed the tip off by (nearly) the full retract distance, and no measured
+/// force passed the hard limit while retracting.
+fn assert_retracted(events: &[serde_json::Value], palpation: u64) {
+    let r: Vec<_> = events
+        .iter()
+        .filter(|e| e["cause"] == "retracted" && e["palpation"] == palpation)
+        .collect();
+    assert_eq!(r.len(), 1, "palpation {palpation}: {events:?}");
+    let d = r[0]["distance_m"].as_f64().unwrap();
+    assert!(d >= 0.95 * 0.02, "backed off only {d} m");
+    assert!(r[0]["max_force_n"].as_f64().unwrap() <= HARD_LIMIT_N);
+    // the tip rose: the tool axis points down
+    assert!(r[0]["to"][2].as_f64().unwrap() > r[0]["from"][2].as_f64().unwrap() + 0.019);
+}
+
+#[test]
+fn a_huge_commanded_force_is_clamped_and_the_measured_force_stays_under_the_hard_limit() {
+    // 1000 N straight down onto the tumor's apex, then onto healthy tissue (a corner).
+    let (out, events) = run_bad("huge-force", &[]);
+    let c = causes(&events);
+    // clamped every tick from 1 s into each palpation (the hover PD's first pull is too)
+    let huge = events
+        .iter()
+        .filter(|e| e["cause"] == "force-clamped")
+        .filter(|e| (e["commanded_n"].as_f64().unwrap() - 1000.0).abs() < 1e-9)
+        .count();
+    assert!(huge >= 1000, "{huge}");
+    // never a hard-limit retract, never a robot fault (its own limit is 30 N)
+    assert!(!c.iter().any(|c| c == "force-limit" || c == "robot-fault"), "{c:?}");
+    // the push was speed-limited on its way down and into the contact
+    let press = events
+        .iter()
+        .filter(|e| e["cause"] == "speed-limited" && e["limit_m_s"] == 0.02)
+        .count();
+    assert!(press >= 1, "{c:?}");
+    // the frictionless tip slides off the dome and may leave the workspace; any retract saw
+    // no force above the limit either
+    let rows = palpations(out.path());
+    assert_eq!(rows.len(), 2);
+    for e in events.iter().filter(|e| e["cause"] == "retracted") {
+        assert!(e["max_force_n"].as_f64().unwrap() <= HARD_LIMIT_N);
+    }
+}
+
+#[test]
+fn a_lower_hard_limit_retracts_at_once_when_the_measured_force_passes_it() {
+    // With f_adm 9 N pressing on the tumor, a 6 N hard limit must trip.
+    let (out, events) = run_bad("huge-force", &["safety.hard_force_limit_n=6.0"]);
+    let c = causes(&events);
+    let first = events.iter().find(|e| e["cause"] == "force-limit").expect("force-limit");
+    assert!(first["force_n"].as_f64().unwrap() > 6.0);
+    // one sample over the limit, then the retract: the overshoot is one control tick's worth
+    assert!(first["force_n"].as_f64().unwrap() < 6.5, "{first}");
+    assert_eq!(first["palpation"], 0);
+    assert_retracted(&events, 0);
+    let rows = palpations(out.path());
+    assert!(rows[0].aborted);
+    assert!(c.iter().filter(|c| *c == "force-limit").count() >= 1);
+}
+
+#[test]
+fn leaving_the_workspace_retracts() {
+    let (out, events) = run_bad("leave-workspace", &[]);
+    let w = events.iter().find(|e| e["cause"] == "workspace").expect("workspace");
+    // the ROI box is ±25 mm, the margin 30 mm: left through x = 55 mm
+    let x = w["position"][0].as_f64().unwrap();
+    assert!(x > 0.055 && x < 0.06, "{w}");
+    assert_retracted(&events, w["palpation"].as_u64().unwrap());
+    assert!(palpations(out.path())[0].aborted);
+}
+
+#[test]
+fn a_nan_command_retracts_and_the_run_goes_on() {
+    let (out, events) = run_bad("nan", &[]);
+    let c = causes(&events);
+    assert_eq!(c.iter().filter(|c| *c == "non-finite-command").count(), 2, "{c:?}");
+    assert_retracted(&events, 0);
+    assert_retracted(&events, 1);
+    let rows = palpations(out.path());
+    assert_eq!(rows.len(), 2);
+    assert!(rows.iter().all(|r| r.aborted));
+}
+
+#[test]
+fn a_stalling_strategy_trips_the_watchdog() {
+    // One tick sleeps 0.4 s of wall time; the budget is 0.25 s.
+    let (out, events) = run_bad("stall", &["strategy.stall_s=0.4", "experiment.palpations=1"]);
+    let w = events.iter().find(|e| e["cause"] == "watchdog").expect("watchdog");
+    assert!(w["elapsed_s"].as_f64().unwrap() >= 0.4);
+    assert_retracted(&events, 0);
+    assert!(palpations(out.path())[0].aborted);
+}
+
+#[test]
+fn a_strategy_that_never_finishes_is_retracted_at_the_backstop() {
+    let (out, events) = run_bad("never-done", &["experiment.palpations=1"]);
+    assert_retracted(&events, 0);
+    let row = &csv_rows(out.path(), "palpations.csv")[0];
+    assert_eq!(row[17], "1", "timed_out");
+}
+
+#[test]
+fn a_failing_strategy_is_retracted_before_the_run_stops() {
+    let out = tempfile::tempdir().unwrap();
+    let err = run_into(
+        "tests/configs/control-bad.toml",
+        &["strategy.behaviour=\"error\""],
+        out.path(),
+    )
+    .unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("mock-bad-strategy") && msg.contains("injected error"), "{msg}");
+}
