@@ -75,7 +75,11 @@ fn discrete_probing_reports_stiffness_contact_and_depth_consistently() {
     let list = cell_list(&cells);
     run_into(
         "tests/configs/control-discrete.toml",
-        &["sampler.plugin=mock-sampler", &list, "experiment.palpations=3"],
+        &[
+            "sampler.plugin=mock-sampler",
+            &list,
+            "experiment.palpations=3",
+        ],
         out.path(),
     )
     .unwrap();
@@ -96,8 +100,16 @@ fn discrete_probing_reports_stiffness_contact_and_depth_consistently() {
     }
     // apex: 5 N after ≈ 6.5 mm from the skin (docs/simulator.md) minus the contact threshold's
     // ≈ 0.5 mm; healthy tissue (corner, r = 35 mm): 17.7 mm minus ≈ 1 mm
-    assert!(rows[0].hit && (0.0055..0.0068).contains(&rows[0].displacement), "{:?}", rows[0]);
-    assert!(!rows[1].hit && (0.0160..0.0177).contains(&rows[1].displacement), "{:?}", rows[1]);
+    assert!(
+        rows[0].hit && (0.0055..0.0068).contains(&rows[0].displacement),
+        "{:?}",
+        rows[0]
+    );
+    assert!(
+        !rows[1].hit && (0.0160..0.0177).contains(&rows[1].displacement),
+        "{:?}",
+        rows[1]
+    );
     // 15 mm off-centre along x: healthy
     assert!(!rows[2].hit, "{:?}", rows[2]);
     assert!(rows[0].stiffness > 2.0 * rows[1].stiffness);
@@ -112,7 +124,12 @@ fn contour_following_ends_at_the_tumor_muscle_boundary_and_traces_the_surface() 
     let n = format!("experiment.palpations={}", cells.len());
     run_into(
         "tests/configs/control-hemisphere.toml",
-        &["sampler.plugin=mock-sampler", &list, &n, "experiment.trials=3"],
+        &[
+            "sampler.plugin=mock-sampler",
+            &list,
+            &n,
+            "experiment.trials=3",
+        ],
         out.path(),
     )
     .unwrap();
@@ -152,6 +169,12 @@ fn contour_following_ends_at_the_tumor_muscle_boundary_and_traces_the_surface() 
         mean * 1e3
     );
     assert!(traces >= 3 * 30);
-    assert!(at_boundary as f64 >= 0.9 * traces as f64, "{at_boundary}/{traces}");
-    assert!(on_surface as f64 >= 0.95 * points as f64, "{on_surface}/{points}");
+    assert!(
+        at_boundary as f64 >= 0.9 * traces as f64,
+        "{at_boundary}/{traces}"
+    );
+    assert!(
+        on_surface as f64 >= 0.95 * points as f64,
+        "{on_surface}/{points}"
+    );
 }

@@ -56,7 +56,10 @@ fn a_huge_commanded_force_is_clamped_and_the_measured_force_stays_under_the_hard
         .count();
     assert!(huge >= 1000, "{huge}");
     // never a hard-limit retract, never a robot fault (its own limit is 30 N)
-    assert!(!c.iter().any(|c| c == "force-limit" || c == "robot-fault"), "{c:?}");
+    assert!(
+        !c.iter().any(|c| c == "force-limit" || c == "robot-fault"),
+        "{c:?}"
+    );
     // the push was speed-limited on its way down and into the contact
     let press = events
         .iter()
@@ -77,7 +80,10 @@ fn a_lower_hard_limit_retracts_at_once_when_the_measured_force_passes_it() {
     // With f_adm 9 N pressing on the tumor, a 6 N hard limit must trip.
     let (out, events) = run_bad("huge-force", &["safety.hard_force_limit_n=6.0"]);
     let c = causes(&events);
-    let first = events.iter().find(|e| e["cause"] == "force-limit").expect("force-limit");
+    let first = events
+        .iter()
+        .find(|e| e["cause"] == "force-limit")
+        .expect("force-limit");
     assert!(first["force_n"].as_f64().unwrap() > 6.0);
     // one sample over the limit, then the retract: the overshoot is one control tick's worth
     assert!(first["force_n"].as_f64().unwrap() < 6.5, "{first}");
@@ -91,7 +97,10 @@ fn a_lower_hard_limit_retracts_at_once_when_the_measured_force_passes_it() {
 #[test]
 fn leaving_the_workspace_retracts() {
     let (out, events) = run_bad("leave-workspace", &[]);
-    let w = events.iter().find(|e| e["cause"] == "workspace").expect("workspace");
+    let w = events
+        .iter()
+        .find(|e| e["cause"] == "workspace")
+        .expect("workspace");
     // the ROI box is ±25 mm, the margin 30 mm: left through x = 55 mm
     let x = w["position"][0].as_f64().unwrap();
     assert!(x > 0.055 && x < 0.06, "{w}");
@@ -103,7 +112,11 @@ fn leaving_the_workspace_retracts() {
 fn a_nan_command_retracts_and_the_run_goes_on() {
     let (out, events) = run_bad("nan", &[]);
     let c = causes(&events);
-    assert_eq!(c.iter().filter(|c| *c == "non-finite-command").count(), 2, "{c:?}");
+    assert_eq!(
+        c.iter().filter(|c| *c == "non-finite-command").count(),
+        2,
+        "{c:?}"
+    );
     assert_retracted(&events, 0);
     assert_retracted(&events, 1);
     let rows = palpations(out.path());
@@ -114,8 +127,14 @@ fn a_nan_command_retracts_and_the_run_goes_on() {
 #[test]
 fn a_stalling_strategy_trips_the_watchdog() {
     // One tick sleeps 0.4 s of wall time; the budget is 0.25 s.
-    let (out, events) = run_bad("stall", &["strategy.stall_s=0.4", "experiment.palpations=1"]);
-    let w = events.iter().find(|e| e["cause"] == "watchdog").expect("watchdog");
+    let (out, events) = run_bad(
+        "stall",
+        &["strategy.stall_s=0.4", "experiment.palpations=1"],
+    );
+    let w = events
+        .iter()
+        .find(|e| e["cause"] == "watchdog")
+        .expect("watchdog");
     assert!(w["elapsed_s"].as_f64().unwrap() >= 0.4);
     assert_retracted(&events, 0);
     assert!(palpations(out.path())[0].aborted);
@@ -139,5 +158,8 @@ fn a_failing_strategy_is_retracted_before_the_run_stops() {
     )
     .unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("mock-bad-strategy") && msg.contains("injected error"), "{msg}");
+    assert!(
+        msg.contains("mock-bad-strategy") && msg.contains("injected error"),
+        "{msg}"
+    );
 }

@@ -148,6 +148,9 @@ pub struct ContourConfig {
     pub push_m: f64,
     /// Longest contour following before it is ended (s).
     pub timeout_s: f64,
+    /// Speed into the contact (against the measured reaction force) above which the law's
+    /// push into the contact is dropped (m/s); keep it under the safety stage's limit.
+    pub max_press_speed_m_s: f64,
 }
 
 impl Default for ContourConfig {
@@ -163,6 +166,7 @@ impl Default for ContourConfig {
             e_thres_m: 5e-5,
             push_m: 0.002,
             timeout_s: 7.0,
+            max_press_speed_m_s: 0.015,
         }
     }
 }
@@ -184,7 +188,8 @@ impl ContourConfig {
         check_nonneg("contour.kd_n_s_per_m", self.kd_n_s_per_m)?;
         check_pos("contour.e_thres_m", self.e_thres_m)?;
         check_nonneg("contour.push_m", self.push_m)?;
-        check_pos("contour.timeout_s", self.timeout_s)
+        check_pos("contour.timeout_s", self.timeout_s)?;
+        check_pos("contour.max_press_speed_m_s", self.max_press_speed_m_s)
     }
 
     /// The clamped impedance law at control period `period` (s).
@@ -465,7 +470,13 @@ impl Palpation {
                     None
                 };
                 let law = self.law.unwrap_or_else(|| cfg.law(input.dt));
-                let f = law.force(&(self.desired - p), &(v_d - v));
+                let reaction = input.robot.pose.orientation.na() * input.force.force.na();
+                let f = limit_press(
+                    law.force(&(self.desired - p), &(v_d - v)),
+                    &v,
+                    &reaction,
+                    cfg.max_press_speed_m_s,
+                );
                 if let Some(end) = end {
                     self.contour_end = Some(end);
                     if waypoint.is_none() {
@@ -593,6 +604,27 @@ impl Palpation {
     }
 }
 
+/// Drops the part of `f` that pushes into the contact while the tip moves into it faster than
+/// `max_speed` (m/s); `reaction` is the measured contact force in the base frame (N). The
+/// result is never longer than `f`.
+pub fn limit_press(
+    f: Vector3<f64>,
+    v: &Vector3<f64>,
+    reaction: &Vector3<f64>,
+    max_speed: f64,
+) -> Vector3<f64> {
+    let Some(out) = reaction.try_normalize(1e-9) else {
+        return f;
+    };
+    if -v.dot(&out) > max_speed {
+        let into = -f.dot(&out);
+        if into > 0.0 {
+            return f + out * into;
+        }
+    }
+    f
+}
+
 /// Tangent axes of a surface with unit normal `n`: the base x and y axes projected onto the
 /// tangent plane (Gram–Schmidt), so that they are the grid's axes for an axis-aligned grid.
 pub fn tangent_axes(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
@@ -674,6 +706,27 @@ mod tests {
         };
         let e = Palpation::new(ProbeConfig::default(), Some(c)).unwrap_err();
         assert!(e.to_string().contains("contour.e_thres_m"), "{e}");
+    }
+
+    #[test]
+    fn the_press_limit_only_removes_the_push_into_a_fast_closing_contact() {
+        let f = Vector3::new(1.0, 0.0, -5.0);
+        let up = Vector3::new(0.0, 0.0, 4.0);
+        // slow: unchanged
+        assert_eq!(
+            limit_press(f, &Vector3::new(0.0, 0.0, -0.01), &up, 0.015),
+            f
+        );
+        // fast into the contact: the −z push goes, the lateral part stays
+        let g = limit_press(f, &Vector3::new(0.0, 0.0, -0.02), &up, 0.015);
+        assert!((g - Vector3::new(1.0, 0.0, 0.0)).norm() < 1e-12);
+        assert!(g.norm() <= f.norm());
+        // moving away, or no contact: unchanged
+        assert_eq!(limit_press(f, &Vector3::new(0.0, 0.0, 0.05), &up, 0.015), f);
+        assert_eq!(
+            limit_press(f, &Vector3::new(0.0, 0.0, -0.05), &Vector3::zeros(), 0.015),
+            f
+        );
     }
 
     #[test]
