@@ -40,7 +40,7 @@ fn classify(seeds: u32, extra: &[&str]) -> (usize, usize, Vec<String>) {
         for row in rows {
             let r = radial(&grid[&row.cell]);
             let expect = r < R;
-            assert!(r < R || r >= R + 0.005 - 1e-9);
+            assert!(!(R..R + 0.005 - 1e-9).contains(&r));
             assert!(!row.aborted, "palpation {} was aborted", row.palpation);
             total += 1;
             if row.hit == expect {

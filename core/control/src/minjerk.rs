@@ -54,7 +54,7 @@ impl Oscillation {
 
     /// The stroke's normalised time `τ` and whether it rises (`−A → +A`).
     fn phase(&self, t: f64) -> (f64, bool) {
-        if !(self.period > 0.0) || !t.is_finite() {
+        if self.period.is_nan() || self.period <= 0.0 || !t.is_finite() {
             return (0.0, true);
         }
         let half = 0.5 * self.period;
@@ -102,7 +102,7 @@ impl Move {
 
     /// Velocity at time `t` (m/s).
     pub fn velocity(&self, t: f64) -> Vector3<f64> {
-        if !(self.duration > 0.0) {
+        if self.duration.is_nan() || self.duration <= 0.0 {
             return Vector3::zeros();
         }
         (self.to - self.from) * (blend_rate(self.tau(t)) / self.duration)

@@ -268,7 +268,7 @@ impl SafetyStage {
             if f.is_finite() {
                 self.max_measured_force = self.max_measured_force.max(f);
             }
-            if !(f <= self.cfg.hard_force_limit_n) {
+            if f.is_nan() || f > self.cfg.hard_force_limit_n {
                 return Some(Cause::ForceLimit { force_n: f });
             }
         } else if let Some(last) = self.last_valid_force_t
