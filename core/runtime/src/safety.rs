@@ -1,8 +1,8 @@
 //! The safety stage: every command from a strategy passes through it before the robot sees it.
 //!
 //! Rules, checked every control tick, in order:
-//! 1. a robot fault, a measured force above `hard_force_limit_n`, a tip speed above twice
-//!    `max_speed_m_s`, a force-sensor dropout longer than `sensor_timeout_s`, or the tip
+//! 1. a robot fault, a measured force above `hard_force_limit_n` (or not finite), a
+//!    force-sensor dropout longer than `sensor_timeout_s`, or the tip
 //!    outside the workspace (the ROI box plus `workspace_margin_m`) unless it is already moving
 //!    back and the command brings it back → retract at once;
 //! 2. the watchdog: a strategy that takes longer than its tick budget ([`SafetyStage::watchdog_s`])
@@ -30,8 +30,6 @@ pub const CONTACT_FORCE_N: f64 = 1.0;
 pub const PRESS_SPEED_M_S: f64 = 0.02;
 /// Damping of the braking force applied above the speed limit (N·s/m).
 pub const BRAKE_DAMPING: f64 = 200.0;
-/// A measured tip speed above this multiple of `max_speed_m_s` retracts.
-pub const OVERSPEED_FACTOR: f64 = 2.0;
 /// Default wall-clock budget of one strategy tick (s); see [`SafetyStage::watchdog_s`].
 pub const DEFAULT_WATCHDOG_S: f64 = 0.25;
 
@@ -53,11 +51,6 @@ pub enum Cause {
     Workspace {
         /// Tip position (m).
         position: [f64; 3],
-    },
-    /// The tip moved faster than `OVERSPEED_FACTOR · max_speed_m_s`.
-    Overspeed {
-        /// Measured tip speed (m/s).
-        speed_m_s: f64,
     },
     /// The force sensor gave no valid sample for too long.
     SensorDropout {
@@ -111,7 +104,6 @@ impl Cause {
             Cause::RobotFault { .. }
                 | Cause::ForceLimit { .. }
                 | Cause::Workspace { .. }
-                | Cause::Overspeed { .. }
                 | Cause::SensorDropout { .. }
                 | Cause::NonFiniteCommand
                 | Cause::Watchdog { .. }
@@ -275,10 +267,6 @@ impl SafetyStage {
             && t - last > self.cfg.sensor_timeout_s
         {
             return Some(Cause::SensorDropout { seconds: t - last });
-        }
-        let speed = input.robot.twist.linear.norm();
-        if speed > OVERSPEED_FACTOR * self.cfg.max_speed_m_s {
-            return Some(Cause::Overspeed { speed_m_s: speed });
         }
         None
     }
@@ -604,15 +592,11 @@ mod tests {
     }
 
     #[test]
-    fn overspeed_and_nan_force_retract() {
+    fn a_nan_force_retracts() {
         let mut s = stage();
-        let mut i = input(Vec3::ZERO, Vec3::ZERO);
-        i.robot.twist.linear = Vec3::new(0.25, 0.0, 0.0);
-        assert_eq!(s.filter(&RobotCommand::hold(), &i), Verdict::Retract);
-        assert!(matches!(s.events[0].cause, Cause::Overspeed { .. }));
         let i = input(Vec3::new(f64::NAN, 0.0, 0.0), Vec3::ZERO);
         assert_eq!(s.filter(&RobotCommand::hold(), &i), Verdict::Retract);
-        assert!(matches!(s.events[1].cause, Cause::ForceLimit { .. }));
+        assert!(matches!(s.events[0].cause, Cause::ForceLimit { .. }));
     }
 
     #[test]
