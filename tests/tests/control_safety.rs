@@ -109,19 +109,33 @@ fn leaving_the_workspace_retracts() {
 }
 
 #[test]
-fn a_nan_command_retracts_and_the_run_goes_on() {
-    let (out, events) = run_bad("nan", &[]);
+fn a_nan_command_retracts_then_stops_the_run_with_the_palpation_recorded() {
+    let out = tempfile::tempdir().unwrap();
+    let err = run_into(
+        "tests/configs/control-bad.toml",
+        &["strategy.behaviour=\"nan\""],
+        out.path(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert_eq!(
+        err,
+        "plugin `mock-bad-strategy` (palpation strategy) failed in `step`: returned a non-finite value: command is not finite; the safety stage retracted the robot"
+    );
+    let events = safety(out.path());
     let c = causes(&events);
     assert_eq!(
         c.iter().filter(|c| *c == "non-finite-command").count(),
-        2,
+        1,
         "{c:?}"
     );
     assert_retracted(&events, 0);
-    assert_retracted(&events, 1);
     let rows = palpations(out.path());
-    assert_eq!(rows.len(), 2);
-    assert!(rows.iter().all(|r| r.aborted));
+    assert_eq!(rows.len(), 1);
+    assert!(rows[0].aborted);
+    let summary: serde_json::Value =
+        serde_json::from_str(&read(out.path(), "summary.json")).unwrap();
+    assert_eq!(summary["status"], "failed");
 }
 
 #[test]

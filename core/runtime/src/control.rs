@@ -57,6 +57,8 @@ pub struct PalpationReport {
     /// Largest measured force (norm of the valid compensated samples, N) over the palpation,
     /// including any retract.
     pub max_measured_force_n: f64,
+    /// Set when the palpation ended the experiment (a non-finite command); recorded first.
+    pub fatal: Option<CallError>,
     /// Largest force (norm, N) sent to the robot in wrench mode, after the safety stage.
     pub max_commanded_force_n: f64,
 }
@@ -196,7 +198,23 @@ impl ControlLoop {
             }
         }
         let events = std::mem::take(&mut self.safety.events);
-        let mut observation = self.strategy.outcome()?;
+        // A non-finite command is a misbehaving plugin: the robot is retracted, the palpation is
+        // recorded, and the experiment stops.
+        let fatal = events
+            .iter()
+            .any(|e| e.cause == Cause::NonFiniteCommand)
+            .then(|| CallError {
+                plugin: self.strategy.name().to_string(),
+                role: Role::PalpationStrategy,
+                call: "step",
+                failure: crate::error::Failure::NonFinite,
+                message: "command is not finite; the safety stage retracted the robot".into(),
+                key: None,
+            });
+        let mut observation = match fatal {
+            Some(_) => Observation::default(),
+            None => self.strategy.outcome()?,
+        };
         observation.cell = req.cell_index;
         Ok(PalpationReport {
             observation,
@@ -208,6 +226,7 @@ impl ControlLoop {
             timed_out,
             max_measured_force_n: self.safety.max_measured_force,
             max_commanded_force_n: self.safety.max_commanded_force,
+            fatal,
         })
     }
 }

@@ -602,12 +602,16 @@ async fn drive(
                     points.extend(report.waypoints.iter().map(|w| w.p));
                 }
             }
+            let fatal = report.fatal.clone();
             ask(recorder, Record::Palpation {
                 number,
                 cell,
                 report: Box::new(report),
             })
             .await?;
+            if let Some(e) = fatal {
+                return Err(e.into());
+            }
             ask(&search, Observe(obs)).await?;
             ask(recorder, event(json!({"event": "observe", "palpation": number, "cell": cell_index}))).await?;
             if exp.recorder.estimate_every_palpation {

@@ -138,7 +138,7 @@ impl Recorder {
             } => {
                 let o = &report.observation;
                 let row = format!(
-                    "{number},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                    "{number},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                     o.cell,
                     cell.u,
                     cell.v,
@@ -156,11 +156,13 @@ impl Recorder {
                     report.ticks,
                     report.aborted as u8,
                     report.timed_out as u8,
-                    report.safety.len()
+                    report.safety.len(),
+                    report.max_measured_force_n,
+                    report.max_commanded_force_n
                 );
                 self.append(
                     "palpations.csv",
-                    "palpation,cell,u,v,stiffness_n_per_m,hit,contact_x_m,contact_y_m,contact_z_m,deepest_x_m,deepest_y_m,deepest_z_m,max_force_n,displacement_m,duration_s,ticks,aborted,timed_out,safety_events\n",
+                    "palpation,cell,u,v,stiffness_n_per_m,hit,contact_x_m,contact_y_m,contact_z_m,deepest_x_m,deepest_y_m,deepest_z_m,max_force_n,displacement_m,duration_s,ticks,aborted,timed_out,safety_events,max_measured_force_n,max_commanded_force_n\n",
                     &row,
                 )?;
                 let mut w = String::new();
