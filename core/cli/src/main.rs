@@ -322,6 +322,16 @@ fn run(path: &Path, out: Option<PathBuf>, set: &[String], plugin_dirs: Vec<PathB
                 e.world.centroid_error_m * 1e3
             );
         }
+        if let Some(e) = &t.evaluation_corrected {
+            println!(
+                "  offset-corrected: world {:.3} (P {:.3}, R {:.3}), centred {:.3}; Chamfer {:.2} mm",
+                e.world.fscore,
+                e.world.precision,
+                e.world.recall,
+                e.centred.fscore,
+                e.world.chamfer_m * 1e3
+            );
+        }
     }
     println!(
         "done in {:.2} s wall; run directory: {}",

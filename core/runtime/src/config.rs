@@ -74,6 +74,9 @@ pub struct EvaluationSection {
     pub samples: usize,
     /// Seed of the sampling.
     pub seed: u64,
+    /// Tip-to-tumor offset (m) to correct in a second, separately reported reconstruction
+    /// (the reconstructor's `offset_correction_m`); 0: raw only.
+    pub offset_correction_m: f64,
 }
 
 impl Default for EvaluationSection {
@@ -82,6 +85,7 @@ impl Default for EvaluationSection {
             radius_m: 0.003,
             samples: 10_000,
             seed: 0,
+            offset_correction_m: 0.0,
         }
     }
 }
@@ -178,6 +182,8 @@ impl Default for SensingSection {
 #[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RecorderSection {
+    /// Draw PNG plots (sampler estimate, trajectories) at the end of each trial.
+    pub plots: bool,
     /// Record contour/probing waypoints.
     pub waypoints: bool,
     /// Write the sampler's estimate after every palpation (`estimates.csv`), not only at the end.
@@ -187,6 +193,7 @@ pub struct RecorderSection {
 impl Default for RecorderSection {
     fn default() -> Self {
         Self {
+            plots: true,
             waypoints: true,
             estimate_every_palpation: false,
         }
@@ -390,6 +397,12 @@ impl Experiment {
             return Err(err_at(
                 "evaluation.radius_m",
                 "radius_m must be positive".into(),
+            ));
+        }
+        if !(evaluation.offset_correction_m.is_finite() && evaluation.offset_correction_m >= 0.0) {
+            return Err(err_at(
+                "evaluation.offset_correction_m",
+                "offset_correction_m must be ≥ 0 (m)".into(),
             ));
         }
         if evaluation.samples == 0 {

@@ -18,7 +18,7 @@ use crate::control::{self, ControlLoop, PalpationRequest};
 use crate::error::{CallError, Failure, RuntimeError};
 use crate::loader::{self, Library, PluginInfo, Registry};
 use crate::plugin::*;
-use crate::recorder::{Record, Recorder};
+use crate::recorder::{Plots, Record, Recorder};
 use crate::safety::{SafetyStage, Workspace};
 use crate::sensing::Sensing;
 
@@ -76,6 +76,9 @@ pub struct TrialSummary {
     /// Scores of the reconstruction against the world's ground truth, when it has one.
     #[serde(skip)]
     pub evaluation: Option<Evaluation>,
+    /// The same for the offset-corrected reconstruction, when `[evaluation]` asks for one.
+    #[serde(skip)]
+    pub evaluation_corrected: Option<Evaluation>,
 }
 
 /// The result of an experiment.
@@ -152,6 +155,8 @@ struct Plugins {
     sampler: SamplerHandle,
     strategy: StrategyHandle,
     reconstructor: ReconstructorHandle,
+    /// A second reconstructor with the tip-offset correction, when `[evaluation]` asks for it.
+    corrected: Option<ReconstructorHandle>,
 }
 
 fn create_plugins(
@@ -162,11 +167,18 @@ fn create_plugins(
     dir: &Path,
 ) -> Result<Plugins, RuntimeError> {
     let run_dir = dir.to_string_lossy().into_owned();
-    let make = |role: Role, world: Option<&WorldHandle>| -> Result<Instance, RuntimeError> {
+    let make_with = |role: Role,
+                     world: Option<&WorldHandle>,
+                     extra: Option<(&str, toml::Value)>|
+     -> Result<Instance, RuntimeError> {
         let missing = || RuntimeError::Internal(format!("no plugin resolved for {role}"));
         let (info, lib) = resolved.plugins.get(&role).ok_or_else(missing)?;
         let table = exp.roles.get(&role).ok_or_else(missing)?;
-        let text = toml::to_string(&table.config).unwrap_or_default();
+        let mut config = table.config.clone();
+        if let Some((k, v)) = extra {
+            config.insert(k.to_string(), v);
+        }
+        let text = toml::to_string(&config).unwrap_or_default();
         let spec = CreateSpec {
             seed: derive_seed(seed, role as u64),
             trial,
@@ -175,6 +187,7 @@ fn create_plugins(
         };
         Instance::create(info, lib.clone(), &text, &spec).map_err(|e| config_or_call(exp, e))
     };
+    let make = |role: Role, world: Option<&WorldHandle>| make_with(role, world, None);
     let world = match resolved.plugins.contains_key(&Role::World) {
         true => Some(WorldHandle::new(make(Role::World, None)?)),
         false => None,
@@ -188,6 +201,14 @@ fn create_plugins(
         sampler: SamplerHandle::new(make(Role::Sampler, w)?),
         strategy: StrategyHandle::new(make(Role::PalpationStrategy, w)?),
         reconstructor: ReconstructorHandle::new(make(Role::Reconstructor, w)?),
+        corrected: match exp.evaluation.offset_correction_m {
+            d if d > 0.0 => Some(ReconstructorHandle::new(make_with(
+                Role::Reconstructor,
+                w,
+                Some(("offset_correction_m", toml::Value::Float(d))),
+            )?)),
+            _ => None,
+        },
         world,
     })
 }
@@ -417,7 +438,7 @@ pub fn run_trial(
         let recorder = Recorder::new(dir)?.start();
         let result = drive(exp, resolved, trial, seed, dir, &recorder, progress).await;
         let summary = match &result {
-            Ok(s) => json!({"status": "ok", "trial": s, "evaluation": s.evaluation}),
+            Ok(s) => json!({"status": "ok", "trial": s, "evaluation": s.evaluation, "evaluation_corrected": s.evaluation_corrected}),
             Err(e) => {
                 json!({"status": "failed", "error": e.to_string(), "trial": trial, "seed": seed})
             }
@@ -474,6 +495,7 @@ async fn drive(
         sampler,
         strategy,
         reconstructor,
+        corrected,
     } = plugins;
 
     let sensing = SensingActor(scene).start();
@@ -564,8 +586,11 @@ async fn drive(
         overruns: 0,
         safety_events: 0,
         evaluation: None,
+        evaluation_corrected: None,
     };
     let mut points = Vec::new();
+    let mut trace = Vec::new();
+    let mut palpated = Vec::new();
     let budget = exp.experiment.palpations;
     let result: Result<(), RuntimeError> = async {
         for number in 0..budget {
@@ -595,6 +620,8 @@ async fn drive(
             summary.palpation_time_s += obs.duration;
             summary.overruns += report.overruns;
             summary.safety_events += report.safety.len();
+            palpated.push((cell_index, obs.hit != 0));
+            trace.extend(report.waypoints.iter().map(|w| w.p));
             if obs.hit != 0 {
                 if report.waypoints.is_empty() {
                     points.push(obs.deepest);
@@ -635,7 +662,7 @@ async fn drive(
         ask(recorder, event(json!({"event": "estimate", "cells": estimate.len()}))).await?;
         ask(recorder, Record::Estimate {
             palpations: summary.palpations,
-            estimate,
+            estimate: estimate.clone(),
             history: false,
         })
         .await?;
@@ -647,11 +674,6 @@ async fn drive(
         .await?;
         summary.reconstruction_points = points.len();
         summary.reconstruction_triangles = mesh.triangles.len();
-        if let Some(gt) = &ground_truth {
-            let e = score(exp, &mesh, gt)?;
-            ask(recorder, event(json!({"event": "evaluate", "fscore_world": e.world.fscore, "fscore_centred": e.centred.fscore}))).await?;
-            summary.evaluation = Some(e);
-        }
         ask(recorder, event(json!({"event": "reconstruct", "points": points.len(), "triangles": mesh.triangles.len()}))).await?;
         ask(recorder, Record::Points {
             name: "reconstruction_points",
@@ -660,9 +682,43 @@ async fn drive(
         .await?;
         ask(recorder, Record::Mesh {
             name: "reconstruction",
-            mesh,
+            mesh: mesh.clone(),
         })
         .await?;
+        if let Some(gt) = &ground_truth {
+            let e = score(exp, &mesh, gt)?;
+            ask(recorder, event(json!({"event": "evaluate", "fscore_world": e.world.fscore, "fscore_centred": e.centred.fscore}))).await?;
+            summary.evaluation = Some(e);
+        }
+        if let Some(corrected) = corrected {
+            let rec = ReconstructionActor(corrected).start();
+            let fixed = ask(&rec, Reconstruct {
+                points: points.clone(),
+                grid: grid.info,
+            })
+            .await?;
+            if let Some(gt) = &ground_truth {
+                let e = score(exp, &fixed, gt)?;
+                ask(recorder, event(json!({"event": "evaluate-corrected", "offset_m": exp.evaluation.offset_correction_m, "fscore_world": e.world.fscore, "fscore_centred": e.centred.fscore}))).await?;
+                summary.evaluation_corrected = Some(e);
+            }
+            ask(recorder, Record::Mesh {
+                name: "reconstruction_corrected",
+                mesh: fixed,
+            })
+            .await?;
+        }
+        if exp.recorder.plots {
+            ask(recorder, Record::Plots(Box::new(Plots {
+                grid: (*grid).clone(),
+                estimate,
+                palpated,
+                waypoints: trace,
+                ground_truth: ground_truth.clone(),
+                reconstruction: mesh,
+            })))
+            .await?;
+        }
         Ok(())
     }
     .await;

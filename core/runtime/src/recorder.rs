@@ -70,8 +70,26 @@ pub enum Record {
         /// Also append to `estimates.csv`.
         history: bool,
     },
+    /// The end-of-trial plots (`estimate_mean.png`, `estimate_p_tumor.png`, `trajectories.png`).
+    Plots(Box<Plots>),
     /// The trial's summary, to `summary.json` (last).
     Summary(serde_json::Value),
+}
+
+/// What the end-of-trial plots show.
+pub struct Plots {
+    /// The surface grid.
+    pub grid: Grid,
+    /// The sampler's final estimate.
+    pub estimate: Vec<CellEstimate>,
+    /// Palpated cells and whether each was a hit.
+    pub palpated: Vec<(u32, bool)>,
+    /// Every waypoint of the trial (m).
+    pub waypoints: Vec<Vec3>,
+    /// The true tumor surface, when known.
+    pub ground_truth: Option<Mesh>,
+    /// The reconstruction.
+    pub reconstruction: Mesh,
 }
 
 /// The recorder actor for one trial directory.
@@ -231,6 +249,21 @@ impl Recorder {
                     )?;
                 }
                 Ok(())
+            }
+            Record::Plots(p) => {
+                use seebelow_plots::{EstimateField, plot_estimate, plot_waypoints};
+                for (name, field) in [
+                    ("estimate_mean.png", EstimateField::Mean),
+                    ("estimate_p_tumor.png", EstimateField::PTumor),
+                ] {
+                    let path = self.dir.join(name);
+                    plot_estimate(&path, &p.grid, &p.estimate, &p.palpated, field)
+                        .map_err(|e| output(&path, e))?;
+                }
+                let path = self.dir.join("trajectories.png");
+                let recon = (!p.reconstruction.is_empty()).then_some(&p.reconstruction);
+                plot_waypoints(&path, &p.waypoints, p.ground_truth.as_ref(), recon)
+                    .map_err(|e| output(&path, e))
             }
             Record::Summary(v) => {
                 let text = serde_json::to_string_pretty(&v).unwrap_or_default();

@@ -237,6 +237,8 @@ pub struct VariantSummary {
     pub reference: Option<Value>,
     /// Every trial's world-frame F-score, in trial order.
     pub fscores_world: Vec<f64>,
+    /// Every trial's centred F-score, in trial order.
+    pub fscores_centred: Vec<f64>,
 }
 
 /// The summary of a sweep.
@@ -317,6 +319,7 @@ pub fn merge(dirs: &[PathBuf]) -> Result<SweepSummary, RuntimeError> {
         let collect =
             |path: &[&str]| -> Vec<f64> { ok.iter().filter_map(|v| num(v, path)).collect() };
         let fscores_world = collect(&["evaluation", "world", "fscore"]);
+        let fscores_centred = collect(&["evaluation", "centred", "fscore"]);
         variants.push(VariantSummary {
             description: get("experiment", "description"),
             sampler: get("sampler", "plugin"),
@@ -331,7 +334,7 @@ pub fn merge(dirs: &[PathBuf]) -> Result<SweepSummary, RuntimeError> {
             palpations: Stat::of(&collect(&["trial", "palpations"])),
             hits: Stat::of(&collect(&["trial", "hits"])),
             fscore_world: Stat::of(&fscores_world),
-            fscore_centred: Stat::of(&collect(&["evaluation", "centred", "fscore"])),
+            fscore_centred: Stat::of(&fscores_centred),
             chamfer_world_m: Stat::of(&collect(&["evaluation", "world", "chamfer_m"])),
             centroid_error_m: Stat::of(&collect(&["evaluation", "world", "centroid_error_m"])),
             fscore_world_corrected: Stat::of(&collect(&[
@@ -344,6 +347,7 @@ pub fn merge(dirs: &[PathBuf]) -> Result<SweepSummary, RuntimeError> {
                 .and_then(|e| e.get("reference"))
                 .and_then(|r| serde_json::to_value(r).ok()),
             fscores_world,
+            fscores_centred,
             name,
         });
     }
@@ -370,11 +374,12 @@ pub fn markdown(summary: &SweepSummary) -> String {
          the paper's evaluation. Simulated results; the paper's numbers are quoted as published \
          and are **hardware results**.\n\n",
     );
-    s.push_str("| variant | sampler | strategy | #P | trials | F world mean ± sd | F world max | F centred mean ± sd | F centred max | Chamfer (mm) | hits | paper mean (hw) | paper max (hw) |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| variant | sampler | strategy | #P | trials | F world mean ± sd | F world max | F centred mean ± sd | F centred max | F world, offset-corrected | Chamfer (mm) | hits | paper mean (hw) | paper max (hw) |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for v in &summary.variants {
         let (wm, wx) = fmt_stat(&v.fscore_world, 2);
         let (cm, cx) = fmt_stat(&v.fscore_centred, 2);
+        let (corr, _) = fmt_stat(&v.fscore_world_corrected, 2);
         let chamfer = v
             .chamfer_world_m
             .as_ref()
@@ -396,7 +401,7 @@ pub fn markdown(summary: &SweepSummary) -> String {
             v.trials.to_string()
         };
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             v.name,
             v.sampler,
             v.strategy,
@@ -406,6 +411,7 @@ pub fn markdown(summary: &SweepSummary) -> String {
             wx,
             cm,
             cx,
+            corr,
             chamfer,
             hits,
             r("mean_f"),
@@ -415,12 +421,37 @@ pub fn markdown(summary: &SweepSummary) -> String {
     s
 }
 
-/// Writes `summary.json` and `summary.md` into `out`.
+/// Writes `summary.json`, `summary.md` and, when trials were scored, the F-score plots
+/// `fscore_world.png` and `fscore_centred.png` into `out`.
 pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeError> {
     std::fs::create_dir_all(out).map_err(|e| RuntimeError::io(out, e))?;
     let json = serde_json::to_string_pretty(summary).unwrap_or_default();
     write(&out.join("summary.json"), &format!("{json}\n"))?;
-    write(&out.join("summary.md"), &markdown(summary))
+    write(&out.join("summary.md"), &markdown(summary))?;
+    for (name, pick) in [
+        (
+            "fscore_world.png",
+            (|v: &VariantSummary| v.fscores_world.clone()) as fn(&VariantSummary) -> Vec<f64>,
+        ),
+        ("fscore_centred.png", |v: &VariantSummary| {
+            v.fscores_centred.clone()
+        }),
+    ] {
+        let series: Vec<(String, Vec<f64>)> = summary
+            .variants
+            .iter()
+            .map(|v| (v.name.clone(), pick(v)))
+            .filter(|(_, f)| !f.is_empty())
+            .collect();
+        if !series.is_empty() {
+            let path = out.join(name);
+            seebelow_plots::plot_sweep(&path, &series).map_err(|e| RuntimeError::Output {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
