@@ -205,7 +205,7 @@ fn progress_fn(total: u64) -> experiment::ProgressFn {
         Arc::new(move |_: &Progress| bar.inc(1))
     } else {
         Arc::new(|p: &Progress| {
-            if p.palpations == p.budget || p.palpations % 10 == 0 {
+            if p.palpations == p.budget || p.palpations.is_multiple_of(10) {
                 eprintln!("trial {} palpation {}/{}", p.trial, p.palpations, p.budget);
             }
         })
