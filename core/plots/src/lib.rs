@@ -525,6 +525,16 @@ pub fn mean_std(values: &[f64]) -> Option<(f64, f64)> {
 ///
 /// F-scores must be finite and in [0, 1]; a variant may have no trials (drawn as a name only).
 pub fn plot_sweep(path: impl AsRef<Path>, variants: &[(String, Vec<f64>)]) -> PlotResult<()> {
+    plot_sweep_metric(path, "F-score", variants)
+}
+
+/// [`plot_sweep`] with the metric named in the title and on the y axis (e.g. "world-frame
+/// F-score (r = 3 mm)").
+pub fn plot_sweep_metric(
+    path: impl AsRef<Path>,
+    metric: &str,
+    variants: &[(String, Vec<f64>)],
+) -> PlotResult<()> {
     let path = path.as_ref();
     if variants.is_empty() {
         return Err(PlotError::Input(
@@ -544,8 +554,8 @@ pub fn plot_sweep(path: impl AsRef<Path>, variants: &[(String, Vec<f64>)]) -> Pl
     let n = variants.len();
     let names: Vec<String> = variants.iter().map(|(s, _)| s.clone()).collect();
     let trials: usize = variants.iter().map(|(_, s)| s.len()).sum();
-    let title = format!("F-score per variant ({n} variants, {trials} trials)");
-    let width = (260 + 130 * n as u32).clamp(700, 2400);
+    let title = format!("{metric} per variant ({n} variants, {trials} trials)");
+    let width = (260 + 190 * n as u32).clamp(700, 3000);
     let trial_colour = RGBColor(60, 120, 200);
     let mean_colour = RGBColor(200, 40, 30);
     let draw = |root: &DrawingArea<BitMapBackend<'_>, Shift>| -> Result<(), String> {
@@ -572,7 +582,7 @@ pub fn plot_sweep(path: impl AsRef<Path>, variants: &[(String, Vec<f64>)]) -> Pl
             .x_label_formatter(&label)
             .y_labels(12)
             .x_desc("variant")
-            .y_desc("F-score")
+            .y_desc(metric)
             .label_style(text(15.0))
             .axis_desc_style(text(17.0))
             .draw()

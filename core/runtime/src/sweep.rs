@@ -428,14 +428,12 @@ pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeEr
     let json = serde_json::to_string_pretty(summary).unwrap_or_default();
     write(&out.join("summary.json"), &format!("{json}\n"))?;
     write(&out.join("summary.md"), &markdown(summary))?;
-    for (name, pick) in [
-        (
-            "fscore_world.png",
-            (|v: &VariantSummary| v.fscores_world.clone()) as fn(&VariantSummary) -> Vec<f64>,
-        ),
-        ("fscore_centred.png", |v: &VariantSummary| {
-            v.fscores_centred.clone()
-        }),
+    type Pick = fn(&VariantSummary) -> Vec<f64>;
+    let world: Pick = |v| v.fscores_world.clone();
+    let centred: Pick = |v| v.fscores_centred.clone();
+    for (name, metric, pick) in [
+        ("fscore_world.png", "world-frame F-score", world),
+        ("fscore_centred.png", "centred F-score", centred),
     ] {
         let series: Vec<(String, Vec<f64>)> = summary
             .variants
@@ -445,9 +443,11 @@ pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeEr
             .collect();
         if !series.is_empty() {
             let path = out.join(name);
-            seebelow_plots::plot_sweep(&path, &series).map_err(|e| RuntimeError::Output {
-                path: path.clone(),
-                message: e.to_string(),
+            seebelow_plots::plot_sweep_metric(&path, metric, &series).map_err(|e| {
+                RuntimeError::Output {
+                    path: path.clone(),
+                    message: e.to_string(),
+                }
             })?;
         }
     }
