@@ -11,33 +11,9 @@ use seebelow_sdk::{Mesh, Vec3};
 
 /// A hemisphere of radius `r` (m) centred at `c`, as `rings × sectors` quads split in two.
 fn cap(r: f64, c: Vec3, rings: u32, sectors: u32) -> Mesh {
-    let mut vertices = vec![Vec3::new(c.x, c.y, c.z + r)];
-    for i in 1..=rings {
-        let polar = std::f64::consts::FRAC_PI_2 * i as f64 / rings as f64;
-        for j in 0..sectors {
-            let az = std::f64::consts::TAU * j as f64 / sectors as f64;
-            vertices.push(Vec3::new(
-                c.x + r * polar.sin() * az.cos(),
-                c.y + r * polar.sin() * az.sin(),
-                c.z + r * polar.cos(),
-            ));
-        }
-    }
-    let id = |i: u32, j: u32| 1 + (i - 1) * sectors + j % sectors;
-    let mut triangles = Vec::new();
-    for j in 0..sectors {
-        triangles.push([0, id(1, j), id(1, j + 1)]);
-    }
-    for i in 1..rings {
-        for j in 0..sectors {
-            triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-            triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-        }
-    }
-    Mesh {
-        vertices,
-        triangles,
-    }
+    seebelow_geometry::synth::spherical_cap(r, std::f64::consts::FRAC_PI_2, rings, sectors, |p| {
+        Vec3::new(c.x + p.x, c.y + p.y, c.z + p.z)
+    })
 }
 
 fn bench(c: &mut Criterion) {

@@ -8,7 +8,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use seebelow_sdk::Vec3;
+use seebelow_sdk::{Mesh, Vec3};
 
 use nalgebra::Vector3;
 
@@ -286,4 +286,45 @@ fn intersect(surface: &Surface, o: &Vector3<f64>, d: &Vector3<f64>, t0: f64) -> 
         }
     }
     None
+}
+
+/// A triangulated spherical cap of radius `r` (m) around +z, from the apex down to polar angle
+/// `max_polar` (rad), with `rings` × `sectors` quads; `place` maps each point, given relative to
+/// the sphere's centre, to the frame of the returned mesh. Triangles wind outward.
+pub fn spherical_cap(
+    r: f64,
+    max_polar: f64,
+    rings: u32,
+    sectors: u32,
+    place: impl Fn(nalgebra::Vector3<f64>) -> Vec3,
+) -> Mesh {
+    let mut vertices = vec![place(nalgebra::Vector3::new(0.0, 0.0, r))];
+    for i in 1..=rings {
+        let polar = max_polar * i as f64 / rings as f64;
+        for j in 0..sectors {
+            let az = std::f64::consts::TAU * j as f64 / sectors as f64;
+            vertices.push(place(
+                r * nalgebra::Vector3::new(
+                    polar.sin() * az.cos(),
+                    polar.sin() * az.sin(),
+                    polar.cos(),
+                ),
+            ));
+        }
+    }
+    let id = |i: u32, j: u32| 1 + (i - 1) * sectors + j % sectors;
+    let mut triangles = Vec::new();
+    for j in 0..sectors {
+        triangles.push([0, id(1, j), id(1, j + 1)]);
+    }
+    for i in 1..rings {
+        for j in 0..sectors {
+            triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    Mesh {
+        vertices,
+        triangles,
+    }
 }

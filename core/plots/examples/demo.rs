@@ -45,34 +45,9 @@ fn estimates(g: &Grid) -> Vec<CellEstimate> {
 
 /// A 10 mm hemisphere as a ring mesh.
 fn cap(r: f64, lift: f64) -> Mesh {
-    let (rings, sectors) = (8u32, 32u32);
-    let mut vertices = vec![Vec3::new(0.5, 0.0, r + lift)];
-    for i in 1..=rings {
-        let polar = std::f64::consts::FRAC_PI_2 * i as f64 / rings as f64;
-        for j in 0..sectors {
-            let az = std::f64::consts::TAU * j as f64 / sectors as f64;
-            vertices.push(Vec3::new(
-                0.5 + r * polar.sin() * az.cos(),
-                r * polar.sin() * az.sin(),
-                r * polar.cos() + lift,
-            ));
-        }
-    }
-    let id = |i: u32, j: u32| 1 + (i - 1) * sectors + j % sectors;
-    let mut triangles = Vec::new();
-    for j in 0..sectors {
-        triangles.push([0, id(1, j), id(1, j + 1)]);
-    }
-    for i in 1..rings {
-        for j in 0..sectors {
-            triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-            triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-        }
-    }
-    Mesh {
-        vertices,
-        triangles,
-    }
+    seebelow_geometry::synth::spherical_cap(r, std::f64::consts::FRAC_PI_2, 8, 32, |p| {
+        Vec3::new(0.5 + p.x, p.y, p.z + lift)
+    })
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

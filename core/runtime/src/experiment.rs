@@ -175,6 +175,7 @@ fn create_plugins(
         let (info, lib) = resolved.plugins.get(&role).ok_or_else(missing)?;
         let table = exp.roles.get(&role).ok_or_else(missing)?;
         let mut config = table.config.clone();
+        let corrected = extra.is_some();
         if let Some((k, v)) = extra {
             config.insert(k.to_string(), v);
         }
@@ -185,7 +186,23 @@ fn create_plugins(
             run_dir: &run_dir,
             world,
         };
-        Instance::create(info, lib.clone(), &text, &spec).map_err(|e| config_or_call(exp, e))
+        Instance::create(info, lib.clone(), &text, &spec).map_err(|e| match e.key.as_deref() {
+            // The key was added by `[evaluation] offset_correction_m`: say so, and point there.
+            Some("offset_correction_m") if corrected => {
+                RuntimeError::Config(crate::error::ConfigError::Invalid {
+                    location: exp
+                        .sources
+                        .locate("evaluation.offset_correction_m")
+                        .unwrap_or_else(|| crate::error::Location::file(&exp.path)),
+                    key: "evaluation.offset_correction_m".into(),
+                    message: format!(
+                        "the {role} plugin `{}` has no `offset_correction_m`, so it cannot build the offset-corrected reconstruction; set this to 0 or use a reconstructor that has it",
+                        e.plugin
+                    ),
+                })
+            }
+            _ => config_or_call(exp, e),
+        })
     };
     let make = |role: Role, world: Option<&WorldHandle>| make_with(role, world, None);
     let world = match resolved.plugins.contains_key(&Role::World) {

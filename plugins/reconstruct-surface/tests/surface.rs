@@ -39,32 +39,7 @@ impl Scene {
     }
     /// The true cap (polar angle ≤ MAX_POLAR) as a fine mesh.
     fn cap(&self) -> Mesh {
-        let (rings, sectors) = (24u32, 96u32);
-        let mut vertices = vec![self.to_base(Vector3::new(0.0, 0.0, R))];
-        for i in 1..=rings {
-            let polar = MAX_POLAR * i as f64 / rings as f64;
-            for j in 0..sectors {
-                let az = std::f64::consts::TAU * j as f64 / sectors as f64;
-                vertices.push(self.to_base(
-                    R * Vector3::new(polar.sin() * az.cos(), polar.sin() * az.sin(), polar.cos()),
-                ));
-            }
-        }
-        let id = |i: u32, j: u32| 1 + (i - 1) * sectors + j % sectors;
-        let mut triangles = Vec::new();
-        for j in 0..sectors {
-            triangles.push([0, id(1, j), id(1, j + 1)]);
-        }
-        for i in 1..rings {
-            for j in 0..sectors {
-                triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-                triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-            }
-        }
-        Mesh {
-            vertices,
-            triangles,
-        }
+        seebelow_geometry::synth::spherical_cap(R, MAX_POLAR, 24, 96, |p| self.to_base(p))
     }
     /// Tip-centre points: uniform by area over the cap's directions, at radius R + OFFSET,
     /// with 0.2 mm Gaussian noise.
