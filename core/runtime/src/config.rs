@@ -138,6 +138,8 @@ pub struct SafetySection {
     pub workspace_margin_m: f64,
     /// Longest a force-sensor dropout may last before the robot is retracted (s).
     pub sensor_timeout_s: f64,
+    /// Wall-clock budget of one strategy tick (s): a slower tick retracts the robot (watchdog).
+    pub watchdog_s: f64,
 }
 
 impl Default for SafetySection {
@@ -149,6 +151,7 @@ impl Default for SafetySection {
             retract_distance_m: 0.02,
             workspace_margin_m: 0.03,
             sensor_timeout_s: 0.05,
+            watchdog_s: crate::safety::DEFAULT_WATCHDOG_S,
         }
     }
 }
@@ -389,6 +392,12 @@ impl Experiment {
             ));
         }
         let safety: SafetySection = section(&table, "safety", &err_at)?;
+        if !(safety.watchdog_s.is_finite() && safety.watchdog_s > 0.0) {
+            return Err(err_at(
+                "safety.watchdog_s",
+                "watchdog_s must be positive (s)".into(),
+            ));
+        }
         let sensing: SensingSection = section(&table, "sensing", &err_at)?;
         crate::sensing::Sensing::new(&sensing).map_err(|(key, message)| err_at(&key, message))?;
         let recorder: RecorderSection = section(&table, "recorder", &err_at)?;

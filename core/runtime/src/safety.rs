@@ -30,7 +30,7 @@ pub const CONTACT_FORCE_N: f64 = 1.0;
 pub const PRESS_SPEED_M_S: f64 = 0.02;
 /// Damping of the braking force applied above the speed limit (N·s/m).
 pub const BRAKE_DAMPING: f64 = 200.0;
-/// Default wall-clock budget of one strategy tick (s); see [`SafetyStage::watchdog_s`].
+/// Default wall-clock budget of one strategy tick (s), `[safety] watchdog_s`.
 pub const DEFAULT_WATCHDOG_S: f64 = 0.25;
 
 /// Why the safety stage stepped in.
@@ -193,10 +193,10 @@ impl SafetyStage {
     /// A stage with limits from config and an optional workspace box.
     pub fn new(cfg: SafetySection, workspace: Option<Workspace>) -> Self {
         Self {
+            watchdog_s: cfg.watchdog_s,
             cfg,
             workspace,
             last_valid_force_t: None,
-            watchdog_s: DEFAULT_WATCHDOG_S,
             max_measured_force: 0.0,
             max_commanded_force: 0.0,
             events: Vec::new(),
