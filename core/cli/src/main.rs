@@ -11,6 +11,8 @@ use seebelow_runtime::experiment::{self, Progress, RunOptions};
 use seebelow_runtime::loader::{self, Registry};
 use seebelow_runtime::{Experiment, config, sweep};
 
+mod train;
+
 /// Autonomous robotic palpation experiments.
 #[derive(Parser)]
 #[command(name = "seebelow", version, about)]
@@ -84,6 +86,38 @@ enum Command {
     },
     /// Print the JSON Schema of experiment files.
     Schema,
+    /// Train the `rl` sampler's policy in the simulator (cross-entropy method).
+    TrainSampler {
+        /// The training file (e.g. configs/train/rl.toml).
+        config: PathBuf,
+        /// Output directory: weights.toml, learning_curve.png, training_report.{json,md}
+        /// (default: runs/train-rl-<UTC time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a training-file key: --set train.generations=4 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Extra plugin directory (repeatable).
+        #[arg(long = "plugin-path", value_name = "DIR")]
+        plugin_path: Vec<PathBuf>,
+    },
+    /// Compare the `rl` sampler with the others on the training file's held-out phantoms.
+    EvalSampler {
+        /// The training file (its [heldout] table and base experiment).
+        config: PathBuf,
+        /// The weights file of the `rl` rows.
+        #[arg(long, default_value = "plugins/rl/weights/default.toml")]
+        weights: PathBuf,
+        /// Output directory for heldout.md and heldout.json (default: runs/heldout-<UTC time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a training-file key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Extra plugin directory (repeatable).
+        #[arg(long = "plugin-path", value_name = "DIR")]
+        plugin_path: Vec<PathBuf>,
+    },
 }
 
 fn main() {
@@ -192,6 +226,30 @@ fn real_main() -> Result<()> {
             println!("{}", config::json_schema());
             Ok(())
         }
+        Command::TrainSampler {
+            config,
+            out,
+            set,
+            plugin_path,
+        } => train::train_sampler(
+            &config,
+            out.unwrap_or_else(|| default_out("train-rl")),
+            &set,
+            &plugin_path,
+        ),
+        Command::EvalSampler {
+            config,
+            weights,
+            out,
+            set,
+            plugin_path,
+        } => train::eval_sampler(
+            &config,
+            &weights,
+            out.unwrap_or_else(|| default_out("heldout")),
+            &set,
+            &plugin_path,
+        ),
     }
 }
 

@@ -202,6 +202,9 @@ pub enum TumorShape {
     Crescent,
     /// A closed triangle mesh from a PLY or STL file (`path`, scaled by `scale`).
     Mesh,
+    /// A smooth star-shaped blob: plan outline `r(θ) = radius·(1 + Σₖ lobesₖ cos(kθ +
+    /// lobe_phasesₖ))`, k = 2, 3, 4, under a dome `h = height·√(1 − (ρ/r(θ))²)`.
+    Blob,
 }
 
 /// `[[world.tumors]]`: one rigid tumor on the muscle layer.
@@ -214,11 +217,11 @@ pub struct TumorConfig {
     pub position: [f64; 2],
     /// Rotation about the vertical (rad).
     pub yaw: f64,
-    /// Radius of a hemisphere, or outer radius of a crescent (m).
+    /// Radius of a hemisphere, outer radius of a crescent, or mean plan radius r₀ of a blob (m).
     pub radius: f64,
     /// Ellipsoid semi-axes along x, y and up (m).
     pub semi_axes: [f64; 3],
-    /// Crescent height (m).
+    /// Crescent or blob height (m).
     pub height: f64,
     /// Crescent edge fillet radius (m).
     pub fillet: f64,
@@ -230,6 +233,10 @@ pub struct TumorConfig {
     pub path: String,
     /// Factor from mesh file units to metres (0.001 for a file in mm).
     pub scale: f64,
+    /// Blob outline amplitudes a₂, a₃, a₄ (relative to `radius`; Σ|aₖ| ≤ 0.5).
+    pub lobes: [f64; 3],
+    /// Blob outline phases φ₂, φ₃, φ₄ (rad).
+    pub lobe_phases: [f64; 3],
 }
 
 impl Default for TumorConfig {
@@ -246,6 +253,8 @@ impl Default for TumorConfig {
             cut_offset: 0.008,
             path: String::new(),
             scale: 1.0,
+            lobes: [0.15, 0.1, 0.05],
+            lobe_phases: [0.0, 0.0, 0.0],
         }
     }
 }

@@ -101,6 +101,23 @@ enum Shape {
         fillet: f64,
     },
     Mesh(TriMesh),
+    Blob {
+        r0: f64,
+        a: [f64; 3],
+        phi: [f64; 3],
+        h: f64,
+    },
+}
+
+/// Plan radius of a blob outline at polar angle `theta` (rad):
+/// `r₀·(1 + Σₖ aₖ cos(kθ + φₖ))`, k = 2, 3, 4.
+#[inline]
+pub fn blob_radius(r0: f64, a: &[f64; 3], phi: &[f64; 3], theta: f64) -> f64 {
+    let mut s = 1.0;
+    for k in 0..3 {
+        s += a[k] * ((k as f64 + 2.0) * theta + phi[k]).cos();
+    }
+    r0 * s
 }
 
 impl Shape {
@@ -129,6 +146,12 @@ impl Shape {
                     Some(h - fillet + (fillet * fillet - e * e).max(0.0).sqrt())
                 }
             }
+            Shape::Blob { r0, a, phi, h } => {
+                let rho = (x * x + y * y).sqrt();
+                let r = blob_radius(r0, &a, &phi, y.atan2(x));
+                let s = rho / r;
+                (s < 1.0).then(|| h * (1.0 - s * s).sqrt())
+            }
             Shape::Mesh(_) => None,
         }
     }
@@ -138,6 +161,10 @@ impl Shape {
         match self {
             Shape::Ellipsoid { a, b, .. } => [-a, *a, -b, *b],
             Shape::Crescent { r, .. } => [-r, *r, -r, *r],
+            Shape::Blob { r0, a, .. } => {
+                let r = r0 * (1.0 + a.iter().map(|v| v.abs()).sum::<f64>());
+                [-r, r, -r, r]
+            }
             Shape::Mesh(m) => {
                 let mut bb = [
                     f64::INFINITY,
@@ -161,6 +188,7 @@ impl Shape {
         match self {
             Shape::Ellipsoid { c, .. } => *c,
             Shape::Crescent { h, .. } => *h,
+            Shape::Blob { h, .. } => *h,
             Shape::Mesh(m) => m
                 .vertices
                 .iter()
@@ -177,6 +205,7 @@ impl Shape {
                 let step = 0.25e-3;
                 height_field_mesh(self, [-r, *r, -r, *r], step)
             }
+            Shape::Blob { .. } => height_field_mesh(self, self.bbox(), 0.25e-3),
             Shape::Mesh(m) => meshio::clip_above(m, 0.0),
         }
     }
@@ -659,6 +688,27 @@ impl Phantom {
                     off,
                     h,
                     fillet,
+                }
+            }
+            TumorShape::Blob => {
+                let r0 = positive(&key("radius"), tc.radius)?;
+                let h = positive(&key("height"), tc.height)?;
+                finite(&key("lobes"), &tc.lobes)?;
+                finite(&key("lobe_phases"), &tc.lobe_phases)?;
+                let sum: f64 = tc.lobes.iter().map(|v| v.abs()).sum();
+                if sum > 0.5 {
+                    return Err(PluginError::config(
+                        key("lobes"),
+                        format!(
+                            "the lobe amplitudes' absolute values add up to {sum}; at most 0.5 keeps the outline star-shaped and smooth"
+                        ),
+                    ));
+                }
+                Shape::Blob {
+                    r0,
+                    a: tc.lobes,
+                    phi: tc.lobe_phases,
+                    h,
                 }
             }
             TumorShape::Mesh => {
