@@ -119,12 +119,6 @@ pub fn lse_ambiguity(lo: f64, hi: f64, h: f64) -> f64 {
     (hi - h).min(h - lo)
 }
 
-/// Coverage novelty of a cell at distance `d` (m) from the nearest palpation, for a
-/// contour-following footprint of radius `rho` (m): `min(1, d/ρ)`.
-pub fn coverage_novelty(d: f64, rho: f64) -> f64 {
-    (d / rho).min(1.0)
-}
-
 /// Index of the largest `score[i]` among `i` where `mask(i)`; ties go to the larger
 /// `tiebreak[i]`, then the lower index. `None` when no index passes the mask or every
 /// score is NaN.

@@ -478,15 +478,20 @@ impl Gp {
                 self.chol.push(l[(i, j)]);
             }
         }
-        let mut buf = vec![0.0; n * nc];
-        for (i, row) in buf.chunks_mut(nc).enumerate() {
-            self.kernel_row(self.xs[i], self.xcell[i], row);
+        if nc == 0 {
+            // No candidates: V has n empty rows (`chunks` rejects a zero width).
+            self.v = vec![Vec::new(); n];
+        } else {
+            let mut buf = vec![0.0; n * nc];
+            for (i, row) in buf.chunks_mut(nc).enumerate() {
+                self.kernel_row(self.xs[i], self.xcell[i], row);
+            }
+            {
+                let rhs = MatMut::from_row_major_slice_mut(&mut buf, n, nc);
+                solve_lower_triangular_in_place(l.as_ref(), rhs, Par::Seq);
+            }
+            self.v = buf.chunks(nc).map(<[f64]>::to_vec).collect();
         }
-        {
-            let rhs = MatMut::from_row_major_slice_mut(&mut buf, n, nc);
-            solve_lower_triangular_in_place(l.as_ref(), rhs, Par::Seq);
-        }
-        self.v = buf.chunks(nc).map(<[f64]>::to_vec).collect();
         self.zy = self.forward_solve(&self.ys);
         self.z1 = self.forward_solve(&vec![1.0; n]);
         for i in 0..n {

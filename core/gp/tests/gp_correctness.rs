@@ -371,3 +371,27 @@ fn fit_recovers_generating_hyper_parameters() {
         }
     }
 }
+
+/// A GP over no candidate points still takes observations, predicts elsewhere, refits and has
+/// an empty posterior; it never panics.
+#[test]
+fn empty_candidate_set_is_usable() {
+    for kind in KINDS {
+        let h = Hyper::new(1.0, 0.3, 0.01).unwrap();
+        let mut gp = raw_gp(kind, h, Candidates::Points(Vec::new()));
+        assert_eq!(gp.n_candidates(), 0);
+        let (m, v) = gp.posterior_normalised();
+        assert!(m.is_empty() && v.is_empty());
+        gp.push_point([0.0, 0.0], 1.0).unwrap();
+        gp.push_point([0.5, 0.0], -1.0).unwrap();
+        let (m, v) = gp.posterior_normalised();
+        assert!(m.is_empty() && v.is_empty());
+        // Off-candidate prediction: at an observed input the mean is close to its target.
+        let (pm, pv) = gp.predict_normalised(&[[0.0, 0.0]]);
+        assert!((pm[0] - 1.0).abs() < 0.05 && pv[0] < 0.02, "{pm:?} {pv:?}");
+        gp.set_hyper(Hyper::new(2.0, 0.2, 0.01).unwrap()).unwrap();
+        gp.rebuild().unwrap();
+        assert!(gp.posterior().mean.is_empty());
+        gp.fit(&opts(2)).unwrap();
+    }
+}

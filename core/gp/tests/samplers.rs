@@ -216,3 +216,43 @@ fn samplers_find_and_delineate_the_disc() {
         );
     }
 }
+
+/// `coverage` on the disc: at the end of the budget every cell well inside the disc lies
+/// within one footprint of some palpation (the traces cover the tumor), and no more palpations
+/// land on the disc than pairwise-separated traces fit into it (the surplus goes elsewhere).
+#[test]
+fn coverage_covers_the_disc_then_spends_the_rest_elsewhere() {
+    let g = grid(N, N);
+    let view = g.view();
+    let rho = 0.004; // the default footprint radius (m)
+    // Disjoint disks of radius ρ/2 around trace starts ≥ ρ apart fit in the disc grown by ρ/2:
+    // at most ((R + ρ/2)/(ρ/2))² of them, times the hexagonal packing density π/√12.
+    let packing = ((R + rho / 2.0) / (rho / 2.0)).powi(2) * std::f64::consts::PI / 12f64.sqrt();
+    let mut uncovered = 0;
+    for seed in 0..SEEDS {
+        let mut s = make::<CoverageSampler>(seed);
+        let r = run(&mut s, seed, &g);
+        let field = Field::new(seed);
+        let on_disc = r
+            .history
+            .iter()
+            .filter(|o| field.inside(&view, o.cell))
+            .count();
+        assert!(
+            (on_disc as f64) <= packing.floor() + 1.0,
+            "seed {seed}: {on_disc} palpations on the disc, packing bound {packing:.1}"
+        );
+        for c in 0..view.cells.len() as u32 {
+            if field.dist(&view, c) > R - 0.001 {
+                continue;
+            }
+            let (x, y) = view.plane_xy(c);
+            let near = r.history.iter().any(|o| {
+                let (a, b) = view.plane_xy(o.cell);
+                (a - x).hypot(b - y) <= rho + 1e-9
+            });
+            uncovered += usize::from(!near);
+        }
+    }
+    assert_eq!(uncovered, 0, "disc cells farther than ρ from every palpation");
+}

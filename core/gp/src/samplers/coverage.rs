@@ -1,19 +1,23 @@
-//! The `coverage` sampler: palpations for reconstruction. It spends palpations where the
-//! tumor probably is and where no palpation has been yet, so that contour-following
-//! trajectories started from the hits cover the whole tumor surface.
+//! The `coverage` sampler: palpations for reconstruction. It starts contour-following traces
+//! where the tumor probably is and no palpation has been yet, so that the traces cover the
+//! whole tumor surface, and stops starting traces once they do.
 //!
-//! Acquisition (maximised over the unvisited valid cells):
-//! `a(x) = P(x) · min(1, d(x)/ρ)`, with `P(x) = Φ((μ(x) − k_thres)/σ(x))` the posterior
-//! probability that the cell is tumor, `d(x)` the distance to the nearest palpated cell and
-//! `ρ` the contour-following footprint radius. It is evaluated as `ln P + ln min(1, d/ρ)` so
-//! that it stays informative when every `P` is tiny (before the first hit it then behaves as
-//! uncertainty-driven space filling).
+//! Rule, over the unvisited valid cells (`docs/samplers.md` has the reasoning and the numbers):
+//! 1. before the first reading above the threshold: greedy maximin search (the cell farthest
+//!    from every palpation and from the ROI border);
+//! 2. **trace**: among the cells at least `ρ` (the trace footprint radius) from every
+//!    palpation whose probability of tumor `P = Φ((μ − k_thres)/σ)` is at least
+//!    `start_min_p`, the one of largest `P`;
+//! 3. **explore**, once no such cell is left (the probable tumor is covered, and a further
+//!    trace would only add points past its edge, which costs precision): greedy maximin among
+//!    the cells at least `explore_clearance` from every hit, i.e. look for another tumor away
+//!    from the known one; failing that, greedy maximin over all candidates.
 
-use crate::acquisition::{argmax_masked, coverage_novelty, ln_prob_above};
-use crate::sampling::{DEFAULT_STIFFNESS_THRESHOLD, GpConfig, GpSamplerCore};
+use crate::acquisition::{argmax_masked, prob_above};
+use crate::sampling::{DEFAULT_STIFFNESS_THRESHOLD, GpConfig, GpSamplerCore, Tracker};
 use seebelow_sdk::{
-    CellEstimate, Context, GridView, Observation, Plugin, PluginError, PluginResult, Proposal,
-    Sampler,
+    CellEstimate, Context, GridInfo, GridView, Observation, Plugin, PluginError, PluginResult,
+    Proposal, Sampler,
 };
 use serde::{Deserialize, Serialize};
 
@@ -21,15 +25,20 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CoverageConfig {
-    /// Random palpations before the acquisition takes over. Default 1.
+    /// Random palpations before the rule takes over. Default 1.
     pub n_initial: u32,
-    /// Radius ρ of the surface one contour-following palpation covers (m). Default 0.004.
+    /// Radius ρ of the surface one contour-following trace covers (m): traces start at least
+    /// this far from every palpation. Default 0.004.
     pub footprint_radius: f64,
+    /// Smallest probability of tumor of a cell where a trace is started. In (0, 1].
+    /// Default 0.5.
+    pub start_min_p: f64,
+    /// Smallest distance from every hit of a cell palpated while exploring (m). Default 0.008.
+    pub explore_clearance: f64,
     /// Stiffness threshold k_thres between healthy tissue and tumor (N/m). Default 325.
     pub stiffness_threshold: f64,
     /// Until a reading exceeds the threshold, palpate the cell farthest from every palpated
-    /// cell and from the ROI border (greedy maximin search) instead of the acquisition, whose
-    /// uncertainty term would otherwise favour the ROI's rim. Default true.
+    /// cell and from the ROI border (greedy maximin search). Default true.
     pub search_phase: bool,
     /// The GP model.
     pub gp: GpConfig,
@@ -40,6 +49,8 @@ impl Default for CoverageConfig {
         CoverageConfig {
             n_initial: 1,
             footprint_radius: 0.004,
+            start_min_p: 0.5,
+            explore_clearance: 0.008,
             stiffness_threshold: DEFAULT_STIFFNESS_THRESHOLD,
             search_phase: true,
             gp: GpConfig::default(),
@@ -51,24 +62,40 @@ impl Default for CoverageConfig {
 #[derive(Clone, Debug)]
 pub struct CoverageSampler {
     rho: f64,
+    start_min_p: f64,
+    clearance: f64,
     core: GpSamplerCore,
+}
+
+fn distance(key: &str, value: f64) -> PluginResult<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(PluginError::config(
+            key,
+            format!("must be a finite positive distance (m), got {value}"),
+        ))
+    }
 }
 
 impl Plugin for CoverageSampler {
     type Config = CoverageConfig;
     const NAME: &'static str = "coverage";
-    const DESCRIPTION: &'static str =
-        "Reconstruction coverage: P(tumor) times novelty w.r.t. the contour-following footprint";
+    const DESCRIPTION: &'static str = "Reconstruction coverage: one contour-following trace per footprint of probable tumor, then explore";
     fn new(config: CoverageConfig, ctx: &Context) -> PluginResult<Self> {
-        let rho = config.footprint_radius;
-        if !(rho.is_finite() && rho > 0.0) {
+        distance("footprint_radius", config.footprint_radius)?;
+        distance("explore_clearance", config.explore_clearance)?;
+        let p = config.start_min_p;
+        if !(p > 0.0 && p <= 1.0) {
             return Err(PluginError::config(
-                "footprint_radius",
-                format!("must be a finite positive distance (m), got {rho}"),
+                "start_min_p",
+                format!("must be a probability in (0, 1], got {p}"),
             ));
         }
         Ok(CoverageSampler {
-            rho,
+            rho: config.footprint_radius,
+            start_min_p: p,
+            clearance: config.explore_clearance,
             core: GpSamplerCore::new(
                 config.gp,
                 config.stiffness_threshold,
@@ -82,21 +109,39 @@ impl Plugin for CoverageSampler {
 
 impl Sampler for CoverageSampler {
     fn propose(&mut self, grid: &GridView<'_>, history: &[Observation]) -> PluginResult<Proposal> {
-        let rho = self.rho;
+        let (rho, start_min_p, clearance) = (self.rho, self.start_min_p, self.clearance);
         self.core.propose(grid, history, |s| {
+            let t = s.tracker();
+            let info = t.info()?;
             let post = s.posterior();
             let h = s.threshold();
-            let t = s.tracker();
-            let score: Vec<f64> = post
+            let p: Vec<f64> = post
                 .mean
                 .iter()
                 .zip(&post.std)
-                .zip(t.nearest_d2())
-                .map(|((m, sd), d2)| {
-                    ln_prob_above(*m, *sd, h) + coverage_novelty(d2.sqrt(), rho).ln()
-                })
+                .map(|(m, sd)| prob_above(*m, *sd, h))
                 .collect();
-            argmax_masked(&score, &post.std, |i| t.is_candidate(i)).map(|i| i as u32)
+            let d2 = t.nearest_d2();
+            // Lattice distances are exact multiples of the spacing: allow for rounding.
+            let rho2 = rho * rho * (1.0 - 1e-9);
+            let trace = argmax_masked(&p, &post.std, |i| {
+                t.is_candidate(i) && p[i] >= start_min_p && d2[i] >= rho2
+            });
+            if let Some(c) = trace {
+                return Some(c as u32);
+            }
+            let hit_d2 = hit_distance2(t, &info);
+            let spread: Vec<f64> = d2
+                .iter()
+                .zip(t.border_d2())
+                .map(|(a, b)| a.min(*b))
+                .collect();
+            let clear2 = clearance * clearance * (1.0 - 1e-9);
+            argmax_masked(&spread, &post.std, |i| {
+                t.is_candidate(i) && hit_d2[i] >= clear2
+            })
+            .or_else(|| argmax_masked(&spread, &post.std, |i| t.is_candidate(i)))
+            .map(|i| i as u32)
         })
     }
     fn observe(&mut self, observation: &Observation) -> PluginResult<()> {
@@ -105,4 +150,27 @@ impl Sampler for CoverageSampler {
     fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
         self.core.estimate(grid)
     }
+}
+
+/// Squared distance (m²) from each cell to the nearest palpation classified as a hit
+/// (`inf` before any hit).
+pub fn hit_distance2(t: &Tracker, info: &GridInfo) -> Vec<f64> {
+    let hits: Vec<(f64, f64)> = t
+        .observations()
+        .iter()
+        .filter(|o| o.hit != 0)
+        .map(|o| {
+            let (u, v) = info.uv(o.cell);
+            (u as f64 * info.dx, v as f64 * info.dy)
+        })
+        .collect();
+    (0..info.len() as u32)
+        .map(|j| {
+            let (u, v) = info.uv(j);
+            let (x, y) = (u as f64 * info.dx, v as f64 * info.dy);
+            hits.iter()
+                .map(|(a, b)| (a - x) * (a - x) + (b - y) * (b - y))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect()
 }
