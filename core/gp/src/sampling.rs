@@ -3,6 +3,7 @@
 
 use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use seebelow_sdk::check::{positive, positive_bounds as bounds};
 use seebelow_sdk::{
     CellEstimate, GridInfo, GridView, Observation, PluginError, PluginResult, Proposal,
 };
@@ -70,31 +71,6 @@ impl Default for GpConfig {
             min_scale: 100.0,
             prior_mean: None,
         }
-    }
-}
-
-fn positive(key: &str, value: f64, unit: &str) -> PluginResult<()> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(PluginError::config(
-            key,
-            format!("must be a finite positive number ({unit}), got {value}"),
-        ))
-    }
-}
-
-fn bounds(key: &str, b: [f64; 2], unit: &str) -> PluginResult<()> {
-    if b.iter().all(|v| v.is_finite() && *v > 0.0) && b[0] <= b[1] {
-        Ok(())
-    } else {
-        Err(PluginError::config(
-            key,
-            format!(
-                "must be [lo, hi] with 0 < lo <= hi ({unit}), got [{}, {}]",
-                b[0], b[1]
-            ),
-        ))
     }
 }
 

@@ -11,6 +11,7 @@
 //! A plugin crate is a struct, a trait impl and one macro line; see `docs/plugins.md`.
 
 pub mod abi;
+pub mod check;
 pub mod error;
 pub mod export;
 pub mod log;

@@ -20,6 +20,7 @@ use seebelow_geometry::mesh::vertex_normals;
 use seebelow_gp::{
     Candidates, FitOptions, Gp, GpError, Hyper, HyperBounds, KernelKind, PriorMean, TargetScale,
 };
+use seebelow_sdk::check::{positive, positive_bounds as bounds};
 use seebelow_sdk::{
     Context, GridInfo, Mesh, Plugin, PluginError, PluginResult, Reconstructor, Vec3,
 };
@@ -108,31 +109,6 @@ impl Default for GpHeightConfig {
             offset_correction_m: 0.0,
             offset_direction: OffsetDirection::SurfaceNormal,
         }
-    }
-}
-
-fn positive(key: &str, value: f64, unit: &str) -> PluginResult<()> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(PluginError::config(
-            key,
-            format!("{key} must be a finite number > 0 ({unit}), got {value}"),
-        ))
-    }
-}
-
-fn bounds(key: &str, b: [f64; 2], unit: &str) -> PluginResult<()> {
-    if b.iter().all(|v| v.is_finite() && *v > 0.0) && b[0] <= b[1] {
-        Ok(())
-    } else {
-        Err(PluginError::config(
-            key,
-            format!(
-                "{key} must be [lo, hi] with 0 < lo <= hi ({unit}), got [{}, {}]",
-                b[0], b[1]
-            ),
-        ))
     }
 }
 

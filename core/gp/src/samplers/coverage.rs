@@ -15,9 +15,9 @@
 
 use crate::acquisition::{argmax_masked, prob_above};
 use crate::sampling::{DEFAULT_STIFFNESS_THRESHOLD, GpConfig, GpSamplerCore, Tracker};
+use seebelow_sdk::check::{positive, probability};
 use seebelow_sdk::{
-    CellEstimate, Context, GridInfo, GridView, Observation, Plugin, PluginError, PluginResult,
-    Proposal, Sampler,
+    CellEstimate, Context, GridInfo, GridView, Observation, Plugin, PluginResult, Proposal, Sampler,
 };
 use serde::{Deserialize, Serialize};
 
@@ -67,34 +67,17 @@ pub struct CoverageSampler {
     core: GpSamplerCore,
 }
 
-fn distance(key: &str, value: f64) -> PluginResult<()> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(PluginError::config(
-            key,
-            format!("must be a finite positive distance (m), got {value}"),
-        ))
-    }
-}
-
 impl Plugin for CoverageSampler {
     type Config = CoverageConfig;
     const NAME: &'static str = "coverage";
     const DESCRIPTION: &'static str = "Reconstruction coverage: one contour-following trace per footprint of probable tumor, then explore";
     fn new(config: CoverageConfig, ctx: &Context) -> PluginResult<Self> {
-        distance("footprint_radius", config.footprint_radius)?;
-        distance("explore_clearance", config.explore_clearance)?;
-        let p = config.start_min_p;
-        if !(p > 0.0 && p <= 1.0) {
-            return Err(PluginError::config(
-                "start_min_p",
-                format!("must be a probability in (0, 1], got {p}"),
-            ));
-        }
+        positive("footprint_radius", config.footprint_radius, "m")?;
+        positive("explore_clearance", config.explore_clearance, "m")?;
+        probability("start_min_p", config.start_min_p)?;
         Ok(CoverageSampler {
             rho: config.footprint_radius,
-            start_min_p: p,
+            start_min_p: config.start_min_p,
             clearance: config.explore_clearance,
             core: GpSamplerCore::new(
                 config.gp,
