@@ -328,3 +328,69 @@ pub fn spherical_cap(
         triangles,
     }
 }
+
+/// A spherical tumor cap in a posed frame, palpated from above: the test scene shared by the
+/// reconstructor tests. Lengths in m.
+#[derive(Clone, Debug)]
+pub struct CapScene {
+    /// Sphere centre in the base frame (m).
+    pub centre: Vector3<f64>,
+    /// Orientation of the cap's frame (its z axis is the cap's axis).
+    pub rot: nalgebra::UnitQuaternion<f64>,
+    /// Sphere radius (m).
+    pub radius: f64,
+    /// Largest polar angle of the cap (rad).
+    pub max_polar: f64,
+}
+
+impl CapScene {
+    /// An upright cap of `radius` (m) up to polar angle `max_polar` (rad), centred at `centre`.
+    pub fn upright(centre: Vector3<f64>, radius: f64, max_polar: f64) -> Self {
+        CapScene {
+            centre,
+            rot: nalgebra::UnitQuaternion::identity(),
+            radius,
+            max_polar,
+        }
+    }
+    /// A cap-frame point in the base frame.
+    pub fn to_base(&self, local: Vector3<f64>) -> Vec3 {
+        Vec3::from(self.centre + self.rot * local)
+    }
+    /// A 20 × 20 lattice of 2 mm in the cap's frame, origin at a corner 20 mm off the axis and
+    /// 3 mm below the centre.
+    pub fn grid(&self) -> seebelow_sdk::GridInfo {
+        seebelow_sdk::GridInfo {
+            nu: 20,
+            nv: 20,
+            dx: 0.002,
+            dy: 0.002,
+            frame: seebelow_sdk::Pose {
+                position: self.to_base(Vector3::new(-0.02, -0.02, -0.003)),
+                orientation: seebelow_sdk::Quat::from(self.rot),
+            },
+        }
+    }
+    /// The true cap as a fine mesh (24 rings × 96 sectors).
+    pub fn cap(&self) -> Mesh {
+        spherical_cap(self.radius, self.max_polar, 24, 96, |p| self.to_base(p))
+    }
+    /// `n` tip-centre points, uniform by area over the cap's directions, at radius
+    /// `radius + offset` (m), with isotropic Gaussian noise of std `noise` (m); seeded.
+    pub fn tip_points(&self, n: usize, offset: f64, noise: f64, seed: u64) -> Vec<Vec3> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let unit = Normal::new(0.0, 1.0).ok();
+        let c0 = self.max_polar.cos();
+        (0..n)
+            .map(|_| {
+                let cz = c0 + (1.0 - c0) * rng.random::<f64>();
+                let s = (1.0 - cz * cz).sqrt();
+                let az = std::f64::consts::TAU * rng.random::<f64>();
+                let d = Vector3::new(s * az.cos(), s * az.sin(), cz);
+                let mut g = || unit.map_or(0.0, |u| noise * u.sample(&mut rng));
+                let e = Vector3::new(g(), g(), g());
+                self.to_base((self.radius + offset) * d + e)
+            })
+            .collect()
+    }
+}

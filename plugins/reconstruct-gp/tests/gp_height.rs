@@ -2,79 +2,29 @@
 //! footprint lattice, degenerate inputs and config errors.
 
 use nalgebra::{UnitQuaternion, Vector3};
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use seebelow_geometry::eval::{EvalParams, evaluate};
+use seebelow_geometry::synth::CapScene as Scene;
 use seebelow_plugin_reconstruct_gp::{GpHeight, GpHeightConfig};
-use seebelow_sdk::{
-    Context, ErrorKind, GridInfo, Mesh, Plugin, Pose, Quat, Reconstructor, Vec3, parse_config,
-};
+use seebelow_sdk::{Context, ErrorKind, Mesh, Plugin, Reconstructor, Vec3, parse_config};
 
 const R: f64 = 0.01;
 const OFFSET: f64 = 0.005;
+const NOISE: f64 = 0.0002; // m, isotropic tip-position noise
 const MAX_POLAR: f64 = 1.2; // rad, ≈ 69°: the slope the palpation still reaches
 
-struct Scene {
-    centre: Vector3<f64>,
-    rot: UnitQuaternion<f64>,
-}
-
-impl Scene {
-    fn to_base(&self, local: Vector3<f64>) -> Vec3 {
-        Vec3::from(self.centre + self.rot * local)
-    }
-    fn grid(&self) -> GridInfo {
-        GridInfo {
-            nu: 20,
-            nv: 20,
-            dx: 0.002,
-            dy: 0.002,
-            frame: Pose {
-                // The lattice origin sits at a corner, 20 mm off the cap's axis.
-                position: self.to_base(Vector3::new(-0.02, -0.02, -0.003)),
-                orientation: Quat::from(self.rot),
-            },
-        }
-    }
-    /// The true cap (polar angle ≤ MAX_POLAR) as a fine mesh.
-    fn cap(&self) -> Mesh {
-        seebelow_geometry::synth::spherical_cap(R, MAX_POLAR, 24, 96, |p| self.to_base(p))
-    }
-    /// Tip-centre points: uniform by area over the cap's directions, at radius R + OFFSET,
-    /// with 0.2 mm Gaussian noise.
-    fn tip_points(&self, n: usize, seed: u64) -> Vec<Vec3> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let noise = Normal::new(0.0, 0.0002).unwrap();
-        let c0 = MAX_POLAR.cos();
-        (0..n)
-            .map(|_| {
-                let cz = c0 + (1.0 - c0) * rng.random::<f64>();
-                let s = (1.0 - cz * cz).sqrt();
-                let az = std::f64::consts::TAU * rng.random::<f64>();
-                let d = Vector3::new(s * az.cos(), s * az.sin(), cz);
-                let e = Vector3::new(
-                    noise.sample(&mut rng),
-                    noise.sample(&mut rng),
-                    noise.sample(&mut rng),
-                );
-                self.to_base((R + OFFSET) * d + e)
-            })
-            .collect()
-    }
-}
-
 fn upright() -> Scene {
-    Scene {
-        centre: Vector3::new(0.5, 0.02, -0.015),
-        rot: UnitQuaternion::identity(),
-    }
+    Scene::upright(Vector3::new(0.5, 0.02, -0.015), R, MAX_POLAR)
 }
 
 fn tilted() -> Scene {
     Scene {
         centre: Vector3::new(0.45, -0.03, 0.01),
         rot: UnitQuaternion::from_euler_angles(0.35, -0.2, 0.8),
+        radius: R,
+        max_polar: MAX_POLAR,
     }
 }
 
@@ -104,7 +54,7 @@ fn plane_points(scene: &Scene, n: usize, s: f64, (a, b, c): (f64, f64, f64)) -> 
 #[test]
 fn offset_corrected_cap_scores_above_point_nine() {
     for scene in [upright(), tilted()] {
-        let points = scene.tip_points(400, 5);
+        let points = scene.tip_points(400, OFFSET, NOISE, 5);
         let truth = scene.cap();
         let params = EvalParams::default();
 
@@ -155,7 +105,7 @@ fn a_tilted_plane_is_reproduced_and_faces_outward() {
 #[test]
 fn the_lattice_covers_the_footprint_only() {
     let scene = upright();
-    let points = scene.tip_points(200, 8);
+    let points = scene.tip_points(200, OFFSET, NOISE, 8);
     let fr = 0.002;
     let s = 0.0005;
     let m = plugin(&format!(
@@ -220,7 +170,7 @@ fn grid_normal_correction_moves_every_vertex_by_the_offset() {
 fn fixed_hyper_parameters_are_used_as_given() {
     let scene = upright();
     let mut p = plugin("fit_hyper = false\nlength_scale_m = 0.007\nnoise_var = 0.01\n");
-    p.reconstruct(&scene.tip_points(50, 1), &scene.grid())
+    p.reconstruct(&scene.tip_points(50, OFFSET, NOISE, 1), &scene.grid())
         .unwrap();
     let h = p.last_hyper().unwrap();
     assert_eq!(
@@ -228,7 +178,7 @@ fn fixed_hyper_parameters_are_used_as_given() {
         (0.007, 0.01, 1.0)
     );
     let mut p = plugin("");
-    p.reconstruct(&scene.tip_points(50, 1), &scene.grid())
+    p.reconstruct(&scene.tip_points(50, OFFSET, NOISE, 1), &scene.grid())
         .unwrap();
     let h = p.last_hyper().unwrap();
     assert!(h.length_scale >= 0.001 && h.length_scale <= 0.05);
@@ -274,7 +224,7 @@ fn degenerate_inputs_give_vertex_only_meshes_and_bad_ones_errors() {
     let m = p.reconstruct(&line, &grid).unwrap();
     assert!(m.triangles.is_empty() && m.vertices.len() == 10);
 
-    let mut pts = scene.tip_points(10, 3);
+    let mut pts = scene.tip_points(10, OFFSET, NOISE, 3);
     pts[7].z = f64::INFINITY;
     let err = p.reconstruct(&pts, &grid).unwrap_err();
     assert_eq!(err.kind, ErrorKind::Input);

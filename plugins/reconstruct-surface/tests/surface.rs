@@ -2,79 +2,29 @@
 //! grid frames, degenerate inputs and config errors.
 
 use nalgebra::{UnitQuaternion, Vector3};
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use seebelow_geometry::eval::{EvalParams, evaluate};
+use seebelow_geometry::synth::CapScene as Scene;
 use seebelow_plugin_reconstruct_surface::{Surface25d, Surface25dConfig};
-use seebelow_sdk::{
-    Context, ErrorKind, GridInfo, Mesh, Plugin, Pose, Quat, Reconstructor, Vec3, parse_config,
-};
+use seebelow_sdk::{Context, ErrorKind, Mesh, Plugin, Quat, Reconstructor, Vec3, parse_config};
 
 const R: f64 = 0.01;
 const OFFSET: f64 = 0.005;
+const NOISE: f64 = 0.0002; // m, isotropic tip-position noise
 const MAX_POLAR: f64 = 1.2; // rad, ≈ 69°: the slope the palpation still reaches
 
-struct Scene {
-    centre: Vector3<f64>,
-    rot: UnitQuaternion<f64>,
-}
-
-impl Scene {
-    fn to_base(&self, local: Vector3<f64>) -> Vec3 {
-        Vec3::from(self.centre + self.rot * local)
-    }
-    fn grid(&self) -> GridInfo {
-        GridInfo {
-            nu: 20,
-            nv: 20,
-            dx: 0.002,
-            dy: 0.002,
-            frame: Pose {
-                // The lattice origin sits at a corner, 20 mm off the cap's axis.
-                position: self.to_base(Vector3::new(-0.02, -0.02, -0.003)),
-                orientation: Quat::from(self.rot),
-            },
-        }
-    }
-    /// The true cap (polar angle ≤ MAX_POLAR) as a fine mesh.
-    fn cap(&self) -> Mesh {
-        seebelow_geometry::synth::spherical_cap(R, MAX_POLAR, 24, 96, |p| self.to_base(p))
-    }
-    /// Tip-centre points: uniform by area over the cap's directions, at radius R + OFFSET,
-    /// with 0.2 mm Gaussian noise.
-    fn tip_points(&self, n: usize, seed: u64) -> Vec<Vec3> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let noise = Normal::new(0.0, 0.0002).unwrap();
-        let c0 = MAX_POLAR.cos();
-        (0..n)
-            .map(|_| {
-                let cz = c0 + (1.0 - c0) * rng.random::<f64>();
-                let s = (1.0 - cz * cz).sqrt();
-                let az = std::f64::consts::TAU * rng.random::<f64>();
-                let d = Vector3::new(s * az.cos(), s * az.sin(), cz);
-                let e = Vector3::new(
-                    noise.sample(&mut rng),
-                    noise.sample(&mut rng),
-                    noise.sample(&mut rng),
-                );
-                self.to_base((R + OFFSET) * d + e)
-            })
-            .collect()
-    }
-}
-
 fn upright() -> Scene {
-    Scene {
-        centre: Vector3::new(0.5, 0.02, -0.015),
-        rot: UnitQuaternion::identity(),
-    }
+    Scene::upright(Vector3::new(0.5, 0.02, -0.015), R, MAX_POLAR)
 }
 
 fn tilted() -> Scene {
     Scene {
         centre: Vector3::new(0.45, -0.03, 0.01),
         rot: UnitQuaternion::from_euler_angles(0.35, -0.2, 0.8),
+        radius: R,
+        max_polar: MAX_POLAR,
     }
 }
 
@@ -91,7 +41,7 @@ fn tri_normal(m: &Mesh, t: &[u32; 3]) -> Vector3<f64> {
 #[test]
 fn offset_corrected_cap_scores_above_point_nine() {
     for scene in [upright(), tilted()] {
-        let points = scene.tip_points(400, 5);
+        let points = scene.tip_points(400, OFFSET, NOISE, 5);
         let truth = scene.cap();
         let params = EvalParams::default();
 
@@ -121,7 +71,7 @@ fn offset_corrected_cap_scores_above_point_nine() {
 #[test]
 fn triangles_face_out_of_the_grid_plane_and_respect_the_edge_limit() {
     let scene = tilted();
-    let points = scene.tip_points(300, 9);
+    let points = scene.tip_points(300, OFFSET, NOISE, 9);
     let m = plugin("max_edge_length_m = 0.006\n")
         .reconstruct(&points, &scene.grid())
         .unwrap();
