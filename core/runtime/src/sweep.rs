@@ -239,6 +239,9 @@ pub struct VariantSummary {
     pub fscores_world: Vec<f64>,
     /// Every trial's centred F-score, in trial order.
     pub fscores_centred: Vec<f64>,
+    /// Every trial's offset-corrected world-frame F-score, in trial order (empty without
+    /// `[evaluation] offset_correction_m`).
+    pub fscores_world_corrected: Vec<f64>,
 }
 
 /// The summary of a sweep.
@@ -320,6 +323,7 @@ pub fn merge(dirs: &[PathBuf]) -> Result<SweepSummary, RuntimeError> {
             |path: &[&str]| -> Vec<f64> { ok.iter().filter_map(|v| num(v, path)).collect() };
         let fscores_world = collect(&["evaluation", "world", "fscore"]);
         let fscores_centred = collect(&["evaluation", "centred", "fscore"]);
+        let fscores_world_corrected = collect(&["evaluation_corrected", "world", "fscore"]);
         variants.push(VariantSummary {
             description: get("experiment", "description"),
             sampler: get("sampler", "plugin"),
@@ -337,17 +341,14 @@ pub fn merge(dirs: &[PathBuf]) -> Result<SweepSummary, RuntimeError> {
             fscore_centred: Stat::of(&fscores_centred),
             chamfer_world_m: Stat::of(&collect(&["evaluation", "world", "chamfer_m"])),
             centroid_error_m: Stat::of(&collect(&["evaluation", "world", "centroid_error_m"])),
-            fscore_world_corrected: Stat::of(&collect(&[
-                "evaluation_corrected",
-                "world",
-                "fscore",
-            ])),
+            fscore_world_corrected: Stat::of(&fscores_world_corrected),
             reference: cfg
                 .get("experiment")
                 .and_then(|e| e.get("reference"))
                 .and_then(|r| serde_json::to_value(r).ok()),
             fscores_world,
             fscores_centred,
+            fscores_world_corrected,
             name,
         });
     }
@@ -422,7 +423,8 @@ pub fn markdown(summary: &SweepSummary) -> String {
 }
 
 /// Writes `summary.json`, `summary.md` and, when trials were scored, the F-score plots
-/// `fscore_world.png` and `fscore_centred.png` into `out`.
+/// `fscore_world.png`, `fscore_centred.png` and (with offset-corrected scores)
+/// `fscore_world_corrected.png` into `out`.
 pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeError> {
     std::fs::create_dir_all(out).map_err(|e| RuntimeError::io(out, e))?;
     let json = serde_json::to_string_pretty(summary).unwrap_or_default();
@@ -431,9 +433,15 @@ pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeEr
     type Pick = fn(&VariantSummary) -> Vec<f64>;
     let world: Pick = |v| v.fscores_world.clone();
     let centred: Pick = |v| v.fscores_centred.clone();
+    let corrected: Pick = |v| v.fscores_world_corrected.clone();
     for (name, metric, pick) in [
         ("fscore_world.png", "world-frame F-score", world),
         ("fscore_centred.png", "centred F-score", centred),
+        (
+            "fscore_world_corrected.png",
+            "world-frame F-score, offset-corrected",
+            corrected,
+        ),
     ] {
         let series: Vec<(String, Vec<f64>)> = summary
             .variants
@@ -457,6 +465,57 @@ pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeEr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn variant(name: &str, world: &[f64], corrected: &[f64]) -> VariantSummary {
+        VariantSummary {
+            name: name.into(),
+            description: String::new(),
+            sampler: "s".into(),
+            strategy: "t".into(),
+            budget: 10,
+            trials: world.len(),
+            failed: 0,
+            palpations: None,
+            hits: None,
+            fscore_world: Stat::of(world),
+            fscore_centred: Stat::of(world),
+            chamfer_world_m: None,
+            centroid_error_m: None,
+            fscore_world_corrected: Stat::of(corrected),
+            reference: None,
+            fscores_world: world.to_vec(),
+            fscores_centred: world.to_vec(),
+            fscores_world_corrected: corrected.to_vec(),
+        }
+    }
+
+    #[test]
+    fn summary_plots_follow_the_scores_present() {
+        let png =
+            |d: &Path, f: &str| std::fs::read(d.join(f)).is_ok_and(|b| b.starts_with(b"\x89PNG"));
+        let dir = tempfile::tempdir().unwrap();
+        let with = SweepSummary {
+            variants: vec![
+                variant("a", &[0.5, 0.6], &[0.8, 0.9]),
+                variant("b", &[0.1], &[]),
+            ],
+        };
+        write_summary(&with, dir.path()).unwrap();
+        for f in [
+            "fscore_world.png",
+            "fscore_centred.png",
+            "fscore_world_corrected.png",
+        ] {
+            assert!(png(dir.path(), f), "{f}");
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let without = SweepSummary {
+            variants: vec![variant("a", &[0.5], &[])],
+        };
+        write_summary(&without, dir.path()).unwrap();
+        assert!(png(dir.path(), "fscore_world.png"));
+        assert!(!dir.path().join("fscore_world_corrected.png").exists());
+    }
 
     #[test]
     fn shards_partition_the_work() {
