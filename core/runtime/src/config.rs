@@ -191,7 +191,16 @@ pub struct RecorderSection {
     pub waypoints: bool,
     /// Write the sampler's estimate after every palpation (`estimates.csv`), not only at the end.
     pub estimate_every_palpation: bool,
+    /// Also write a Rerun recording of each trial (`recording.rrd`: scan, grid, ground truth,
+    /// palpation trajectories, estimates, reconstruction; needs the `rerun` cargo feature).
+    pub rerun: bool,
 }
+
+/// True when this build has the `rerun` feature (Rerun recordings).
+pub const RERUN_SUPPORTED: bool = cfg!(feature = "rerun");
+
+/// Why `[recorder] rerun = true` is refused by a build without the `rerun` feature.
+pub const NO_RERUN: &str = "this seebelow was built without Rerun support; rebuild with `cargo build --release -p seebelow-cli --features rerun`";
 
 impl Default for RecorderSection {
     fn default() -> Self {
@@ -199,6 +208,7 @@ impl Default for RecorderSection {
             plots: true,
             waypoints: true,
             estimate_every_palpation: false,
+            rerun: false,
         }
     }
 }
@@ -401,6 +411,9 @@ impl Experiment {
         let sensing: SensingSection = section(&table, "sensing", &err_at)?;
         crate::sensing::Sensing::new(&sensing).map_err(|(key, message)| err_at(&key, message))?;
         let recorder: RecorderSection = section(&table, "recorder", &err_at)?;
+        if recorder.rerun && !RERUN_SUPPORTED {
+            return Err(err_at("recorder.rerun", NO_RERUN.into()));
+        }
         let evaluation: EvaluationSection = section(&table, "evaluation", &err_at)?;
         if !(evaluation.radius_m.is_finite() && evaluation.radius_m > 0.0) {
             return Err(err_at(

@@ -452,7 +452,7 @@ pub fn run_trial(
     let seed = trial_seed(exp.experiment.seed, trial);
     let system = System::new();
     system.block_on(async {
-        let recorder = Recorder::new(dir)?.start();
+        let recorder = Recorder::with_options(dir, &exp.recorder)?.start();
         let result = drive(exp, resolved, trial, seed, dir, &recorder, progress).await;
         let summary = match &result {
             Ok(s) => json!({"status": "ok", "trial": s, "evaluation": s.evaluation, "evaluation_corrected": s.evaluation_corrected}),

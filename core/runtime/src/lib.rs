@@ -13,6 +13,8 @@ pub mod experiment;
 pub mod loader;
 pub mod plugin;
 pub mod recorder;
+#[cfg(feature = "rerun")]
+pub mod rerun_sink;
 pub mod safety;
 pub mod sensing;
 pub mod sweep;

@@ -7,7 +7,9 @@
 //! * `waypoints.csv`: every trajectory waypoint;
 //! * `safety.jsonl`: every safety intervention;
 //! * `grid.csv`, `estimate.csv`, `reconstruction_points.csv`, PLY files for clouds and meshes;
-//! * `summary.json`: written last, with the trial's status.
+//! * `summary.json`: written last, with the trial's status;
+//! * `recording.rrd`: a Rerun recording of the whole trial, when `[recorder] rerun = true` and
+//!   seebelow was built with the `rerun` feature (see `crate::rerun_sink`, feature `rerun`).
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -20,6 +22,7 @@ use serde::Serialize;
 
 use seebelow_geometry::io;
 
+use crate::config::RecorderSection;
 use crate::control::PalpationReport;
 use crate::error::RuntimeError;
 
@@ -98,10 +101,13 @@ pub struct Recorder {
     files: HashMap<&'static str, BufWriter<File>>,
     seq: u64,
     grid: Option<GridInfo>,
+    /// The Rerun recording, while it is being written.
+    #[cfg(feature = "rerun")]
+    rerun: Option<crate::rerun_sink::RerunSink>,
 }
 
 impl Recorder {
-    /// A recorder writing into `dir` (created if needed).
+    /// A recorder writing into `dir` (created if needed), with no Rerun recording.
     pub fn new(dir: &Path) -> Result<Self, RuntimeError> {
         std::fs::create_dir_all(dir).map_err(|e| RuntimeError::io(dir, e))?;
         Ok(Self {
@@ -109,7 +115,60 @@ impl Recorder {
             files: HashMap::new(),
             seq: 0,
             grid: None,
+            #[cfg(feature = "rerun")]
+            rerun: None,
         })
+    }
+
+    /// A recorder writing into `dir` as `[recorder]` asks (`rerun = true`: also `recording.rrd`).
+    pub fn with_options(dir: &Path, options: &RecorderSection) -> Result<Self, RuntimeError> {
+        #[allow(unused_mut)]
+        let mut recorder = Self::new(dir)?;
+        if options.rerun {
+            #[cfg(feature = "rerun")]
+            {
+                recorder.rerun = Some(crate::rerun_sink::RerunSink::create(dir)?);
+            }
+            #[cfg(not(feature = "rerun"))]
+            return Err(RuntimeError::Output {
+                path: dir.join("recording.rrd"),
+                message: crate::config::NO_RERUN.into(),
+            });
+        }
+        Ok(recorder)
+    }
+
+    /// Mirrors the record into the Rerun recording (if any), then writes its files. A Rerun
+    /// failure closes the recording, the files are still written, and the failure is returned
+    /// (and, on the summary, written into `summary.json`).
+    fn handle_record(&mut self, msg: Record) -> Result<(), RuntimeError> {
+        #[cfg(feature = "rerun")]
+        if let Some(sink) = self.rerun.as_mut() {
+            let mirrored = sink.record(&msg);
+            let mirrored = match (&msg, mirrored) {
+                // The recording is complete before `summary.json` says how the trial ended.
+                (Record::Summary(_), Ok(())) => self.rerun.take().map_or(Ok(()), |s| s.finish()),
+                (_, r) => r,
+            };
+            if let Err(e) = mirrored {
+                self.rerun = None;
+                let files = match msg {
+                    Record::Summary(mut v) => {
+                        if let Some(o) = v.as_object_mut()
+                            && o.get("status").and_then(|s| s.as_str()) == Some("ok")
+                        {
+                            o.insert("status".into(), "failed".into());
+                            o.insert("error".into(), e.to_string().into());
+                        }
+                        self.record(Record::Summary(v))
+                    }
+                    msg => self.record(msg),
+                };
+                files?;
+                return Err(e);
+            }
+        }
+        self.record(msg)
     }
 
     fn append(&mut self, name: &'static str, header: &str, text: &str) -> Result<(), RuntimeError> {
@@ -280,6 +339,6 @@ impl Actor for Recorder {
 impl Handler<Record> for Recorder {
     type Result = Result<(), RuntimeError>;
     fn handle(&mut self, msg: Record, _: &mut Self::Context) -> Self::Result {
-        self.record(msg)
+        self.handle_record(msg)
     }
 }
