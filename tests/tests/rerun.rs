@@ -41,8 +41,7 @@ fn recorder_rerun_is_refused_with_a_located_error_unless_built_with_the_feature(
     );
     // The same through `--set`, which is located at the override; the default stays off.
     let err = load("configs/mock.toml", &["recorder.rerun=true"])
-        .err()
-        .expect("refused")
+        .expect_err("refused")
         .to_string();
     assert!(err.contains("--set recorder.rerun=true"), "{err}");
     assert!(!load("configs/mock.toml", &[]).unwrap().recorder.rerun);
@@ -111,6 +110,10 @@ mod recording {
         let bytes = std::fs::read(&rrd).unwrap();
         assert!(bytes.len() > 4096, "only {} bytes", bytes.len());
         assert_eq!(&bytes[..4], b"RRF2", "RRD magic");
+        eprintln!(
+            "recording.rrd of {n} mock palpations: {} bytes",
+            bytes.len()
+        );
 
         let entities = decode(&rrd);
         let names: Vec<&str> = entities.keys().map(String::as_str).collect();
@@ -196,7 +199,10 @@ mod recording {
             out.path(),
         )
         .unwrap();
-        let entities = decode(&out.path().join("recording.rrd"));
+        let rrd = out.path().join("recording.rrd");
+        let size = std::fs::metadata(&rrd).unwrap().len();
+        eprintln!("recording.rrd of 2 simulated palpations: {size} bytes");
+        let entities = decode(&rrd);
         let gt = entities.get("/world/ground_truth").expect("ground truth");
         assert_eq!(gt.rows, 1);
         assert_eq!(gt.palpation, vec![0], "logged before the first palpation");
@@ -215,8 +221,7 @@ mod recording {
         // `recording.rrd` is a directory: the recording cannot even be created.
         std::fs::create_dir(out.path().join("recording.rrd")).unwrap();
         let err = run_into("configs/mock.toml", &["recorder.rerun=true"], out.path())
-            .err()
-            .expect("the run fails")
+            .expect_err("the run fails")
             .to_string();
         assert!(err.contains("recording.rrd"), "{err}");
         for f in ["config.resolved.toml", "provenance.json", "timing.json"] {
