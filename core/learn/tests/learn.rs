@@ -3,7 +3,8 @@
 
 use std::path::Path;
 
-use seebelow_gp::samplers::coverage::CoverageSampler;
+use seebelow_gp::acquisition::{argmax_masked, ln_prob_above};
+use seebelow_gp::sampling::{GpConfig, Surrogate};
 use seebelow_learn::features::{self, Feature, FeatureInputs};
 use seebelow_learn::{Policy, PolicySpec, RlConfig, RlSampler};
 use seebelow_sdk::{
@@ -73,7 +74,8 @@ fn features_match_hand_computed_values_on_a_5x5_grid() {
     });
     assert_eq!(m.cells, 25);
     let c = 13;
-    let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+    // Φ comes from an erfc approximation of relative error < 1.2e-7 (seebelow-gp).
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-6;
     assert!(close(m.get(c, Feature::Bias), 1.0));
     assert!(close(m.get(c, Feature::PTumor), PHI_1));
     // Disc of radius 1 mm around (3, 2): itself (Φ(1)) and four neighbours (½ each).
@@ -304,7 +306,7 @@ fn field(g: &Grid, cell: u32) -> f64 {
     }
 }
 
-fn drive(s: &mut dyn Sampler, g: &Grid, n: usize) -> Vec<u32> {
+fn drive<S: Sampler>(s: &mut S, g: &Grid, n: usize) -> Vec<u32> {
     let mut history = Vec::new();
     let mut cells = Vec::new();
     for _ in 0..n {
@@ -320,36 +322,63 @@ fn drive(s: &mut dyn Sampler, g: &Grid, n: usize) -> Vec<u32> {
 }
 
 #[test]
-fn coverage_like_policy_palpates_like_the_coverage_sampler() {
+fn coverage_like_policy_maximises_ln_p_plus_ln_novelty() {
+    // The trainer's starting point ranks cells by ln P + ln min(1, d/ρ) (the `coverage`
+    // acquisition of Table 1's first version). Check every proposal after the first hit
+    // against that argmax, computed on a separate GP surrogate fed the same history.
     let g = grid(24, 24, 0.001);
     let ctx = Context::new(11, 0);
+    let rho = 0.004;
     let policy = Policy::coverage_like(&[Feature::PTumor]);
-    let mut rl = RlSampler::new(
-        RlConfig {
-            policy: Some(policy.to_spec()),
-            n_initial: 1,
-            footprint_radius: 0.004,
-            ..RlConfig::default()
-        },
-        &ctx,
-    )
-    .unwrap();
-    let mut cov = CoverageSampler::new(Default::default(), &ctx).unwrap();
-    let a = drive(&mut rl, &g, 30);
-    let b = drive(&mut cov, &g, 30);
-    assert_eq!(a.len(), 30);
-    assert_eq!(a, b);
-    // And it is deterministic per seed.
-    let mut again = RlSampler::new(
-        RlConfig {
-            policy: Some(policy.to_spec()),
-            n_initial: 1,
-            ..RlConfig::default()
-        },
-        &ctx,
-    )
-    .unwrap();
-    assert_eq!(drive(&mut again, &g, 30), a);
+    let make = || {
+        RlSampler::new(
+            RlConfig {
+                policy: Some(policy.to_spec()),
+                n_initial: 1,
+                footprint_radius: rho,
+                ..RlConfig::default()
+            },
+            &ctx,
+        )
+        .unwrap()
+    };
+    let mut rl = make();
+    let mut shadow = Surrogate::new(GpConfig::default(), 325.0).unwrap();
+    let mut history: Vec<Observation> = Vec::new();
+    let mut checked = 0;
+    for _ in 0..30 {
+        let Proposal::Cell(c) = rl.propose(&g.view(), &history).unwrap() else {
+            panic!("exhausted")
+        };
+        shadow.sync(&g.view(), &history).unwrap();
+        if shadow.tracker().any_above(325.0) {
+            shadow.maybe_refit().unwrap();
+            let post = shadow.posterior();
+            let t = shadow.tracker();
+            let score: Vec<f64> = (0..g.cells.len())
+                .map(|i| {
+                    ln_prob_above(post.mean[i], post.std[i], 325.0)
+                        + (t.nearest_d2()[i].sqrt() / rho).min(1.0).ln()
+                })
+                .collect();
+            let want = argmax_masked(&score, &post.std, |i| t.is_candidate(i)).unwrap();
+            assert_eq!(c as usize, want, "palpation {}", history.len());
+            checked += 1;
+        }
+        let o = obs(c, field(&g, c));
+        rl.observe(&o).unwrap();
+        history.push(o);
+    }
+    assert!(
+        checked >= 20,
+        "only {checked} proposals after the first hit"
+    );
+    // Deterministic per seed.
+    let mut again = make();
+    assert_eq!(
+        drive(&mut again, &g, 30),
+        history.iter().map(|o| o.cell).collect::<Vec<_>>()
+    );
 }
 
 #[test]

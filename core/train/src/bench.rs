@@ -58,9 +58,10 @@ pub struct Bench {
 }
 
 impl Bench {
-    /// Loads the base experiment.
-    pub fn new(base: &Path, plugin_dirs: &[PathBuf]) -> TrainResult<Bench> {
-        let exp = Experiment::load(base, &[]).map_err(|e| TrainError::Experiment(e.to_string()))?;
+    /// Loads the base experiment with `--set`-style overrides.
+    pub fn new(base: &Path, overrides: &[String], plugin_dirs: &[PathBuf]) -> TrainResult<Bench> {
+        let exp =
+            Experiment::load(base, overrides).map_err(|e| TrainError::Experiment(e.to_string()))?;
         Ok(Bench {
             base: exp,
             plugin_dirs: plugin_dirs.to_vec(),

@@ -6,7 +6,9 @@
 //! others are `mean + std ⊙ z`, z standard normal. The `elite` best (by mean reward over the
 //! episodes, ties to the lower index) refit the mean and std:
 //! `mean ← (1 − α) mean + α mean(elite)`, `std ← max(min_std, (1 − α) std + α std(elite))`.
-//! The policy written at the end is the final mean.
+//! At the end, the initial policy, the mean after half the generations and the final mean run
+//! on `validation_episodes` fresh episodes of the training stream (never the held-out
+//! stream), and the best of the three by mean reward is the policy written (ties to the later).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -51,11 +53,26 @@ pub struct Generation {
     pub wall_s: f64,
 }
 
+/// One policy of the final selection.
+#[derive(Clone, Debug, Serialize)]
+pub struct Selection {
+    /// Which policy: `initial`, `half-time mean` or `final mean`.
+    pub name: String,
+    /// Mean reward on the validation episodes.
+    pub reward: f64,
+    /// Its weights.
+    pub params: Vec<f64>,
+}
+
 /// The outcome of training.
 #[derive(Clone, Debug)]
 pub struct Trained {
-    /// The final policy (the distribution's mean).
+    /// The policy written (the selection's winner, else the final mean).
     pub policy: Policy,
+    /// The final selection (empty with `validation_episodes = 0`).
+    pub selection: Vec<Selection>,
+    /// The selected policy's name.
+    pub selected: String,
     /// Per-generation statistics.
     pub generations: Vec<Generation>,
     /// Episodes run.
@@ -138,7 +155,7 @@ pub fn train(
 ) -> TrainResult<Trained> {
     let start = Instant::now();
     let t = &cfg.config.train;
-    let mut bench = Bench::new(&cfg.resolve(&t.base), plugin_dirs)?;
+    let mut bench = Bench::new(&cfg.resolve(&t.base), &t.overrides, plugin_dirs)?;
     let base_world = bench.base_world();
     let init = initial_policy(cfg);
     let dim = init.n_params();
@@ -147,6 +164,7 @@ pub fn train(
     let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(t.seed, OPT_STREAM));
     let mut generations = Vec::new();
     let mut total = 0usize;
+    let mut half_mean = mean.clone();
     for g in 0..t.generations {
         let g_start = Instant::now();
         let episodes = generation_episodes(cfg, &base_world, g);
@@ -232,17 +250,73 @@ pub fn train(
         };
         report(&stats);
         generations.push(stats);
+        if g + 1 == t.generations.div_ceil(2) {
+            half_mean = mean.clone();
+        }
+    }
+    let mut selection = Vec::new();
+    let mut chosen = ("final mean".to_string(), mean.clone());
+    if t.validation_episodes > 0 {
+        let mut vcfg = cfg.clone();
+        vcfg.config.train.episodes = t.validation_episodes;
+        // Generation index far past any training generation: fresh episodes, same stream.
+        let episodes = generation_episodes(&vcfg, &base_world, VALIDATION_GENERATION);
+        let named = [
+            ("initial", init.params()),
+            ("half-time mean", half_mean),
+            ("final mean", mean.clone()),
+        ];
+        let mut runs = Vec::new();
+        for (_, p) in &named {
+            let policy = init.with_params(p).ok_or_else(|| {
+                TrainError::Experiment("a selection candidate has non-finite weights".into())
+            })?;
+            let table = rl_table(&policy);
+            for (ep, _) in &episodes {
+                let mut ep = ep.clone();
+                ep.sampler = table.clone();
+                runs.push(ep);
+            }
+        }
+        let palpations: u64 = runs.iter().map(|e| u64::from(e.budget)).sum();
+        let progress = verbose
+            .then(|| progress_lines("selection".into(), palpations, (palpations / 4).max(1)));
+        let outcomes = bench.run(&runs, progress)?;
+        total += outcomes.len();
+        let n = episodes.len();
+        let mut best = f64::NEG_INFINITY;
+        for (k, (name, p)) in named.into_iter().enumerate() {
+            let r = outcomes[k * n..(k + 1) * n]
+                .iter()
+                .map(|o| o.as_ref().map_or(0.0, |o| o.reward(t.reward)))
+                .sum::<f64>()
+                / n as f64;
+            if r >= best {
+                best = r;
+                chosen = (name.to_string(), p.clone());
+            }
+            selection.push(Selection {
+                name: name.to_string(),
+                reward: r,
+                params: p,
+            });
+        }
     }
     let policy = init
-        .with_params(&mean)
-        .ok_or_else(|| TrainError::Experiment("the final mean has non-finite weights".into()))?;
+        .with_params(&chosen.1)
+        .ok_or_else(|| TrainError::Experiment("the chosen policy has non-finite weights".into()))?;
     Ok(Trained {
         policy,
+        selection,
+        selected: chosen.0,
         generations,
         episodes: total,
         wall_s: start.elapsed().as_secs_f64(),
     })
 }
+
+/// The generation index of the final selection's episodes.
+pub const VALIDATION_GENERATION: u32 = 1_000_000;
 
 /// The weights file's `[meta]` table: what reproduces the training (no wall times, so the
 /// file is identical for identical inputs).
@@ -282,6 +356,13 @@ pub fn meta(cfg: &LoadedConfig, trained: &Trained) -> Table {
                 .collect(),
         ),
     );
+    m.insert("selected".into(), Value::String(trained.selected.clone()));
+    for sel in &trained.selection {
+        m.insert(
+            format!("validation_reward_{}", sel.name.replace([' ', '-'], "_")),
+            Value::Float(sel.reward),
+        );
+    }
     if let Some(last) = trained.generations.last() {
         m.insert(
             "last_generation_mean_policy_reward".into(),

@@ -64,6 +64,14 @@ pub struct TrainSection {
     pub features: Vec<String>,
     /// Hidden tanh units (0: linear policy).
     pub hidden: u32,
+    /// Episodes of the final selection between the initial policy, the mean at half time and
+    /// the final mean (fresh episodes of the training stream, shared by the three); 0 ships
+    /// the final mean without it.
+    pub validation_episodes: u32,
+    /// `--set`-style overrides of the base experiment for training episodes only (e.g.
+    /// `"scene.stride=3"`, a coarser camera scan that halves the registration's cost); the
+    /// held-out comparison always runs the base experiment as it is.
+    pub overrides: Vec<String>,
 }
 
 impl Default for TrainSection {
@@ -97,6 +105,8 @@ impl Default for TrainSection {
             .map(|s| s.to_string())
             .collect(),
             hidden: 0,
+            validation_episodes: 16,
+            overrides: Vec::new(),
         }
     }
 }

@@ -103,7 +103,7 @@ pub fn evaluate(
 ) -> TrainResult<Heldout> {
     let start = Instant::now();
     let h = &cfg.config.heldout;
-    let mut bench = Bench::new(&cfg.resolve(&cfg.config.train.base), plugin_dirs)?;
+    let mut bench = Bench::new(&cfg.resolve(&cfg.config.train.base), &[], plugin_dirs)?;
     let phantoms = phantoms(cfg, &bench.base_world())?;
     let weights_abs = if weights.is_absolute() {
         weights.to_path_buf()
@@ -185,8 +185,12 @@ impl Heldout {
     /// The results as markdown: mean ± std of both F-scores per sampler and budget, then the
     /// paired differences of `rl` against every other sampler.
     pub fn markdown(&self) -> String {
-        let mut budgets: Vec<u32> = self.rows.iter().map(|r| r.budget).collect();
-        budgets.dedup();
+        let mut budgets: Vec<u32> = Vec::new();
+        for r in &self.rows {
+            if !budgets.contains(&r.budget) {
+                budgets.push(r.budget);
+            }
+        }
         let mut samplers: Vec<&str> = Vec::new();
         for r in &self.rows {
             if !samplers.contains(&r.sampler.as_str()) {
@@ -212,7 +216,7 @@ impl Heldout {
             ),
         ] {
             if corrected {
-                s.push_str("\n");
+                s.push('\n');
                 s.push_str(title);
                 s.push_str("| sampler |");
                 for b in &budgets {

@@ -21,6 +21,9 @@ fn write(path: &Path, text: &str) -> TrainResult<()> {
     })
 }
 
+/// One curve of the learning-curve plot: name, colour, value per generation.
+type Series = (&'static str, RGBColor, fn(&cem::Generation) -> f64);
+
 /// Plots the per-generation rewards (mean policy, best candidate, elite, population).
 pub fn plot_curve(path: &Path, trained: &Trained) -> TrainResult<()> {
     seebelow_plots::ensure_font().map_err(|e| TrainError::Plot(e.to_string()))?;
@@ -56,7 +59,7 @@ pub fn plot_curve(path: &Path, trained: &Trained) -> TrainResult<()> {
             .axis_desc_style(("sans-serif", 17))
             .draw()
             .map_err(|e| e.to_string())?;
-        let series: [(&str, RGBColor, fn(&cem::Generation) -> f64); 4] = [
+        let series: [Series; 4] = [
             ("mean policy", RGBColor(200, 40, 30), |g| {
                 g.mean_policy_reward
             }),
@@ -109,6 +112,8 @@ pub fn write_all(cfg: &LoadedConfig, trained: &Trained, out: &Path) -> TrainResu
         "wall_s": trained.wall_s,
         "episodes": trained.episodes,
         "generations": trained.generations,
+        "selection": trained.selection,
+        "selected": trained.selected,
         "policy": trained.policy.to_spec(),
     });
     write(
@@ -143,7 +148,17 @@ pub fn write_all(cfg: &LoadedConfig, trained: &Trained, out: &Path) -> TrainResu
             g.wall_s
         ));
     }
-    md.push_str("\nFinal policy (linear weights):\n\n| feature | weight |\n|---|---|\n");
+    if !trained.selection.is_empty() {
+        md.push_str(&format!(
+            "\nFinal selection on {} fresh training-stream episodes (mean reward):\n\n| policy | reward |\n|---|---|\n",
+            t.validation_episodes
+        ));
+        for sel in &trained.selection {
+            md.push_str(&format!("| {} | {:.4} |\n", sel.name, sel.reward));
+        }
+        md.push_str(&format!("\nWritten: **{}**.\n", trained.selected));
+    }
+    md.push_str("\nWritten policy (linear weights):\n\n| feature | weight |\n|---|---|\n");
     let spec = trained.policy.to_spec();
     for (f, w) in spec.features.iter().zip(&spec.linear) {
         md.push_str(&format!("| `{f}` | {w:+.4} |\n"));

@@ -83,13 +83,16 @@ fn rigid_top_follows_the_analytic_blob() {
         );
         let p = Vector3::new(0.5 + x, y, -0.001);
         let c = w.phantom().contact(&p, &Vector3::zeros(), 0.0);
-        let want = cover - height(lx, ly);
+        // Under the blob the rigid boundary is its top; elsewhere the base plate under the
+        // muscle, D₀ = 4 + 15 + 10 mm (the points are well away from the outline).
+        let h = height(lx, ly);
+        let want = if h > 0.0 { cover - h } else { 0.029 };
         assert!(
             (c.rigid_depth - want).abs() < 2e-4,
             "at local ({lx}, {ly}): rigid depth {} vs {want}",
             c.rigid_depth
         );
-        inside += usize::from(height(lx, ly) > 0.0);
+        inside += usize::from(h > 0.0);
     }
     assert!(inside >= 4, "the probe points must mostly hit the blob");
 }
