@@ -6,7 +6,7 @@ use plotters::prelude::*;
 use serde_json::json;
 
 use crate::cem::{self, Trained};
-use crate::config::LoadedConfig;
+use crate::config::{LoadedConfig, Reward};
 use crate::error::{TrainError, TrainResult};
 
 /// File names in the output directory.
@@ -25,7 +25,7 @@ fn write(path: &Path, text: &str) -> TrainResult<()> {
 type Series = (&'static str, RGBColor, fn(&cem::Generation) -> f64);
 
 /// Plots the per-generation rewards (mean policy, best candidate, elite, population).
-pub fn plot_curve(path: &Path, trained: &Trained) -> TrainResult<()> {
+pub fn plot_curve(path: &Path, trained: &Trained, trained_reward: Reward) -> TrainResult<()> {
     seebelow_plots::ensure_font().map_err(|e| TrainError::Plot(e.to_string()))?;
     let gens = &trained.generations;
     let n = gens.len().max(1) as f64;
@@ -51,10 +51,16 @@ pub fn plot_curve(path: &Path, trained: &Trained) -> TrainResult<()> {
             .y_label_area_size(65)
             .build_cartesian_2d(-0.5..n - 0.5, y0..y1)
             .map_err(|e| e.to_string())?;
+        let reward = match trained_reward {
+            Reward::World => "world-frame F-score",
+            Reward::Corrected => "corrected world-frame F-score",
+            Reward::Mean => "mean of raw and corrected world-frame F",
+        };
         chart
             .configure_mesh()
             .x_desc("generation")
-            .y_desc("mean reward (world-frame F-score)")
+            .x_label_formatter(&|x: &f64| format!("{x:.0}"))
+            .y_desc(format!("mean reward ({reward})"))
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 17))
             .draw()
@@ -103,7 +109,7 @@ pub fn write_all(cfg: &LoadedConfig, trained: &Trained, out: &Path) -> TrainResu
     })?;
     let weights = out.join(WEIGHTS);
     trained.policy.save(&weights, cem::meta(cfg, trained))?;
-    plot_curve(&out.join(CURVE), trained)?;
+    plot_curve(&out.join(CURVE), trained, cfg.config.train.reward)?;
     let t = &cfg.config.train;
     let report = json!({
         "config_file": cfg.path.display().to_string(),
