@@ -254,5 +254,8 @@ fn coverage_covers_the_disc_then_spends_the_rest_elsewhere() {
             uncovered += usize::from(!near);
         }
     }
-    assert_eq!(uncovered, 0, "disc cells farther than ρ from every palpation");
+    assert_eq!(
+        uncovered, 0,
+        "disc cells farther than ρ from every palpation"
+    );
 }
