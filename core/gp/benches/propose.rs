@@ -12,37 +12,14 @@ use seebelow_gp::samplers::coverage::{CoverageConfig, CoverageSampler};
 use seebelow_gp::samplers::lse::{LseConfig, LseSampler};
 use seebelow_gp::sampling::GpConfig;
 use seebelow_gp::{Candidates, Gp, Hyper, KernelKind, PriorMean, TargetScale};
-use seebelow_sdk::{
-    Context, Grid, GridCell, GridInfo, Observation, Plugin, Pose, Proposal, Sampler, Vec3,
-};
+use seebelow_sdk::{Context, Grid, Observation, Plugin, Proposal, Sampler};
 use std::hint::black_box;
 
 const N: u32 = 100;
 const D: f64 = 0.001;
 
 fn grid() -> Grid {
-    let mut cells = Vec::new();
-    for v in 0..N {
-        for u in 0..N {
-            cells.push(GridCell {
-                u,
-                v,
-                point: Vec3::new(u as f64 * D, v as f64 * D, 0.0),
-                normal: Vec3::Z,
-                valid: 1,
-            });
-        }
-    }
-    Grid {
-        info: GridInfo {
-            nu: N,
-            nv: N,
-            dx: D,
-            dy: D,
-            frame: Pose::default(),
-        },
-        cells,
-    }
+    Grid::flat(N, N, D, |_, _| true)
 }
 
 /// 100 observations at distinct random cells of a field with a 15 mm stiff disc at the centre.

@@ -6,34 +6,11 @@ use seebelow_gp::samplers::coverage::CoverageSampler;
 use seebelow_gp::samplers::lse::LseSampler;
 use seebelow_gp::samplers::random::RandomSampler;
 use seebelow_sdk::{
-    Context, ErrorKind, Grid, GridCell, GridInfo, Observation, Plugin, Pose, Proposal, Sampler,
-    Vec3, parse_config,
+    Context, ErrorKind, Grid, Observation, Plugin, Proposal, Sampler, Vec3, parse_config,
 };
 
 fn grid(nu: u32, nv: u32, valid: impl Fn(u32, u32) -> bool) -> Grid {
-    let d = 0.001;
-    let mut cells = Vec::new();
-    for v in 0..nv {
-        for u in 0..nu {
-            cells.push(GridCell {
-                u,
-                v,
-                point: Vec3::new(u as f64 * d, v as f64 * d, 0.0),
-                normal: Vec3::Z,
-                valid: valid(u, v) as u8,
-            });
-        }
-    }
-    Grid {
-        info: GridInfo {
-            nu,
-            nv,
-            dx: d,
-            dy: d,
-            frame: Pose::default(),
-        },
-        cells,
-    }
+    Grid::flat(nu, nv, 0.001, valid)
 }
 
 fn obs(cell: u32, stiffness: f64) -> Observation {

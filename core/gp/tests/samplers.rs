@@ -11,9 +11,7 @@ use seebelow_gp::samplers::coverage::CoverageSampler;
 use seebelow_gp::samplers::lse::LseSampler;
 use seebelow_gp::samplers::random::RandomSampler;
 use seebelow_gp::sampling::{GpConfig, Surrogate};
-use seebelow_sdk::{
-    Context, Grid, GridCell, GridInfo, GridView, Observation, Plugin, Pose, Proposal, Sampler, Vec3,
-};
+use seebelow_sdk::{Context, Grid, GridView, Observation, Plugin, Proposal, Sampler};
 
 const N: u32 = 40;
 const D: f64 = 0.001;
@@ -26,26 +24,7 @@ const BUDGET: usize = 60;
 const CLASSIFY_AT: usize = 40;
 
 fn grid(nu: u32, nv: u32) -> Grid {
-    let info = GridInfo {
-        nu,
-        nv,
-        dx: D,
-        dy: D,
-        frame: Pose::default(),
-    };
-    let mut cells = Vec::new();
-    for v in 0..nv {
-        for u in 0..nu {
-            cells.push(GridCell {
-                u,
-                v,
-                point: Vec3::new(u as f64 * D, v as f64 * D, 0.0),
-                normal: Vec3::Z,
-                valid: 1,
-            });
-        }
-    }
-    Grid { info, cells }
+    Grid::flat(nu, nv, D, |_, _| true)
 }
 
 /// The disc field of one seed.

@@ -107,12 +107,7 @@ impl Plugin for RlSampler {
         "Learned: a policy trained in the simulator scores each cell from GP and coverage features";
     fn new(config: RlConfig, ctx: &Context) -> PluginResult<Self> {
         let rho = config.footprint_radius;
-        if !(rho.is_finite() && rho > 0.0) {
-            return Err(PluginError::config(
-                "footprint_radius",
-                format!("must be a finite positive distance (m), got {rho}"),
-            ));
-        }
+        seebelow_sdk::check::positive("footprint_radius", rho, "m")?;
         let policy = config.load_policy()?;
         Ok(RlSampler {
             rho,

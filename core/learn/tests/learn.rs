@@ -7,34 +7,10 @@ use seebelow_gp::acquisition::{argmax_masked, ln_prob_above};
 use seebelow_gp::sampling::{GpConfig, Surrogate};
 use seebelow_learn::features::{self, Feature, FeatureInputs};
 use seebelow_learn::{Policy, PolicySpec, RlConfig, RlSampler};
-use seebelow_sdk::{
-    Context, ErrorKind, Grid, GridCell, GridInfo, Observation, Plugin, Pose, Proposal, Sampler,
-    Vec3,
-};
+use seebelow_sdk::{Context, ErrorKind, Grid, Observation, Plugin, Proposal, Sampler};
 
 fn grid(nu: u32, nv: u32, d: f64) -> Grid {
-    let mut cells = Vec::new();
-    for v in 0..nv {
-        for u in 0..nu {
-            cells.push(GridCell {
-                u,
-                v,
-                point: Vec3::new(u as f64 * d, v as f64 * d, 0.0),
-                normal: Vec3::Z,
-                valid: 1,
-            });
-        }
-    }
-    Grid {
-        info: GridInfo {
-            nu,
-            nv,
-            dx: d,
-            dy: d,
-            frame: Pose::default(),
-        },
-        cells,
-    }
+    Grid::flat(nu, nv, d, |_, _| true)
 }
 
 fn obs(cell: u32, stiffness: f64) -> Observation {

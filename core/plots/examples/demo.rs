@@ -2,30 +2,11 @@
 //! `cargo run -p seebelow-plots --example demo -- OUT_DIR`.
 
 use seebelow_plots::{EstimateField, plot_estimate, plot_sweep, plot_waypoints};
-use seebelow_sdk::{CellEstimate, Grid, GridCell, GridInfo, Mesh, Pose, Vec3};
+use seebelow_sdk::{CellEstimate, Grid, Mesh, Vec3};
 
 fn grid(nu: u32, nv: u32) -> Grid {
-    let info = GridInfo {
-        nu,
-        nv,
-        dx: 0.002,
-        dy: 0.002,
-        frame: Pose::default(),
-    };
-    let cells = (0..info.len() as u32)
-        .map(|i| {
-            let (u, v) = info.uv(i);
-            GridCell {
-                u,
-                v,
-                point: Vec3::new(u as f64 * 0.002, v as f64 * 0.002, 0.0),
-                normal: Vec3::Z,
-                // A masked corner.
-                valid: u8::from(u + v > 3),
-            }
-        })
-        .collect();
-    Grid { info, cells }
+    // A masked corner.
+    Grid::flat(nu, nv, 0.002, |u, v| u + v > 3)
 }
 
 fn estimates(g: &Grid) -> Vec<CellEstimate> {

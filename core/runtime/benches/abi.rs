@@ -14,25 +14,7 @@ use seebelow_runtime::plugin::{CreateSpec, Instance, SamplerHandle};
 use seebelow_sdk::*;
 
 fn grid(n: u32, h: f64) -> Grid {
-    let cells = (0..n * n)
-        .map(|i| GridCell {
-            u: i % n,
-            v: i / n,
-            point: Vec3::new((i % n) as f64 * h, (i / n) as f64 * h, 0.0),
-            normal: Vec3::Z,
-            valid: 1,
-        })
-        .collect();
-    Grid {
-        info: GridInfo {
-            nu: n,
-            nv: n,
-            dx: h,
-            dy: h,
-            frame: Pose::default(),
-        },
-        cells,
-    }
+    Grid::flat(n, n, h, |_, _| true)
 }
 
 fn history(grid: &Grid, n: usize) -> Vec<Observation> {

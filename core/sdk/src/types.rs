@@ -344,6 +344,32 @@ pub struct Grid {
 }
 
 impl Grid {
+    /// A flat `nu × nv` lattice of `spacing` (m) in the base frame's z = 0 plane (identity
+    /// frame, normals +z), cells valid where `valid(u, v)`: a test and example fixture.
+    pub fn flat(nu: u32, nv: u32, spacing: f64, valid: impl Fn(u32, u32) -> bool) -> Grid {
+        let mut cells = Vec::with_capacity(nu as usize * nv as usize);
+        for v in 0..nv {
+            for u in 0..nu {
+                cells.push(GridCell {
+                    u,
+                    v,
+                    point: Vec3::new(u as f64 * spacing, v as f64 * spacing, 0.0),
+                    normal: Vec3::Z,
+                    valid: u8::from(valid(u, v)),
+                });
+            }
+        }
+        Grid {
+            info: GridInfo {
+                nu,
+                nv,
+                dx: spacing,
+                dy: spacing,
+                frame: Pose::default(),
+            },
+            cells,
+        }
+    }
     /// A borrowed view.
     pub fn view(&self) -> GridView<'_> {
         GridView {
