@@ -81,6 +81,29 @@ pub struct Trained {
     pub wall_s: f64,
 }
 
+/// Every episode once per parameter vector, each with its policy inline in `[sampler]`, in
+/// order: candidate-major, then episode. `what` names the candidates in the error.
+fn policy_runs<'a, T: 'a>(
+    init: &Policy,
+    params: impl Iterator<Item = &'a Vec<f64>>,
+    episodes: &[(Episode, T)],
+    what: &str,
+) -> TrainResult<Vec<Episode>> {
+    let mut runs = Vec::new();
+    for p in params {
+        let policy = init
+            .with_params(p)
+            .ok_or_else(|| TrainError::Experiment(format!("{what} has non-finite weights")))?;
+        let table = rl_table(&policy);
+        for (ep, _) in episodes {
+            let mut ep = ep.clone();
+            ep.sampler = table.clone();
+            runs.push(ep);
+        }
+    }
+    Ok(runs)
+}
+
 /// The sampler table of the `rl` sampler with an inline policy.
 pub fn rl_table(policy: &Policy) -> Table {
     let mut t = Table::new();
@@ -182,18 +205,7 @@ pub fn train(
                 candidates.push((0..dim).map(|i| mean[i] - std[i] * z[i]).collect());
             }
         }
-        let mut runs = Vec::with_capacity(pop * episodes.len());
-        for c in &candidates {
-            let policy = init.with_params(c).ok_or_else(|| {
-                TrainError::Experiment("a candidate has non-finite weights".into())
-            })?;
-            let table = rl_table(&policy);
-            for (ep, _) in &episodes {
-                let mut ep = ep.clone();
-                ep.sampler = table.clone();
-                runs.push(ep);
-            }
-        }
+        let runs = policy_runs(&init, candidates.iter(), &episodes, "a candidate")?;
         let palpations: u64 = runs.iter().map(|e| u64::from(e.budget)).sum();
         let progress = verbose.then(|| {
             progress_lines(
@@ -266,18 +278,12 @@ pub fn train(
             ("half-time mean", half_mean),
             ("final mean", mean.clone()),
         ];
-        let mut runs = Vec::new();
-        for (_, p) in &named {
-            let policy = init.with_params(p).ok_or_else(|| {
-                TrainError::Experiment("a selection candidate has non-finite weights".into())
-            })?;
-            let table = rl_table(&policy);
-            for (ep, _) in &episodes {
-                let mut ep = ep.clone();
-                ep.sampler = table.clone();
-                runs.push(ep);
-            }
-        }
+        let runs = policy_runs(
+            &init,
+            named.iter().map(|(_, p)| p),
+            &episodes,
+            "a selection candidate",
+        )?;
         let palpations: u64 = runs.iter().map(|e| u64::from(e.budget)).sum();
         let progress = verbose
             .then(|| progress_lines("selection".into(), palpations, (palpations / 4).max(1)));
