@@ -1,6 +1,6 @@
 //! Config validation, tumor shapes (analytic and mesh) and the ground-truth mesh.
 
-mod common;
+use crate::common;
 
 use common::*;
 use nalgebra::Vector3;

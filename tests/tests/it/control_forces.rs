@@ -10,8 +10,7 @@
 //!   `max_command_force_n`, set to the contour law's f_adm = 9 N;
 //! * `palpations.csv`'s largest f_z per palpation is below the hard limit too.
 
-#[path = "control_common.rs"]
-mod common;
+use crate::control_common as common;
 
 use common::*;
 use seebelow_integration::*;

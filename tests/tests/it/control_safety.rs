@@ -2,8 +2,7 @@
 //! simulated bench: every intervention is recorded with its cause, the robot ends retracted,
 //! and the measured force never exceeds the hard limit.
 
-#[path = "control_common.rs"]
-mod common;
+use crate::control_common as common;
 
 use common::*;
 use seebelow_integration::*;

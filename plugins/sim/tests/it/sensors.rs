@@ -1,6 +1,6 @@
 //! The load cell + IMU, the gravity compensation of its readings, and the camera.
 
-mod common;
+use crate::common;
 
 use common::*;
 use nalgebra::{UnitQuaternion, Vector3};

@@ -1,6 +1,6 @@
 //! The simulated arm's dynamics, modes and faults.
 
-mod common;
+use crate::common;
 
 use common::*;
 use nalgebra::Vector3;

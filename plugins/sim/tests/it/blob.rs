@@ -1,7 +1,7 @@
 //! The `blob` tumor shape: its rigid top and its ground-truth mesh against the analytic
 //! outline `r(θ) = r₀(1 + Σ aₖ cos(kθ + φₖ))` and dome `h = H √(1 − (ρ/r(θ))²)`.
 
-mod common;
+use crate::common;
 
 use common::*;
 use nalgebra::Vector3;

@@ -1,6 +1,6 @@
 //! The contact model against the configured geometry.
 
-mod common;
+use crate::common;
 
 use common::*;
 use nalgebra::Vector3;

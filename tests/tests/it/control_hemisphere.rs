@@ -4,8 +4,7 @@
 //! True geometry: the default hemisphere (radius 10 mm) centred on the base origin, its base on
 //! the muscle top at z = −19 mm (see `control_common.rs`).
 
-#[path = "control_common.rs"]
-mod common;
+use crate::control_common as common;
 
 use common::*;
 use seebelow_integration::*;

@@ -1,0 +1,5 @@
+//! Integration tests of `gp`, one binary (one link step) with a module per topic.
+
+mod gp_correctness;
+mod sampler_inputs;
+mod samplers;

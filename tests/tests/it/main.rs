@@ -1,0 +1,11 @@
+//! Integration tests: actor graphs run with the real plugin libraries, one binary (one link step) with a module per topic.
+
+mod control_common;
+mod control_forces;
+mod control_hemisphere;
+mod control_safety;
+mod failures;
+mod graph;
+mod registration_sim;
+mod rerun;
+mod rl;
