@@ -1,7 +1,7 @@
 //! Integration tests of `sim`, one binary (one link step) with a module per topic.
 
-mod common;
 mod blob;
+mod common;
 mod contact;
 mod geometry;
 mod robot;
