@@ -69,6 +69,7 @@ pub fn run_into(config: &str, set: &[&str], out: &Path) -> Result<RunSummary, Ru
             out_dir: out.to_path_buf(),
             plugin_dirs: vec![artifacts()],
             progress: None,
+            existing: Default::default(),
         },
     )
 }

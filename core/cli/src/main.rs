@@ -7,7 +7,7 @@ use std::sync::Arc;
 use anyhow::{Context as _, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use seebelow_runtime::experiment::{self, Progress, RunOptions};
+use seebelow_runtime::experiment::{self, Existing, Progress, RunOptions};
 use seebelow_runtime::loader::{self, Registry};
 use seebelow_runtime::{Experiment, config, sweep};
 
@@ -25,8 +25,9 @@ struct Cli {
 enum Command {
     /// Run an experiment and write its run directory.
     Run {
-        /// The experiment file.
-        config: PathBuf,
+        /// The experiment file (with `--resume`: taken from the run directory).
+        #[arg(required_unless_present = "resume")]
+        config: Option<PathBuf>,
         /// Run directory (default: runs/<name>-<UTC time>).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -36,6 +37,13 @@ enum Command {
         /// Extra plugin directory (repeatable).
         #[arg(long = "plugin-path", value_name = "DIR")]
         plugin_path: Vec<PathBuf>,
+        /// Replace an earlier run in `--out` (refused for a directory that holds no run).
+        #[arg(long, conflicts_with = "resume")]
+        force: bool,
+        /// Continue a killed or interrupted run in DIR: finished trials are kept, unfinished
+        /// ones run again, with the directory's own config.resolved.toml.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "out", "set"])]
+        resume: Option<PathBuf>,
     },
     /// Validate an experiment and load its plugins without running it.
     Check {
@@ -121,6 +129,13 @@ enum Command {
 }
 
 fn main() {
+    // Output into a closed pipe (`seebelow schema | head`) ends the process quietly, as for
+    // any Unix filter, instead of a panic on the failed write.
+    #[cfg(unix)]
+    // SAFETY: called first in `main`, before any other thread exists; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let filter = tracing_subscriber::EnvFilter::try_from_env("SEEBELOW_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     tracing_subscriber::fmt()
@@ -141,7 +156,28 @@ fn real_main() -> Result<()> {
             out,
             set,
             plugin_path,
-        } => run(&config, out, &set, plugin_path),
+            force,
+            resume,
+        } => match (resume, config) {
+            (Some(dir), _) => {
+                let config = dir.join("config.resolved.toml");
+                anyhow::ensure!(
+                    config.is_file(),
+                    "--resume {}: not a run directory (no config.resolved.toml)",
+                    dir.display()
+                );
+                run(&config, Some(dir), &[], plugin_path, Existing::Keep)
+            }
+            (None, Some(config)) => {
+                let existing = if force {
+                    Existing::Replace
+                } else {
+                    Existing::Refuse
+                };
+                run(&config, out, &set, plugin_path, existing)
+            }
+            (None, None) => anyhow::bail!("give an experiment file, or --resume DIR"),
+        },
         Command::Check {
             config,
             set,
@@ -337,10 +373,34 @@ fn default_out(name: &str) -> PathBuf {
         rem % 3600 / 60,
         rem % 60
     );
-    Path::new("runs").join(format!("{name}-{stamp}"))
+    Path::new("runs").join(format!("{}-{stamp}", safe_name(name)))
 }
 
-fn run(path: &Path, out: Option<PathBuf>, set: &[String], plugin_dirs: Vec<PathBuf>) -> Result<()> {
+/// An experiment name as one file name: path separators, dots at the start and control
+/// characters cannot take the run directory out of `runs/`.
+fn safe_name(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| match c {
+            'a'..='z' | 'A'..='Z' | '0'..='9' | '-' | '_' | '.' => c,
+            _ => '_',
+        })
+        .collect();
+    let s = s.trim_start_matches('.');
+    if s.is_empty() {
+        "run".into()
+    } else {
+        s.chars().take(100).collect()
+    }
+}
+
+fn run(
+    path: &Path,
+    out: Option<PathBuf>,
+    set: &[String],
+    plugin_dirs: Vec<PathBuf>,
+    existing: Existing,
+) -> Result<()> {
     let exp = Experiment::load(path, set)?;
     let out_dir = out.unwrap_or_else(|| default_out(&exp.experiment.name));
     let total = u64::from(exp.experiment.trials) * u64::from(exp.experiment.palpations);
@@ -349,9 +409,25 @@ fn run(path: &Path, out: Option<PathBuf>, set: &[String], plugin_dirs: Vec<PathB
         out_dir: out_dir.clone(),
         plugin_dirs,
         progress: Some(progress),
+        existing,
     };
     println!("run directory: {}", out_dir.display());
-    let summary = experiment::run(&exp, &opts).with_context(|| {
+    if let Err(e) = seebelow_runtime::interrupt::install() {
+        tracing::warn!("cannot install the SIGINT/SIGTERM handlers: {e}");
+    }
+    let summary = experiment::run(&exp, &opts);
+    if let Err(seebelow_runtime::RuntimeError::Interrupted { palpation }) = &summary {
+        eprintln!(
+            "interrupted after {palpation} palpations (robot retracted); status = interrupted, partial results in {}",
+            out_dir.display()
+        );
+        std::process::exit(130);
+    }
+    // Nothing was written for a refused directory: no "partial results" to point at.
+    if let Err(e @ seebelow_runtime::RuntimeError::RunDirectory { .. }) = summary {
+        return Err(e.into());
+    }
+    let summary = summary.with_context(|| {
         format!(
             "experiment `{}` failed; partial results in {}",
             exp.experiment.name,

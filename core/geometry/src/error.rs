@@ -57,7 +57,7 @@ pub enum GeometryError {
         /// The value given, printed.
         value: String,
         /// What the parameter must satisfy.
-        reason: &'static str,
+        reason: String,
     },
     /// The grid spacing does not fit into the region of interest.
     #[error(
@@ -110,11 +110,15 @@ pub enum GeometryError {
 
 impl GeometryError {
     /// An [`GeometryError::InvalidParameter`] error.
-    pub fn param(name: &'static str, value: impl std::fmt::Display, reason: &'static str) -> Self {
+    pub fn param(
+        name: &'static str,
+        value: impl std::fmt::Display,
+        reason: impl Into<String>,
+    ) -> Self {
         GeometryError::InvalidParameter {
             name,
             value: value.to_string(),
-            reason,
+            reason: reason.into(),
         }
     }
 

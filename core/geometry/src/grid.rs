@@ -96,6 +96,9 @@ fn check_spacing(name: &'static str, v: f64) -> Result<()> {
     }
 }
 
+/// Most cells a surface grid may have (a resource bound: 1000 × 1000 lattice points).
+pub const MAX_CELLS: usize = 1_000_000;
+
 /// Builds the surface grid over a cropped ROI mesh (see the module docs).
 pub fn build_grid(roi_mesh: &SurfaceMesh, roi: &OrientedBox, params: &GridParams) -> Result<Grid> {
     check_spacing("dx", params.dx)?;
@@ -146,11 +149,11 @@ pub fn build_grid(roi_mesh: &SurfaceMesh, roi: &OrientedBox, params: &GridParams
     }
     let nu_f = (ex / params.dx + 1e-9).floor() + 1.0;
     let nv_f = (ey / params.dy + 1e-9).floor() + 1.0;
-    if nu_f * nv_f > 1e8 {
+    if nu_f * nv_f > MAX_CELLS as f64 {
         return Err(GeometryError::param(
             "dx, dy",
             format!("{} x {} cells", nu_f, nv_f),
-            "the grid would have more than 10^8 cells",
+            format!("the grid would have more than {MAX_CELLS} cells"),
         ));
     }
     let (nu, nv) = (nu_f as u32, nv_f as u32);

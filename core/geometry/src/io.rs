@@ -147,17 +147,25 @@ pub fn read_point_cloud_ply_from(reader: &mut impl Read, path: &Path) -> Result<
     })
 }
 
+/// Opens a regular file of at most [`seebelow_sdk::fs::MAX_DATA_BYTES`] for reading.
+fn open(path: &Path) -> Result<std::io::Take<File>> {
+    seebelow_sdk::fs::open_bounded(path, seebelow_sdk::fs::MAX_DATA_BYTES).map_err(|e| match e {
+        seebelow_sdk::fs::ReadError::Io { source, .. } => io_err(path, source),
+        other => io_err(path, std::io::Error::other(other.to_string())),
+    })
+}
+
 /// Reads a PLY point cloud file (ascii or binary).
 pub fn read_point_cloud_ply(path: impl AsRef<Path>) -> Result<PointCloud> {
     let path = path.as_ref();
-    let mut f = File::open(path).map_err(|e| io_err(path, e))?;
+    let mut f = open(path)?;
     read_point_cloud_ply_from(&mut f, path)
 }
 
 /// Reads a triangle mesh from PLY (polygons are fan-triangulated).
 pub fn read_mesh_ply(path: impl AsRef<Path>) -> Result<Mesh> {
     let path = path.as_ref();
-    let mut f = File::open(path).map_err(|e| io_err(path, e))?;
+    let mut f = open(path)?;
     read_mesh_ply_from(&mut f, path)
 }
 
@@ -200,8 +208,14 @@ pub fn read_mesh_ply_from(reader: &mut impl Read, path: &Path) -> Result<Mesh> {
 /// Reads an STL mesh (ascii or binary), merging shared vertices.
 pub fn read_mesh_stl(path: impl AsRef<Path>) -> Result<Mesh> {
     let path = path.as_ref();
-    let mut f = BufReader::new(File::open(path).map_err(|e| io_err(path, e))?);
-    let stl = stl_io::read_stl(&mut f).map_err(|e| GeometryError::Malformed {
+    let mut f = BufReader::new(open(path)?);
+    read_mesh_stl_from(&mut f, path)
+}
+
+/// Reads an STL mesh (ascii or binary) from a reader, merging shared vertices (`path` names it
+/// in errors).
+pub fn read_mesh_stl_from<R: Read + std::io::Seek>(reader: &mut R, path: &Path) -> Result<Mesh> {
+    let stl = stl_io::read_stl(reader).map_err(|e| GeometryError::Malformed {
         path: path.to_path_buf(),
         format: "STL",
         reason: e.to_string(),

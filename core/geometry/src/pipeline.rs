@@ -237,7 +237,22 @@ impl RegistrationParams {
                 "must be a finite angle > 0",
             ));
         }
-        self.roi.to_box()
+        let roi = self.roi.to_box()?;
+        // Resource bound before any work: the grid lies in the ROI box, so no extent of it is
+        // longer than the box's diagonal.
+        let diagonal = 2.0 * roi.half_extents.norm();
+        let cells = (diagonal / self.dx + 1.0) * (diagonal / self.dy + 1.0);
+        if cells > crate::grid::MAX_CELLS as f64 {
+            return Err(GeometryError::param(
+                "dx, dy",
+                format!("{} m x {} m", self.dx, self.dy),
+                format!(
+                    "too fine for the ROI (box diagonal {diagonal:.4} m): up to {cells:.3e} cells, more than the {} allowed",
+                    crate::grid::MAX_CELLS
+                ),
+            ));
+        }
+        Ok(roi)
     }
 
     fn orientation(&self) -> Orientation {

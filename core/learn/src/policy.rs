@@ -40,8 +40,8 @@ pub enum PolicyError {
     Read {
         /// The file, as resolved.
         path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
+        /// Why (missing, not a regular file, too large, not UTF-8).
+        source: seebelow_sdk::fs::ReadError,
     },
     /// The weights file is not valid TOML of the expected layout.
     #[error("weights file `{path}`: malformed: {message}")]
@@ -263,7 +263,7 @@ impl Policy {
 
     /// Reads and validates a weights file.
     pub fn load(path: &Path) -> Result<Policy, PolicyError> {
-        let text = std::fs::read_to_string(path).map_err(|source| PolicyError::Read {
+        let text = seebelow_sdk::fs::read_text(path).map_err(|source| PolicyError::Read {
             path: path.to_path_buf(),
             source,
         })?;

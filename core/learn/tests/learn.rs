@@ -421,3 +421,50 @@ fn the_policy_argmax_is_the_best_unvisited_cell() {
         "some cell is far from all palpations and uncovered"
     );
 }
+
+mod fuzz {
+    //! The weights-file parser against arbitrary and mutated text: an error or a policy, never
+    //! a panic.
+
+    use std::path::Path;
+
+    use proptest::prelude::*;
+    use seebelow_learn::Policy;
+
+    fn shipped() -> String {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../plugins/rl/weights/default.toml");
+        std::fs::read_to_string(p).expect("the shipped weights")
+    }
+
+    #[test]
+    fn the_shipped_weights_parse() {
+        Policy::parse(&shipped(), Path::new("default.toml")).expect("shipped weights");
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+        #[test]
+        fn arbitrary_text_never_panics(text in "\\PC{0,400}") {
+            let _ = Policy::parse(&text, Path::new("x.toml"));
+        }
+
+        #[test]
+        fn mutated_weights_never_panic(
+            edits in prop::collection::vec((any::<prop::sample::Index>(), any::<char>()), 1..6),
+            cut in any::<prop::sample::Index>(),
+        ) {
+            let mut chars: Vec<char> = shipped().chars().collect();
+            for (i, c) in edits {
+                let i = i.index(chars.len());
+                chars[i] = c;
+            }
+            let keep = chars.len() / 2 + cut.index(chars.len() / 2 + 1);
+            chars.truncate(keep);
+            let text: String = chars.into_iter().collect();
+            if let Ok(policy) = Policy::parse(&text, Path::new("x.toml")) {
+                let _ = format!("{policy:?}");
+            }
+        }
+    }
+}

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
 use crate::error::{ConfigError, Location};
+use crate::validate::Validate;
 
 /// How the experiment clock runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -357,81 +358,29 @@ impl Experiment {
                 ));
             }
         }
-        fn section<T: serde::de::DeserializeOwned + Default>(
-            table: &Table,
-            name: &str,
-            err_at: &dyn Fn(&str, String) -> ConfigError,
-        ) -> Result<T, ConfigError> {
-            match table.get(name) {
-                None => Ok(T::default()),
-                Some(Value::Table(t)) => T::deserialize(Value::Table(t.clone())).map_err(|e| {
-                    let msg = e.message().trim().to_string();
-                    let key = quoted(&msg)
-                        .map(|k| format!("{name}.{k}"))
-                        .unwrap_or(name.to_string());
-                    err_at(&key, msg)
-                }),
-                Some(_) => Err(err_at(name, format!("`{name}` must be a table"))),
-            }
-        }
         let experiment_value = table
             .get("experiment")
             .ok_or_else(|| err_at("experiment", "missing the [experiment] table".into()))?;
-        let experiment = ExperimentSection::deserialize(experiment_value.clone()).map_err(|e| {
-            let msg = e.message().trim().to_string();
-            let key = quoted(&msg)
-                .map(|k| format!("experiment.{k}"))
-                .unwrap_or("experiment".into());
-            err_at(&key, msg)
-        })?;
-        if experiment.trials == 0 {
-            return Err(err_at(
-                "experiment.trials",
-                "trials must be at least 1".into(),
-            ));
-        }
-        let plugins: PluginsSection = section(&table, "plugins", &err_at)?;
-        let control: ControlSection = section(&table, "control", &err_at)?;
-        if !(control.rate_hz.is_finite() && control.rate_hz > 0.0) {
-            return Err(err_at("control.rate_hz", "rate_hz must be positive".into()));
-        }
-        if !(control.max_palpation_s.is_finite() && control.max_palpation_s > 0.0) {
-            return Err(err_at(
-                "control.max_palpation_s",
-                "max_palpation_s must be positive".into(),
-            ));
-        }
-        let safety: SafetySection = section(&table, "safety", &err_at)?;
-        if !(safety.watchdog_s.is_finite() && safety.watchdog_s > 0.0) {
-            return Err(err_at(
-                "safety.watchdog_s",
-                "watchdog_s must be positive (s)".into(),
-            ));
-        }
-        let sensing: SensingSection = section(&table, "sensing", &err_at)?;
-        crate::sensing::Sensing::new(&sensing).map_err(|(key, message)| err_at(&key, message))?;
-        let recorder: RecorderSection = section(&table, "recorder", &err_at)?;
-        if recorder.rerun && !RERUN_SUPPORTED {
-            return Err(err_at("recorder.rerun", NO_RERUN.into()));
-        }
-        let evaluation: EvaluationSection = section(&table, "evaluation", &err_at)?;
-        if !(evaluation.radius_m.is_finite() && evaluation.radius_m > 0.0) {
-            return Err(err_at(
-                "evaluation.radius_m",
-                "radius_m must be positive".into(),
-            ));
-        }
-        if !(evaluation.offset_correction_m.is_finite() && evaluation.offset_correction_m >= 0.0) {
-            return Err(err_at(
-                "evaluation.offset_correction_m",
-                "offset_correction_m must be ≥ 0 (m)".into(),
-            ));
-        }
-        if evaluation.samples == 0 {
-            return Err(err_at(
-                "evaluation.samples",
-                "samples must be at least 1".into(),
-            ));
+        let experiment: ExperimentSection =
+            typed(experiment_value, "experiment", &sources, &err_at)?;
+        let plugins: PluginsSection = section(&table, "plugins", &sources, &err_at)?;
+        let control: ControlSection = section(&table, "control", &sources, &err_at)?;
+        let safety: SafetySection = section(&table, "safety", &sources, &err_at)?;
+        let sensing: SensingSection = section(&table, "sensing", &sources, &err_at)?;
+        let recorder: RecorderSection = section(&table, "recorder", &sources, &err_at)?;
+        let evaluation: EvaluationSection = section(&table, "evaluation", &sources, &err_at)?;
+        let checks: [(&str, &dyn Validate); 6] = [
+            ("experiment", &experiment),
+            ("control", &control),
+            ("safety", &safety),
+            ("sensing", &sensing),
+            ("recorder", &recorder),
+            ("evaluation", &evaluation),
+        ];
+        for (name, section) in checks {
+            section
+                .validate()
+                .map_err(|e| err_at(&format!("{name}.{}", e.key), e.message))?;
         }
 
         let base_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
@@ -539,6 +488,50 @@ impl Experiment {
     }
 }
 
+/// Deserializes a core section from its table, naming the exact key of a type error.
+fn typed<T: serde::de::DeserializeOwned>(
+    value: &Value,
+    name: &str,
+    sources: &SourceMap,
+    err_at: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<T, ConfigError> {
+    if !value.is_table() {
+        return Err(err_at(name, format!("`{name}` must be a table")));
+    }
+    serde_path_to_error::deserialize(value.clone()).map_err(|e| {
+        let path = e.path().to_string();
+        let msg = e.inner().message().trim().to_string();
+        // An unknown or missing field is named in the message, not in the path.
+        let key = match (path.as_str(), quoted(&msg)) {
+            ("." | "", Some(k)) => format!("{name}.{k}"),
+            ("." | "", None) => name.to_string(),
+            (p, _) => format!("{name}.{}", p.trim_start_matches('.')),
+        };
+        let from_set = sources
+            .locate(&key)
+            .is_some_and(|l| l.file.to_string_lossy().starts_with("--set "));
+        let hint = if from_set && msg.starts_with("invalid type: string") {
+            " (the --set value is not a TOML number, boolean or array, so it was read as a string)"
+        } else {
+            ""
+        };
+        err_at(&key, format!("{msg}{hint}"))
+    })
+}
+
+/// A core section, or its defaults when the file has none.
+fn section<T: serde::de::DeserializeOwned + Default>(
+    table: &Table,
+    name: &str,
+    sources: &SourceMap,
+    err_at: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<T, ConfigError> {
+    match table.get(name) {
+        None => Ok(T::default()),
+        Some(v) => typed(v, name, sources, err_at),
+    }
+}
+
 fn quoted(message: &str) -> Option<String> {
     let start = message.find('`')? + 1;
     let len = message[start..].find('`')?;
@@ -554,7 +547,7 @@ fn load_chain(path: &Path, sources: &mut SourceMap, depth: usize) -> Result<Tabl
             message: "`extends` chain is deeper than 16 files (a cycle?)".into(),
         });
     }
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+    let text = seebelow_sdk::fs::read_text(path).map_err(|source| ConfigError::Read {
         path: path.to_path_buf(),
         source,
     })?;
@@ -677,6 +670,11 @@ fn apply_override(
     let key = key.trim();
     if key.is_empty() || key.split('.').any(|p| p.is_empty()) {
         return Err(bad("empty key".into()));
+    }
+    if key == "extends" || key.starts_with("extends.") {
+        return Err(bad(
+            "`extends` cannot be overridden: write a file with `extends = \"…\"` and the keys to change, and run that".into(),
+        ));
     }
     let raw = raw.trim();
     let value = toml::from_str::<Table>(&format!("v = {raw}"))
@@ -832,6 +830,81 @@ plugin = "c"
             e.roles[&Role::Sampler].config.get("mode"),
             Some(&Value::String("fast".into()))
         );
+    }
+
+    mod fuzz {
+        //! Experiment files from arbitrary and mutated text, and arbitrary `--set` values:
+        //! a located error or an experiment, never a panic.
+
+        use super::*;
+        use proptest::prelude::*;
+
+        fn mock() -> String {
+            std::fs::read_to_string(
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/mock.toml"),
+            )
+            .expect("configs/mock.toml")
+        }
+
+        fn load_text(text: &str, set: &[String]) -> Result<Experiment, ConfigError> {
+            let dir = tempfile::tempdir().expect("tempdir");
+            let p = write(dir.path(), "x.toml", text);
+            Experiment::load(&p, set)
+        }
+
+        #[test]
+        fn the_mock_config_loads() {
+            load_text(&mock(), &[]).expect("mock.toml");
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+            #[test]
+            fn arbitrary_text_never_panics(text in "\\PC{0,300}") {
+                let _ = load_text(&text, &[]);
+            }
+
+            #[test]
+            fn mutated_configs_never_panic(
+                edits in prop::collection::vec((any::<prop::sample::Index>(), any::<char>()), 1..6),
+            ) {
+                let mut chars: Vec<char> = mock().chars().collect();
+                for (i, c) in edits {
+                    let i = i.index(chars.len());
+                    chars[i] = c;
+                }
+                let text: String = chars.into_iter().collect();
+                let _ = load_text(&text, &[]);
+            }
+
+            #[test]
+            fn arbitrary_overrides_never_panic(
+                key in "(experiment|safety|control|sensing|sampler|extends)\\.?[a-z_.]{0,20}",
+                value in "\\PC{0,30}",
+            ) {
+                let _ = load_text(&mock(), &[format!("{key}={value}")]);
+            }
+
+            #[test]
+            fn any_accepted_safety_section_has_every_limit_on(
+                hard in prop::num::f64::ANY,
+                cmd in prop::num::f64::ANY,
+                speed in prop::num::f64::ANY,
+            ) {
+                let set = [
+                    format!("safety.hard_force_limit_n={hard:?}"),
+                    format!("safety.max_command_force_n={cmd:?}"),
+                    format!("safety.max_speed_m_s={speed:?}"),
+                ];
+                if let Ok(e) = load_text(&mock(), &set) {
+                    let s = &e.safety;
+                    prop_assert!(s.hard_force_limit_n > 0.0 && s.hard_force_limit_n <= crate::validate::ceiling::FORCE_N);
+                    prop_assert!(s.max_command_force_n > 0.0 && s.max_command_force_n <= s.hard_force_limit_n);
+                    prop_assert!(s.max_speed_m_s > 0.0 && s.max_speed_m_s <= crate::validate::ceiling::SPEED_M_S);
+                }
+            }
+        }
     }
 
     #[test]

@@ -177,6 +177,12 @@ impl ControlLoop {
                     p: step.waypoint,
                 });
             }
+            if crate::interrupt::level() >= crate::interrupt::ABORT {
+                self.safety.record(input.t, Cause::Interrupted);
+                aborted = true;
+                ticks += self.retract(input)?;
+                break;
+            }
             let cmd = match self.safety.filter_timed(&step.command, &input, elapsed) {
                 Verdict::Pass(cmd) => cmd,
                 Verdict::Retract => {

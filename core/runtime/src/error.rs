@@ -53,13 +53,13 @@ impl fmt::Display for Location {
 /// A config problem, located.
 #[derive(Debug, Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read config {}: {source}", path.display())]
+    /// The file could not be read (missing, not a regular file, too large, not UTF-8).
+    #[error("config {}: {source}", path.display())]
     Read {
         /// The file.
         path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
+        /// Why.
+        source: seebelow_sdk::fs::ReadError,
     },
     /// The file is not valid TOML.
     #[error("{location}: invalid TOML: {message}")]
@@ -256,6 +256,20 @@ pub enum RuntimeError {
         /// The file.
         path: PathBuf,
         /// What went wrong.
+        message: String,
+    },
+    /// The run was interrupted (SIGINT/SIGTERM) before palpation `palpation`.
+    #[error("interrupted before palpation {palpation}; the robot was retracted")]
+    Interrupted {
+        /// Palpations completed in the trial.
+        palpation: u32,
+    },
+    /// The run directory cannot be used (not empty, in use by another run).
+    #[error("run directory {}: {message}", path.display())]
+    RunDirectory {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
         message: String,
     },
     /// An actor or thread stopped unexpectedly.

@@ -36,6 +36,8 @@ pub struct Progress {
 /// A progress callback.
 pub type ProgressFn = Arc<dyn Fn(&Progress) + Send + Sync>;
 
+pub use crate::rundir::Existing;
+
 /// How to run an experiment.
 #[derive(Clone, Default)]
 pub struct RunOptions {
@@ -45,10 +47,12 @@ pub struct RunOptions {
     pub plugin_dirs: Vec<PathBuf>,
     /// Progress callback.
     pub progress: Option<ProgressFn>,
+    /// What to do when the run directory already holds files (default: refuse).
+    pub existing: crate::rundir::Existing,
 }
 
 /// The result of one trial.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct TrialSummary {
     /// Trial number.
     pub trial: u32,
@@ -126,9 +130,33 @@ pub fn resolve(exp: &Experiment, extra_dirs: &[PathBuf]) -> Result<Resolved, Run
 pub fn check(exp: &Experiment, extra_dirs: &[PathBuf]) -> Result<Resolved, RuntimeError> {
     let resolved = resolve(exp, extra_dirs)?;
     let dir = std::env::temp_dir();
-    let plugins = create_plugins(exp, &resolved, 0, exp.experiment.seed, &dir)?;
+    let mut plugins = create_plugins(exp, &resolved, 0, exp.experiment.seed, &dir)?;
+    // Everything up to the first motion: one scan, registered (no robot command is sent), so
+    // that an ROI off the scanned surface or a grid the registration refuses fails here too.
+    let cloud = plugins.scene.capture()?;
+    let registered = plugins
+        .registration
+        .register(&cloud)
+        .map_err(|e| config_or_call(exp, e))?;
+    check_grid(exp, &registered.grid)?;
     drop(plugins);
     Ok(resolved)
+}
+
+/// A registered grid must have cells to palpate: none means the ROI misses the scanned surface.
+fn check_grid(exp: &Experiment, grid: &Grid) -> Result<usize, RuntimeError> {
+    let valid = grid.cells.iter().filter(|c| c.valid != 0).count();
+    if valid == 0 {
+        return Err(RuntimeError::Config(exp.plugin_config_error(
+            Role::Registration,
+            Some("roi"),
+            &format!(
+                "the registered grid has no valid cell ({} cells, none on the scanned surface): the ROI does not lie on the scan",
+                grid.cells.len()
+            ),
+        )));
+    }
+    Ok(valid)
 }
 
 /// SplitMix64: derives independent seeds from one.
@@ -294,7 +322,7 @@ pub fn provenance(exp: &Experiment, resolved: &Resolved) -> serde_json::Value {
 }
 
 fn write(path: &Path, text: &str) -> Result<(), RuntimeError> {
-    std::fs::write(path, text).map_err(|e| RuntimeError::io(path, e))
+    seebelow_sdk::fs::write_atomic(path, text.as_bytes()).map_err(|e| RuntimeError::io(path, e))
 }
 
 /// Runs an experiment: every trial, in parallel across cores, into `opts.out_dir`.
@@ -302,25 +330,67 @@ pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeErr
     let start = Instant::now();
     let resolved = resolve(exp, &opts.plugin_dirs)?;
     let dir = &opts.out_dir;
-    std::fs::create_dir_all(dir).map_err(|e| RuntimeError::io(dir, e))?;
+    // Held until the run ends: no second run writes into the same directory.
+    let _lock = crate::rundir::take(dir, opts.existing)?;
+    let resuming = opts.existing == Existing::Keep;
+    let mut prov = provenance(exp, &resolved);
+    if resuming {
+        check_same_experiment(exp, dir)?;
+    }
     write(&dir.join("config.resolved.toml"), &exp.resolved_toml())?;
-    let prov = serde_json::to_string_pretty(&provenance(exp, &resolved)).unwrap_or_default();
-    write(&dir.join("provenance.json"), &format!("{prov}\n"))?;
 
     let n = exp.experiment.trials;
-    let units: Vec<Unit<'_>> = (0..n)
-        .map(|trial| Unit {
+    let trial_dir = |trial: u32| {
+        if n == 1 {
+            dir.clone()
+        } else {
+            dir.join(format!("trial-{trial:03}"))
+        }
+    };
+    let mut kept = Vec::new();
+    let mut units: Vec<Unit<'_>> = Vec::new();
+    for trial in 0..n {
+        let tdir = trial_dir(trial);
+        if resuming {
+            if let Some(done) = finished_trial(&tdir) {
+                kept.push(done);
+                continue;
+            }
+            clear_trial(&tdir, n == 1)?;
+        }
+        units.push(Unit {
             exp,
             resolved: &resolved,
             trial,
-            dir: if n == 1 {
-                dir.clone()
-            } else {
-                dir.join(format!("trial-{trial:03}"))
-            },
-        })
-        .collect();
+            dir: tdir,
+        });
+    }
+    if resuming {
+        let earlier = read_json(&dir.join("provenance.json"));
+        let mut resumed = earlier
+            .as_ref()
+            .and_then(|p| p.get("resumed"))
+            .and_then(|r| r.as_array())
+            .cloned()
+            .unwrap_or_default();
+        resumed.push(json!({
+            "kept_trials": kept.iter().map(|t: &TrialSummary| t.trial).collect::<Vec<_>>(),
+            "restarted_trials": units.iter().map(|u| u.trial).collect::<Vec<_>>(),
+        }));
+        if let Some(o) = prov.as_object_mut() {
+            o.insert("resumed".into(), resumed.into());
+        }
+    }
+    let prov = serde_json::to_string_pretty(&prov).unwrap_or_default();
+    write(&dir.join("provenance.json"), &format!("{prov}\n"))?;
+
     let (mut results, workers) = run_units(&units, opts.progress.clone());
+    // Unit indices back to trial numbers.
+    for r in &mut results {
+        if let Some(u) = units.get(r.0 as usize) {
+            r.0 = u.trial;
+        }
+    }
     results.sort_by_key(|r| r.0);
     let wall_s = start.elapsed().as_secs_f64();
     let timing = json!({
@@ -335,15 +405,82 @@ pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeErr
             serde_json::to_string_pretty(&timing).unwrap_or_default()
         ),
     )?;
-    let mut trials = Vec::new();
+    let mut trials = kept;
     for (_, r, _) in results {
         trials.push(r?);
     }
+    trials.sort_by_key(|t| t.trial);
     Ok(RunSummary {
         dir: dir.clone(),
         trials,
         wall_s,
     })
+}
+
+fn read_json(path: &Path) -> Option<serde_json::Value> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+/// `--resume` continues only the experiment that the directory holds.
+fn check_same_experiment(exp: &Experiment, dir: &Path) -> Result<(), RuntimeError> {
+    let path = dir.join("config.resolved.toml");
+    let text = std::fs::read_to_string(&path).map_err(|e| RuntimeError::io(&path, e))?;
+    let earlier: toml::Table = toml::from_str(&text).map_err(|e| RuntimeError::RunDirectory {
+        path: dir.to_path_buf(),
+        message: format!("config.resolved.toml is not valid TOML: {}", e.message()),
+    })?;
+    if earlier != exp.table {
+        return Err(RuntimeError::RunDirectory {
+            path: dir.to_path_buf(),
+            message: "holds a different experiment than the one to resume (config.resolved.toml differs); resume with the directory's own config".into(),
+        });
+    }
+    Ok(())
+}
+
+/// A trial that finished (`summary.json` says `ok`), read back for `--resume`.
+fn finished_trial(dir: &Path) -> Option<TrialSummary> {
+    let v = read_json(&dir.join("summary.json"))?;
+    if v.get("status")?.as_str()? != "ok" {
+        return None;
+    }
+    let mut t: TrialSummary = serde_json::from_value(v.get("trial")?.clone()).ok()?;
+    t.dir = dir.to_path_buf();
+    let eval = |k: &str| {
+        v.get(k)
+            .filter(|e| !e.is_null())
+            .and_then(|e| serde_json::from_value(e.clone()).ok())
+    };
+    t.evaluation = eval("evaluation");
+    t.evaluation_corrected = eval("evaluation_corrected");
+    Some(t)
+}
+
+/// Removes an unfinished trial's files before it runs again (`--resume`); in a single-trial run
+/// the trial's directory is the run directory, whose own files stay.
+fn clear_trial(dir: &Path, is_run_dir: bool) -> Result<(), RuntimeError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    let keep = [
+        "config.resolved.toml",
+        "provenance.json",
+        crate::rundir::LOCK_FILE,
+    ];
+    for e in entries.filter_map(Result::ok) {
+        let p = e.path();
+        let name = e.file_name();
+        if is_run_dir && keep.iter().any(|k| name == *k) {
+            continue;
+        }
+        let removed = if p.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
+        };
+        removed.map_err(|e| RuntimeError::io(&p, e))?;
+    }
+    Ok(())
 }
 
 /// One trial of one experiment, to run.
@@ -453,11 +590,18 @@ pub fn run_trial(
     let system = System::new();
     system.block_on(async {
         let recorder = Recorder::with_options(dir, &exp.recorder)?.start();
+        // From the start, the directory says the trial is under way (replaced when it ends).
+        let running = json!({"status": "running", "trial": trial, "seed": seed});
+        write(&dir.join("summary.json"), &format!("{running}\n"))?;
         let result = drive(exp, resolved, trial, seed, dir, &recorder, progress).await;
         let summary = match &result {
             Ok(s) => json!({"status": "ok", "trial": s, "evaluation": s.evaluation, "evaluation_corrected": s.evaluation_corrected}),
             Err(e) => {
-                json!({"status": "failed", "error": e.to_string(), "trial": trial, "seed": seed})
+                let status = match e {
+                    RuntimeError::Interrupted { .. } => "interrupted",
+                    _ => "failed",
+                };
+                json!({"status": status, "error": e.to_string(), "trial": trial, "seed": seed})
             }
         };
         let flushed = recorder.send(Record::Summary(summary)).await;
@@ -534,7 +678,7 @@ async fn drive(
     let reg = RegistrationActor(registration).start();
     let registered = ask(&reg, Register(cloud)).await?;
     let grid = Arc::new(registered.grid);
-    let valid = grid.cells.iter().filter(|c| c.valid != 0).count();
+    let valid = check_grid(exp, &grid)?;
     ask(
         recorder,
         event(json!({"event": "register", "cells": grid.cells.len(), "valid_cells": valid})),
@@ -570,12 +714,15 @@ async fn drive(
         exp.safety.workspace_margin_m,
         exp.safety.retract_distance_m * 2.0,
     );
+    // Validated when the config was loaded; checked again where the limits take effect.
+    let safety = SafetyStage::new(exp.safety.clone(), workspace)
+        .map_err(|e| RuntimeError::Internal(format!("[safety] {}: {}", e.key, e.message)))?;
     let control = ControlLoop {
         robot,
         sensor,
         strategy,
         clock,
-        safety: SafetyStage::new(exp.safety.clone(), workspace),
+        safety,
         sensing,
         max_palpation_s: exp.control.max_palpation_s,
         max_retract_s: 2.0,
@@ -611,6 +758,10 @@ async fn drive(
     let budget = exp.experiment.palpations;
     let result: Result<(), RuntimeError> = async {
         for number in 0..budget {
+            if crate::interrupt::level() >= crate::interrupt::FINISH {
+                ask(recorder, event(json!({"event": "interrupted", "palpation": number}))).await?;
+                return Err(RuntimeError::Interrupted { palpation: number });
+            }
             let proposal = ask(&search, Propose).await?;
             let Proposal::Cell(cell_index) = proposal else {
                 ask(recorder, event(json!({"event": "exhausted", "palpation": number}))).await?;

@@ -10,14 +10,17 @@ pub mod config;
 pub mod control;
 pub mod error;
 pub mod experiment;
+pub mod interrupt;
 pub mod loader;
 pub mod plugin;
 pub mod recorder;
 #[cfg(feature = "rerun")]
 pub mod rerun_sink;
+pub mod rundir;
 pub mod safety;
 pub mod sensing;
 pub mod sweep;
+pub mod validate;
 
 pub use config::Experiment;
 pub use error::{CallError, ConfigError, LoadError, RuntimeError};

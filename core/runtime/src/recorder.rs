@@ -7,7 +7,8 @@
 //! * `waypoints.csv`: every trajectory waypoint;
 //! * `safety.jsonl`: every safety intervention;
 //! * `grid.csv`, `estimate.csv`, `reconstruction_points.csv`, PLY files for clouds and meshes;
-//! * `summary.json`: written last, with the trial's status;
+//! * `summary.json`: written first with `status = "running"`, replaced atomically (write and
+//!   rename) with the trial's final status last;
 //! * `recording.rrd`: a Rerun recording of the whole trial, when `[recorder] rerun = true` and
 //!   seebelow was built with the `rerun` feature (see `crate::rerun_sink`, feature `rerun`).
 
@@ -190,7 +191,8 @@ impl Recorder {
 
     fn write_file(&self, name: &str, text: &str) -> Result<(), RuntimeError> {
         let path = self.dir.join(name);
-        std::fs::write(&path, text).map_err(|e| RuntimeError::io(&path, e))
+        seebelow_sdk::fs::write_atomic(&path, text.as_bytes())
+            .map_err(|e| RuntimeError::io(&path, e))
     }
 
     fn json_line(v: &impl Serialize) -> String {

@@ -23,6 +23,7 @@ use seebelow_sdk::*;
 use serde::Serialize;
 
 use crate::config::SafetySection;
+use crate::validate::Validate;
 
 /// Measured force (N) above which the tip counts as in contact for the speed limit.
 pub const CONTACT_FORCE_N: f64 = 1.0;
@@ -64,6 +65,8 @@ pub enum Cause {
         /// Wall time the strategy's tick took (s).
         elapsed_s: f64,
     },
+    /// The run was interrupted a second time (SIGINT/SIGTERM): the palpation is aborted.
+    Interrupted,
     /// The strategy failed (returned an error or panicked) during a tick.
     StrategyFailed {
         /// The error.
@@ -106,6 +109,7 @@ impl Cause {
                 | Cause::Workspace { .. }
                 | Cause::SensorDropout { .. }
                 | Cause::NonFiniteCommand
+                | Cause::Interrupted
                 | Cause::Watchdog { .. }
                 | Cause::StrategyFailed { .. }
         )
@@ -143,10 +147,11 @@ impl Workspace {
     }
     /// The closest point inside.
     pub fn clamp(&self, p: &Vec3) -> Vec3 {
+        // max/min, not clamp: never panics, and a NaN coordinate lands on the box.
         Vec3::new(
-            p.x.clamp(self.min.x, self.max.x),
-            p.y.clamp(self.min.y, self.max.y),
-            p.z.clamp(self.min.z, self.max.z),
+            p.x.max(self.min.x).min(self.max.x),
+            p.y.max(self.min.y).min(self.max.y),
+            p.z.max(self.min.z).min(self.max.z),
         )
     }
     /// The box around the grid's valid cells, grown by `margin` (m) and by `above` upward.
@@ -190,9 +195,30 @@ pub struct SafetyStage {
 }
 
 impl SafetyStage {
-    /// A stage with limits from config and an optional workspace box.
-    pub fn new(cfg: SafetySection, workspace: Option<Workspace>) -> Self {
-        Self {
+    /// A stage with limits from config and an optional workspace box; limits outside the
+    /// runtime's ceilings (or NaN, ∞, ≤ 0) are refused, so no stage runs with a limit off.
+    pub fn new(
+        cfg: SafetySection,
+        workspace: Option<Workspace>,
+    ) -> Result<Self, crate::validate::Invalid> {
+        cfg.validate()?;
+        if let Some(ws) = &workspace
+            && !(ws
+                .min
+                .na()
+                .iter()
+                .chain(ws.max.na().iter())
+                .all(|v| v.is_finite())
+                && ws.min.x <= ws.max.x
+                && ws.min.y <= ws.max.y
+                && ws.min.z <= ws.max.z)
+        {
+            return Err(crate::validate::Invalid {
+                key: "workspace_margin_m",
+                message: format!("the workspace box {ws:?} is empty or not finite"),
+            });
+        }
+        Ok(Self {
             watchdog_s: cfg.watchdog_s,
             cfg,
             workspace,
@@ -200,7 +226,7 @@ impl SafetyStage {
             max_measured_force: 0.0,
             max_commanded_force: 0.0,
             events: Vec::new(),
-        }
+        })
     }
 
     /// The admissible force (N).
@@ -446,6 +472,7 @@ mod tests {
                 max: Vec3::new(0.1, 0.1, 0.1),
             }),
         )
+        .unwrap()
     }
 
     #[test]

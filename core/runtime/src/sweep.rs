@@ -264,9 +264,24 @@ pub fn merge(dirs: &[PathBuf]) -> Result<SweepSummary, RuntimeError> {
     // variant name → (config table, trial number → summary); later dirs never double-count.
     let mut found: BTreeMap<String, (toml::Table, BTreeMap<String, Value>)> = BTreeMap::new();
     for dir in dirs {
+        if !dir.is_dir() {
+            return Err(RuntimeError::RunDirectory {
+                path: dir.clone(),
+                message: "is not a directory (expected a sweep output directory)".into(),
+            });
+        }
         let entries = std::fs::read_dir(dir).map_err(|e| RuntimeError::io(dir, e))?;
         let mut vdirs: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
         vdirs.sort();
+        if !vdirs
+            .iter()
+            .any(|v| v.join("config.resolved.toml").is_file())
+        {
+            return Err(RuntimeError::RunDirectory {
+                path: dir.clone(),
+                message: "is not a sweep output directory (no variant directory with config.resolved.toml)".into(),
+            });
+        }
         for vdir in vdirs {
             let cfg_path = vdir.join("config.resolved.toml");
             let Ok(text) = std::fs::read_to_string(&cfg_path) else {

@@ -14,6 +14,7 @@ pub mod abi;
 pub mod check;
 pub mod error;
 pub mod export;
+pub mod fs;
 pub mod log;
 pub mod roles;
 pub mod types;

@@ -284,7 +284,7 @@ fn parse_override(s: &str) -> Result<(String, toml::Value), String> {
 impl TrainConfig {
     /// Loads a training file, applies `--set key=value` overrides and validates it.
     pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedConfig, TrainError> {
-        let text = std::fs::read_to_string(path).map_err(|e| TrainError::Io {
+        let text = seebelow_sdk::fs::read_text(path).map_err(|e| TrainError::Io {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;

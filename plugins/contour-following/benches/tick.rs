@@ -58,7 +58,8 @@ impl Bench {
                 min: Vec3::new(-0.055, -0.055, -0.03),
                 max: Vec3::new(0.055, 0.055, 0.07),
             }),
-        );
+        )
+        .expect("valid limits");
         // The plugin's state machine (the plugin itself cannot be linked next to the sim's
         // exported symbols in one binary).
         let strategy =

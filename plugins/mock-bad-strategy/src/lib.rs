@@ -7,7 +7,10 @@
 //! * `nan`: returns a NaN command;
 //! * `stall`: sleeps `stall_s` seconds of wall time inside one tick, then behaves;
 //! * `error`: returns an error from `step`;
-//! * `never-done`: holds the tip above the cell and never reports done.
+//! * `never-done`: holds the tip above the cell and never reports done;
+//! * `deep-pose`: commands a pose target `depth_m` below the cell, which the robot's own
+//!   position controller drives into the tissue (no wrench, so f_adm does not bound it: only
+//!   the hard force limit does).
 //!
 //! It reports done after `duration_s` (except `never-done`), with a finite observation.
 
@@ -31,6 +34,8 @@ pub enum Behaviour {
     Error,
     /// Never finish.
     NeverDone,
+    /// Command a pose target deep in the tissue.
+    DeepPose,
 }
 
 /// Config of [`BadStrategy`].
@@ -49,6 +54,8 @@ pub struct BadConfig {
     pub duration_s: f64,
     /// Height above the cell the PD flies to before misbehaving (m).
     pub hover_m: f64,
+    /// Depth below the cell of the `deep-pose` target (m).
+    pub depth_m: f64,
 }
 
 impl Default for BadConfig {
@@ -60,6 +67,7 @@ impl Default for BadConfig {
             stall_s: 0.5,
             duration_s: 3.0,
             hover_m: 0.01,
+            depth_m: 0.02,
         }
     }
 }
@@ -144,8 +152,19 @@ impl PalpationStrategy for BadStrategy {
             _ => pd,
         };
         let done = self.cfg.behaviour != Behaviour::NeverDone && tp >= self.cfg.duration_s;
+        let command = match (bad, self.cfg.behaviour) {
+            (true, Behaviour::DeepPose) => RobotCommand::pose(Pose {
+                position: Vec3::new(
+                    self.target.x,
+                    self.target.y,
+                    self.target.z - self.cfg.depth_m,
+                ),
+                orientation: DOWN,
+            }),
+            _ => RobotCommand::wrench(force, DOWN),
+        };
         Ok(StrategyStep {
-            command: RobotCommand::wrench(force, DOWN),
+            command,
             status: if done {
                 StrategyStatus::Done
             } else {

@@ -42,6 +42,11 @@ pub fn to_plugin_error(err: GeometryError) -> PluginError {
             PluginError::config(*axis, err.to_string())
         }
         GeometryError::Numerical { .. } => PluginError::new(err.to_string()),
+        // The ROI is config: a box that misses the scan is the config's error, located there.
+        GeometryError::EmptyRoi { .. } => PluginError::config(
+            "roi",
+            format!("{err}: the ROI box does not lie on the scanned surface"),
+        ),
         _ => PluginError::input(err.to_string()),
     }
 }

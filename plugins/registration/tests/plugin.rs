@@ -130,10 +130,13 @@ fn bad_clouds_are_input_errors() {
         .into_iter()
         .map(|q| Vec3::new(q.x + 1.0, q.y, q.z))
         .collect();
+    // A scan that misses the ROI box: the box is what the user wrote, so the error is the
+    // config's, on `roi` (the runtime locates it at the file and line of `registration.roi`).
     let err = p.register(&far).unwrap_err();
-    assert_eq!(err.kind, ErrorKind::Input);
+    assert_eq!(err.kind, ErrorKind::Config);
+    assert_eq!(err.key.as_deref(), Some("roi"));
     assert!(
-        err.message.contains("region of interest"),
+        err.message.contains("region of interest") && err.message.contains("scanned surface"),
         "{}",
         err.message
     );

@@ -2,8 +2,8 @@
 //! ground truth needs (welding, closedness, clipping at a plane).
 
 use std::collections::HashMap;
-use std::fs::File;
 use std::io::BufReader;
+use std::path::Path;
 
 use nalgebra::Point3;
 use ply_rs_bw::parser::Parser;
@@ -37,7 +37,8 @@ pub fn load(path: &str) -> Result<TriMesh, String> {
 }
 
 fn load_stl(path: &str) -> Result<TriMesh, String> {
-    let file = File::open(path).map_err(|e| format!("cannot open `{path}`: {e}"))?;
+    let file = seebelow_sdk::fs::open_bounded(Path::new(path), seebelow_sdk::fs::MAX_DATA_BYTES)
+        .map_err(|e| e.to_string())?;
     let mut reader = BufReader::new(file);
     let stl =
         stl_io::read_stl(&mut reader).map_err(|e| format!("cannot read STL `{path}`: {e}"))?;
@@ -65,7 +66,8 @@ fn scalar(p: &Property) -> Option<f64> {
 }
 
 fn load_ply(path: &str) -> Result<TriMesh, String> {
-    let file = File::open(path).map_err(|e| format!("cannot open `{path}`: {e}"))?;
+    let file = seebelow_sdk::fs::open_bounded(Path::new(path), seebelow_sdk::fs::MAX_DATA_BYTES)
+        .map_err(|e| e.to_string())?;
     let mut reader = BufReader::new(file);
     let ply = Parser::<DefaultElement>::new()
         .read_ply(&mut reader)

@@ -76,8 +76,16 @@ fn a_huge_commanded_force_is_clamped_and_the_measured_force_stays_under_the_hard
 
 #[test]
 fn a_lower_hard_limit_retracts_at_once_when_the_measured_force_passes_it() {
-    // With f_adm 9 N pressing on the tumor, a 6 N hard limit must trip.
-    let (out, events) = run_bad("huge-force", &["safety.hard_force_limit_n=6.0"]);
+    // A pose target 20 mm into the tumor, driven by the robot's own position controller (f_adm
+    // bounds only wrenches): a 6 N hard limit must trip. (A wrench above the hard limit cannot
+    // be configured: `max_command_force_n` may not exceed `hard_force_limit_n`.)
+    let (out, events) = run_bad(
+        "deep-pose",
+        &[
+            "safety.hard_force_limit_n=6.0",
+            "safety.max_command_force_n=6.0",
+        ],
+    );
     let c = causes(&events);
     let first = events
         .iter()

@@ -6,6 +6,8 @@ mod control_hemisphere;
 mod control_safety;
 mod failures;
 mod graph;
+mod hostile;
+mod interrupt;
 mod registration_sim;
 mod rerun;
 mod rl;

@@ -4,4 +4,5 @@ mod accuracy;
 mod cloud_roi;
 mod errors;
 mod eval;
+mod fuzz;
 mod io;
