@@ -165,6 +165,7 @@ fn real_main() -> Result<()> {
             let dirs = if path.is_empty() {
                 loader::default_dirs()
             } else {
+                loader::check_dirs(&path)?;
                 path
             };
             let reg = Registry::scan(&dirs);
@@ -189,10 +190,37 @@ fn real_main() -> Result<()> {
                     p.description
                 );
                 if defaults {
-                    for line in p.default_config.lines() {
-                        println!("    {line}");
+                    match &p.default_config_error {
+                        Some(e) => println!("    # no default config: {e}"),
+                        None => {
+                            for line in p.default_config.lines() {
+                                println!("    {line}");
+                            }
+                        }
                     }
                 }
+            }
+            for (p, lib) in &rows {
+                if let Some(e) = &p.default_config_error {
+                    eprintln!(
+                        "warning: plugin `{}` ({}): default config failed: {e}",
+                        p.name,
+                        lib.path.display()
+                    );
+                }
+            }
+            for d in reg.duplicates() {
+                eprintln!(
+                    "warning: {} plugin `{}` is exported by {} libraries: {}; an experiment naming it must choose one with `library = \"…\"`",
+                    d.role,
+                    d.name,
+                    d.libraries.len(),
+                    d.libraries
+                        .iter()
+                        .map(|l| l.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
             }
             for s in &reg.skipped {
                 eprintln!("skipped: {s}");

@@ -64,8 +64,10 @@ fn bench(c: &mut Criterion) {
         trial: 0,
         run_dir: "",
         world: None,
+        safety: SafetyLimits::default(),
     };
-    let mut abi = SamplerHandle::new(Instance::create(&info, lib.clone(), "", &spec).unwrap());
+    let mut abi =
+        SamplerHandle::new(Instance::create(&info, lib.clone(), "", &spec).unwrap()).unwrap();
     assert_eq!(
         direct.propose(&view, &h).unwrap(),
         abi.propose(&view, &h).unwrap()

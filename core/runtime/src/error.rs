@@ -151,15 +151,38 @@ pub enum LoadError {
         /// The role it plays.
         actual: Role,
     },
-    /// Two libraries in the same directory export the same plugin name.
-    #[error("plugin `{name}` is exported by two libraries: {} and {}", first.display(), second.display())]
+    /// Two library files export a plugin of the same role and name.
+    #[error(
+        "{role} plugin `{name}` is exported by two libraries: {} and {}; remove one from the plugin path or choose one with `library = \"…\"` in [{}]",
+        first.display(),
+        second.display(),
+        role.table()
+    )]
     Duplicate {
         /// The plugin name.
         name: String,
-        /// One library.
+        /// Its role.
+        role: Role,
+        /// The library found first.
         first: PathBuf,
         /// The other.
         second: PathBuf,
+    },
+    /// The file is not a whole ELF library for this host (truncated, corrupt, foreign).
+    #[error("{} is not a loadable library: {message}", path.display())]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A plugin directory named explicitly does not exist.
+    #[error("plugin directory {}: {message}", path.display())]
+    MissingDir {
+        /// The directory.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
     },
 }
 

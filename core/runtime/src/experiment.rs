@@ -96,6 +96,8 @@ pub struct RunSummary {
 pub struct Resolved {
     /// Per role: plugin and library.
     pub plugins: BTreeMap<Role, (PluginInfo, Arc<Library>)>,
+    /// Libraries skipped while scanning, with the reason.
+    pub skipped: Vec<String>,
 }
 
 /// The search directories for an experiment.
@@ -106,20 +108,29 @@ pub fn plugin_dirs(exp: &Experiment, extra: &[PathBuf]) -> Vec<PathBuf> {
     dirs
 }
 
-/// Finds every plugin the experiment names; fails on the first one missing.
+/// Finds every plugin the experiment names; fails on the first one missing or ambiguous, and
+/// when a directory of `extra_dirs` (`--plugin-path`) does not exist. Libraries skipped while
+/// scanning are logged as warnings and kept in [`Resolved::skipped`].
 pub fn resolve(exp: &Experiment, extra_dirs: &[PathBuf]) -> Result<Resolved, RuntimeError> {
+    loader::check_dirs(extra_dirs)?;
     let needs_scan = exp.roles.values().any(|t| t.library.is_none());
     let registry = if needs_scan {
         Registry::scan(&plugin_dirs(exp, extra_dirs))
     } else {
         Registry::default()
     };
+    for s in &registry.skipped {
+        tracing::warn!("skipped: {s}");
+    }
     let mut plugins = BTreeMap::new();
     for (role, table) in &exp.roles {
         let found = registry.resolve(*role, &table.plugin, table.library.as_deref())?;
         plugins.insert(*role, found);
     }
-    Ok(Resolved { plugins })
+    Ok(Resolved {
+        plugins,
+        skipped: registry.skipped,
+    })
 }
 
 /// Checks an experiment without running it: resolves and creates every plugin once.
@@ -167,6 +178,11 @@ fn create_plugins(
     dir: &Path,
 ) -> Result<Plugins, RuntimeError> {
     let run_dir = dir.to_string_lossy().into_owned();
+    let safety = SafetyLimits {
+        hard_force_limit_n: exp.safety.hard_force_limit_n,
+        max_command_force_n: exp.safety.max_command_force_n,
+        max_speed_m_s: exp.safety.max_speed_m_s,
+    };
     let make_with = |role: Role,
                      world: Option<&WorldHandle>,
                      extra: Option<(&str, toml::Value)>|
@@ -185,6 +201,7 @@ fn create_plugins(
             trial,
             run_dir: &run_dir,
             world,
+            safety,
         };
         Instance::create(info, lib.clone(), &text, &spec).map_err(|e| match e.key.as_deref() {
             // The key was added by `[evaluation] offset_correction_m`: say so, and point there.
@@ -206,24 +223,24 @@ fn create_plugins(
     };
     let make = |role: Role, world: Option<&WorldHandle>| make_with(role, world, None);
     let world = match resolved.plugins.contains_key(&Role::World) {
-        true => Some(WorldHandle::new(make(Role::World, None)?)),
+        true => Some(WorldHandle::new(make(Role::World, None)?)?),
         false => None,
     };
     let w = world.as_ref();
     Ok(Plugins {
-        scene: SceneHandle::new(make(Role::SceneSource, w)?),
-        sensor: ForceSensorHandle::new(make(Role::ForceSensor, w)?),
-        robot: RobotHandle::new(make(Role::Robot, w)?),
-        registration: RegistrationHandle::new(make(Role::Registration, w)?),
-        sampler: SamplerHandle::new(make(Role::Sampler, w)?),
-        strategy: StrategyHandle::new(make(Role::PalpationStrategy, w)?),
-        reconstructor: ReconstructorHandle::new(make(Role::Reconstructor, w)?),
+        scene: SceneHandle::new(make(Role::SceneSource, w)?)?,
+        sensor: ForceSensorHandle::new(make(Role::ForceSensor, w)?)?,
+        robot: RobotHandle::new(make(Role::Robot, w)?)?,
+        registration: RegistrationHandle::new(make(Role::Registration, w)?)?,
+        sampler: SamplerHandle::new(make(Role::Sampler, w)?)?,
+        strategy: StrategyHandle::new(make(Role::PalpationStrategy, w)?)?,
+        reconstructor: ReconstructorHandle::new(make(Role::Reconstructor, w)?)?,
         corrected: match exp.evaluation.offset_correction_m {
             d if d > 0.0 => Some(ReconstructorHandle::new(make_with(
                 Role::Reconstructor,
                 w,
                 Some(("offset_correction_m", toml::Value::Float(d))),
-            )?)),
+            )?)?),
             _ => None,
         },
         world,

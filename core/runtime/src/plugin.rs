@@ -1,5 +1,9 @@
 //! Host-side handles on plugin instances: safe calls through the C ABI, with every output
-//! checked (finite numbers, consistent indices) before the runtime uses it.
+//! checked (finite numbers, consistent indices, known enum codes) before the runtime uses it.
+//!
+//! A handle is made for one role and checks it: `SamplerHandle::new` refuses an instance of a
+//! robot plugin ([`LoadError::WrongRole`]), so no safe code can call a function table as
+//! another role's.
 
 use std::ffi::c_void;
 use std::sync::Arc;
@@ -7,7 +11,7 @@ use std::sync::Arc;
 use seebelow_sdk::abi::*;
 use seebelow_sdk::*;
 
-use crate::error::{CallError, Failure};
+use crate::error::{CallError, Failure, LoadError};
 use crate::loader::{Library, PluginInfo};
 
 /// One live plugin instance. Destroyed (by its own library) when dropped; holds its library.
@@ -33,6 +37,8 @@ pub struct CreateSpec<'a> {
     pub run_dir: &'a str,
     /// The trial's world, passed on only if it comes from the same library.
     pub world: Option<&'a WorldHandle>,
+    /// The trial's safety limits, for plugins to validate their config against.
+    pub safety: SafetyLimits,
 }
 
 impl Instance {
@@ -43,7 +49,18 @@ impl Instance {
         config: &str,
         spec: &CreateSpec<'_>,
     ) -> Result<Self, CallError> {
-        let descriptor = *info.descriptor(&lib);
+        let descriptor = *info.descriptor(&lib).ok_or_else(|| {
+            invalid(
+                &info.name,
+                info.role,
+                "create",
+                format!(
+                    "the plugin was found in {}, not in {}",
+                    info.library_path.display(),
+                    lib.path.display()
+                ),
+            )
+        })?;
         let world = spec
             .world
             .filter(|w| Arc::ptr_eq(&w.0.lib, &lib))
@@ -53,6 +70,7 @@ impl Instance {
             trial: spec.trial,
             run_dir: AbiStr::new(spec.run_dir),
             world,
+            safety: spec.safety,
         };
         let mut ptr: *mut c_void = std::ptr::null_mut();
         // SAFETY: config and ctx outlive the call; `ptr` is a valid out pointer.
@@ -74,6 +92,11 @@ impl Instance {
     /// The plugin's name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// The plugin's role.
+    pub fn role(&self) -> Role {
+        self.role
     }
 
     /// The library this instance comes from.
@@ -105,14 +128,7 @@ impl Instance {
     }
 
     fn invalid(&self, call: &'static str, message: String) -> CallError {
-        CallError {
-            plugin: self.name.clone(),
-            role: self.role,
-            call,
-            failure: Failure::Invalid,
-            message,
-            key: None,
-        }
+        invalid(&self.name, self.role, call, message)
     }
 
     fn non_finite(&self, call: &'static str, what: &str) -> CallError {
@@ -126,10 +142,62 @@ impl Instance {
         }
     }
 
-    fn vtable<V: Copy>(&self) -> V {
-        // SAFETY: the loader checked the role, and each role's descriptor points to its table.
-        unsafe { *(self.descriptor.vtable as *const V) }
+    /// The function table of role `V::ROLE`, refused when the instance plays another role.
+    fn vtable<V: RoleTable>(&self) -> Result<V, LoadError> {
+        if self.role != V::ROLE {
+            return Err(LoadError::WrongRole {
+                name: self.name.clone(),
+                expected: V::ROLE,
+                actual: self.role,
+            });
+        }
+        // SAFETY: the role matches `V`'s, the loader checked the table is non-null, and a
+        // descriptor of that role points to that role's table (the SDK's export builds both).
+        Ok(unsafe { *(self.descriptor.vtable as *const V) })
     }
+}
+
+/// A call error for an inconsistent value returned by `plugin`.
+fn invalid(plugin: &str, role: Role, call: &'static str, message: String) -> CallError {
+    CallError {
+        plugin: plugin.to_string(),
+        role,
+        call,
+        failure: Failure::Invalid,
+        message,
+        key: None,
+    }
+}
+
+/// A function table and the role whose descriptors point to it.
+trait RoleTable: Copy {
+    /// The role.
+    const ROLE: Role;
+}
+
+macro_rules! role_tables {
+    ($($t:ty => $role:ident),+ $(,)?) => {
+        $(impl RoleTable for $t {
+            const ROLE: Role = Role::$role;
+        })+
+    };
+}
+
+role_tables! {
+    WorldVtable => World,
+    SceneSourceVtable => SceneSource,
+    ForceSensorVtable => ForceSensor,
+    RobotVtable => Robot,
+    RegistrationVtable => Registration,
+    SamplerVtable => Sampler,
+    StrategyVtable => PalpationStrategy,
+    ReconstructorVtable => Reconstructor,
+}
+
+/// Decodes a strategy's step as the plugin `plugin` wrote it: unknown codes are refused.
+pub(crate) fn decode_step(plugin: &str, raw: AbiStrategyStep) -> Result<StrategyStep, CallError> {
+    StrategyStep::try_from(raw)
+        .map_err(|e| invalid(plugin, Role::PalpationStrategy, "step", e.to_string()))
 }
 
 impl Drop for Instance {
@@ -157,10 +225,10 @@ fn check_mesh(inst: &Instance, call: &'static str, mesh: &Mesh) -> Result<(), Ca
 pub struct WorldHandle(Instance, WorldVtable);
 
 impl WorldHandle {
-    /// Wraps a world instance.
-    pub fn new(inst: Instance) -> Self {
-        let vt = inst.vtable();
-        Self(inst, vt)
+    /// Wraps a world instance; an instance of another role is refused.
+    pub fn new(inst: Instance) -> Result<Self, LoadError> {
+        let vt = inst.vtable()?;
+        Ok(Self(inst, vt))
     }
     /// The ground-truth tumor surface, if the world knows it.
     pub fn ground_truth(&mut self) -> Result<Option<Mesh>, CallError> {
@@ -183,10 +251,10 @@ impl WorldHandle {
 pub struct SceneHandle(Instance, SceneSourceVtable);
 
 impl SceneHandle {
-    /// Wraps a scene-source instance.
-    pub fn new(inst: Instance) -> Self {
-        let vt = inst.vtable();
-        Self(inst, vt)
+    /// Wraps a scene-source instance; an instance of another role is refused.
+    pub fn new(inst: Instance) -> Result<Self, LoadError> {
+        let vt = inst.vtable()?;
+        Ok(Self(inst, vt))
     }
     /// Captures a point cloud (non-finite points are errors).
     pub fn capture(&mut self) -> Result<Vec<Vec3>, CallError> {
@@ -209,10 +277,10 @@ impl SceneHandle {
 pub struct ForceSensorHandle(Instance, ForceSensorVtable);
 
 impl ForceSensorHandle {
-    /// Wraps a force-sensor instance.
-    pub fn new(inst: Instance) -> Self {
-        let vt = inst.vtable();
-        Self(inst, vt)
+    /// Wraps a force-sensor instance; an instance of another role is refused.
+    pub fn new(inst: Instance) -> Result<Self, LoadError> {
+        let vt = inst.vtable()?;
+        Ok(Self(inst, vt))
     }
     /// Reads a sample at `t` (s); a valid sample must be finite.
     pub fn read(&mut self, t: f64) -> Result<ForceSample, CallError> {
@@ -231,10 +299,10 @@ impl ForceSensorHandle {
 pub struct RobotHandle(Instance, RobotVtable);
 
 impl RobotHandle {
-    /// Wraps a robot instance.
-    pub fn new(inst: Instance) -> Self {
-        let vt = inst.vtable();
-        Self(inst, vt)
+    /// Wraps a robot instance; an instance of another role is refused.
+    pub fn new(inst: Instance) -> Result<Self, LoadError> {
+        let vt = inst.vtable()?;
+        Ok(Self(inst, vt))
     }
     fn checked(&self, call: &'static str, s: RobotState) -> Result<RobotState, CallError> {
         if s.is_finite() {
@@ -253,8 +321,9 @@ impl RobotHandle {
     }
     /// Sends a command.
     pub fn command(&mut self, command: &RobotCommand) -> Result<(), CallError> {
+        let raw = AbiRobotCommand::from(command);
         // SAFETY: valid instance and input pointers.
-        let st = unsafe { (self.1.command)(self.0.ptr, command) };
+        let st = unsafe { (self.1.command)(self.0.ptr, &raw) };
         self.0.check("command", st)
     }
     /// Advances by `dt` (s).
@@ -271,10 +340,10 @@ impl RobotHandle {
 pub struct RegistrationHandle(Instance, RegistrationVtable);
 
 impl RegistrationHandle {
-    /// Wraps a registration instance.
-    pub fn new(inst: Instance) -> Self {
-        let vt = inst.vtable();
-        Self(inst, vt)
+    /// Wraps a registration instance; an instance of another role is refused.
+    pub fn new(inst: Instance) -> Result<Self, LoadError> {
+        let vt = inst.vtable()?;
+        Ok(Self(inst, vt))
     }
     /// Registers a cloud; the grid must be consistent and finite.
     pub fn register(&mut self, cloud: &[Vec3]) -> Result<RegistrationResult, CallError> {
@@ -329,10 +398,10 @@ impl RegistrationHandle {
 pub struct SamplerHandle(Instance, SamplerVtable);
 
 impl SamplerHandle {
-    /// Wraps a sampler instance.
-    pub fn new(inst: Instance) -> Self {
-        let vt = inst.vtable();
-        Self(inst, vt)
+    /// Wraps a sampler instance; an instance of another role is refused.
+    pub fn new(inst: Instance) -> Result<Self, LoadError> {
+        let vt = inst.vtable()?;
+        Ok(Self(inst, vt))
     }
     /// The plugin's name.
     pub fn name(&self) -> &str {
@@ -405,10 +474,10 @@ impl SamplerHandle {
 pub struct StrategyHandle(Instance, StrategyVtable);
 
 impl StrategyHandle {
-    /// Wraps a strategy instance.
-    pub fn new(inst: Instance) -> Self {
-        let vt = inst.vtable();
-        Self(inst, vt)
+    /// Wraps a strategy instance; an instance of another role is refused.
+    pub fn new(inst: Instance) -> Result<Self, LoadError> {
+        let vt = inst.vtable()?;
+        Ok(Self(inst, vt))
     }
     /// The plugin's name.
     pub fn name(&self) -> &str {
@@ -422,10 +491,11 @@ impl StrategyHandle {
     }
     /// One tick. The command is not checked here: the safety stage does that.
     pub fn step(&mut self, input: &ControlInput) -> Result<StrategyStep, CallError> {
-        let mut out = StrategyStep::default();
+        let mut raw = AbiStrategyStep::default();
         // SAFETY: valid instance, input and out pointers.
-        let st = unsafe { (self.1.step)(self.0.ptr, input, &mut out) };
+        let st = unsafe { (self.1.step)(self.0.ptr, input, &mut raw) };
         self.0.check("step", st)?;
+        let out = decode_step(&self.0.name, raw)?;
         if out.emit_waypoint != 0 && !out.waypoint.is_finite() {
             return Err(self
                 .0
@@ -450,10 +520,10 @@ impl StrategyHandle {
 pub struct ReconstructorHandle(Instance, ReconstructorVtable);
 
 impl ReconstructorHandle {
-    /// Wraps a reconstructor instance.
-    pub fn new(inst: Instance) -> Self {
-        let vt = inst.vtable();
-        Self(inst, vt)
+    /// Wraps a reconstructor instance; an instance of another role is refused.
+    pub fn new(inst: Instance) -> Result<Self, LoadError> {
+        let vt = inst.vtable()?;
+        Ok(Self(inst, vt))
     }
     /// Reconstructs a mesh from points.
     pub fn reconstruct(&mut self, points: &[Vec3], grid: &GridInfo) -> Result<Mesh, CallError> {
@@ -465,5 +535,38 @@ impl ReconstructorHandle {
         let mesh = unsafe { out.to_mesh() };
         check_mesh(&self.0, "reconstruct", &mesh)?;
         Ok(mesh)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_step_with_an_unknown_status_code_is_refused_naming_plugin_and_call() {
+        let good = AbiStrategyStep::from(&StrategyStep {
+            status: StrategyStatus::Done,
+            ..StrategyStep::default()
+        });
+        assert_eq!(
+            decode_step("s", good).map(|s| s.status),
+            Ok(StrategyStatus::Done)
+        );
+        let err = decode_step("odd-strategy", AbiStrategyStep { status: 99, ..good }).unwrap_err();
+        assert_eq!(err.failure, Failure::Invalid);
+        assert_eq!(
+            err.to_string(),
+            "plugin `odd-strategy` (palpation strategy) failed in `step`: returned an invalid value: unknown strategy status code 99"
+        );
+    }
+
+    #[test]
+    fn a_step_with_an_unknown_command_mode_is_refused() {
+        let mut raw = AbiStrategyStep::default();
+        raw.command.mode = 7;
+        let err = decode_step("odd-strategy", raw).unwrap_err();
+        assert_eq!(err.failure, Failure::Invalid);
+        assert_eq!(err.call, "step");
+        assert_eq!(err.message, "unknown command mode code 7");
     }
 }

@@ -10,7 +10,12 @@
 //!
 //! # Rules (both sides)
 //! * Only `#[repr(C)]` plain data crosses; slices travel as pointer + length ([`AbiSlice`]),
-//!   strings as UTF-8 pointer + length ([`AbiStr`]), never NUL-terminated.
+//!   strings as UTF-8 pointer + length ([`AbiStr`]), never NUL-terminated. Reading a view
+//!   ([`AbiSlice::as_slice`], [`AbiStr::as_str`]) borrows from the view, so what is read cannot
+//!   outlive it in safe code.
+//! * No Rust enum is read from memory the other side wrote: enums cross as `u32` codes
+//!   ([`AbiRobotCommand::mode`], [`AbiStrategyStep::status`], [`PluginDescriptor::role`],
+//!   [`ErrorInfo::kind`]) and are decoded with `TryFrom<u32>`; an unknown code is an error.
 //! * Inputs are borrowed for the duration of the call. Outputs larger than a struct are written
 //!   as views into buffers the plugin owns; they stay valid until the next call on the same
 //!   instance, and the host copies them before that. Whoever allocates, frees: the host never
@@ -21,15 +26,22 @@
 //!   poison the instance, which refuses further calls.
 //! * The host keeps a library loaded for as long as any instance or descriptor from it lives
 //!   (in practice, for the life of the process).
-//! * Enum fields ([`crate::CommandMode`], [`crate::StrategyStatus`]) carry only the listed values.
+//! * [`ABI_VERSION`] covers every type that crosses, here and in [`crate::types`]: the size and
+//!   alignment of each is asserted at compile time (x86_64 Linux numbers, at the end of this
+//!   module), and any change that moves one of these assertions, or any field or table, must
+//!   bump [`ABI_VERSION`].
 
 use std::ffi::c_void;
 use std::marker::PhantomData;
 
 use crate::types::*;
 
-/// The ABI version this SDK speaks. Bump on any change to a type or table in this module.
-pub const ABI_VERSION: u32 = 1;
+/// The ABI version this SDK speaks. Bump on any change to a type or table that crosses the
+/// boundary (this module and the `#[repr(C)]` types of [`crate::types`]).
+///
+/// Version 2: enums as `u32` codes ([`AbiRobotCommand`], [`AbiStrategyStep`]), the trial's
+/// [`SafetyLimits`] in [`CreateContext`], [`PluginDescriptor::default_config_error`].
+pub const ABI_VERSION: u32 = 2;
 /// Symbol of the version function.
 pub const ABI_VERSION_SYMBOL: &str = "seebelow_abi_version";
 /// Symbol of the library descriptor function.
@@ -74,11 +86,12 @@ impl AbiStr {
             len: s.len(),
         }
     }
-    /// Reads the string (invalid UTF-8 is replaced).
+    /// Reads the string (invalid UTF-8 is replaced); the result borrows from the view.
     ///
     /// # Safety
-    /// `ptr` must point to `len` readable bytes that outlive `'a` (or `len` must be 0).
-    pub unsafe fn as_str<'a>(&self) -> std::borrow::Cow<'a, str> {
+    /// `ptr` must point to `len` readable bytes that stay valid and unchanged while the result
+    /// lives (or `len` must be 0).
+    pub unsafe fn as_str(&self) -> std::borrow::Cow<'_, str> {
         if self.len == 0 || self.ptr.is_null() {
             return std::borrow::Cow::Borrowed("");
         }
@@ -127,11 +140,12 @@ impl<T> AbiSlice<T> {
             _marker: PhantomData,
         }
     }
-    /// Reads the slice.
+    /// Reads the slice; the result borrows from the view.
     ///
     /// # Safety
-    /// `ptr` must point to `len` initialised `T`s that outlive `'a` (or `len` must be 0).
-    pub unsafe fn as_slice<'a>(&self) -> &'a [T] {
+    /// `ptr` must be aligned and point to `len` initialised `T`s that stay valid and unchanged
+    /// while the result lives (or `len` must be 0).
+    pub unsafe fn as_slice(&self) -> &[T] {
         if self.len == 0 || self.ptr.is_null() {
             return &[];
         }
@@ -180,6 +194,76 @@ pub struct AbiRegistration {
     pub surface_mesh: AbiMesh,
     /// The mesh cropped to the ROI.
     pub roi_mesh: AbiMesh,
+}
+
+/// A [`RobotCommand`] as it crosses: the mode as a [`CommandMode`] code.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AbiRobotCommand {
+    /// [`CommandMode`] code.
+    pub mode: u32,
+    /// Commanded tool wrench in the base frame (N, N·m).
+    pub wrench: Wrench,
+    /// Target pose.
+    pub target: Pose,
+}
+
+impl From<&RobotCommand> for AbiRobotCommand {
+    fn from(c: &RobotCommand) -> Self {
+        Self {
+            mode: c.mode as u32,
+            wrench: c.wrench,
+            target: c.target,
+        }
+    }
+}
+
+impl TryFrom<AbiRobotCommand> for RobotCommand {
+    type Error = UnknownCode;
+    fn try_from(c: AbiRobotCommand) -> Result<Self, UnknownCode> {
+        Ok(Self {
+            mode: CommandMode::try_from(c.mode)?,
+            wrench: c.wrench,
+            target: c.target,
+        })
+    }
+}
+
+/// A [`StrategyStep`] as it crosses: the status (and the command's mode) as codes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AbiStrategyStep {
+    /// Command for the robot.
+    pub command: AbiRobotCommand,
+    /// [`StrategyStatus`] code.
+    pub status: u32,
+    /// 1 when `waypoint` is a new trajectory waypoint to record.
+    pub emit_waypoint: u8,
+    /// Waypoint (tip position, m) when `emit_waypoint` is 1.
+    pub waypoint: Vec3,
+}
+
+impl From<&StrategyStep> for AbiStrategyStep {
+    fn from(s: &StrategyStep) -> Self {
+        Self {
+            command: AbiRobotCommand::from(&s.command),
+            status: s.status as u32,
+            emit_waypoint: s.emit_waypoint,
+            waypoint: s.waypoint,
+        }
+    }
+}
+
+impl TryFrom<AbiStrategyStep> for StrategyStep {
+    type Error = UnknownCode;
+    fn try_from(s: AbiStrategyStep) -> Result<Self, UnknownCode> {
+        Ok(Self {
+            command: RobotCommand::try_from(s.command)?,
+            status: StrategyStatus::try_from(s.status)?,
+            emit_waypoint: s.emit_waypoint,
+            waypoint: s.waypoint,
+        })
+    }
 }
 
 /// The last error raised on this thread by the library.
@@ -231,6 +315,8 @@ pub struct CreateContext {
     /// The world instance of the same library for this trial, or null. The host passes a world
     /// only to plugins of the library that created it.
     pub world: *mut c_void,
+    /// The trial's safety limits.
+    pub safety: SafetyLimits,
 }
 
 /// Creates an instance from TOML config text; writes the opaque instance to `out`.
@@ -254,8 +340,11 @@ pub struct PluginDescriptor {
     pub version: AbiStr,
     /// One-line description.
     pub description: AbiStr,
-    /// The default config, as TOML text.
+    /// The default config, as TOML text (empty when `default_config_error` is not).
     pub default_config: AbiStr,
+    /// Why the default config could not be built (`Config::default()` or its serialisation
+    /// failed or panicked), or empty.
+    pub default_config_error: AbiStr,
     /// Constructor.
     pub create: CreateFn,
     /// Destructor.
@@ -313,7 +402,7 @@ pub struct RobotVtable {
     /// Writes the current state.
     pub state: unsafe extern "C" fn(*mut c_void, out: *mut RobotState) -> Status,
     /// Sets the command.
-    pub command: unsafe extern "C" fn(*mut c_void, command: *const RobotCommand) -> Status,
+    pub command: unsafe extern "C" fn(*mut c_void, command: *const AbiRobotCommand) -> Status,
     /// Advances by `dt` (s) and writes the new state.
     pub step: unsafe extern "C" fn(*mut c_void, dt: f64, out: *mut RobotState) -> Status,
 }
@@ -365,7 +454,7 @@ pub struct StrategyVtable {
     pub step: unsafe extern "C" fn(
         *mut c_void,
         input: *const ControlInput,
-        out: *mut StrategyStep,
+        out: *mut AbiStrategyStep,
     ) -> Status,
     /// The finished palpation's outcome.
     pub outcome: unsafe extern "C" fn(*mut c_void, out: *mut Observation) -> Status,
@@ -414,5 +503,107 @@ impl AbiGrid {
             info: grid.info,
             cells: AbiSlice::new(grid.cells),
         }
+    }
+}
+
+/// Asserts the size and alignment of a type that crosses the boundary.
+macro_rules! layout {
+    ($($t:ty => $size:expr, $align:expr;)+) => {
+        $(const _: () = assert!(
+            size_of::<$t>() == $size && align_of::<$t>() == $align,
+            concat!("layout of ", stringify!($t), " changed: bump ABI_VERSION and this assertion")
+        );)+
+    };
+}
+
+// Every type that crosses, with its size and alignment on x86_64 Linux. A change here is an ABI
+// change: bump ABI_VERSION with it.
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+layout! {
+    // crate::types
+    Vec3 => 24, 8;
+    Quat => 32, 8;
+    Pose => 56, 8;
+    Twist => 48, 8;
+    Wrench => 48, 8;
+    RobotState => 168, 8;
+    ForceSample => 64, 8;
+    GridInfo => 80, 8;
+    GridCell => 64, 8;
+    Observation => 96, 8;
+    CellEstimate => 24, 8;
+    ControlInput => 248, 8;
+    SafetyLimits => 24, 8;
+    // this module
+    AbiStr => 16, 8;
+    AbiSlice<Vec3> => 16, 8;
+    AbiSlice<[u32; 3]> => 16, 8;
+    AbiSlice<GridCell> => 16, 8;
+    AbiSlice<Observation> => 16, 8;
+    AbiSlice<CellEstimate> => 16, 8;
+    AbiSlice<PluginDescriptor> => 16, 8;
+    AbiMesh => 32, 8;
+    AbiGrid => 96, 8;
+    AbiProposal => 8, 4;
+    AbiRegistration => 160, 8;
+    AbiRobotCommand => 112, 8;
+    AbiStrategyStep => 144, 8;
+    ErrorInfo => 40, 8;
+    HostApi => 16, 8;
+    CreateContext => 64, 8;
+    PluginDescriptor => 112, 8;
+    LibraryDescriptor => 72, 8;
+    WorldVtable => 8, 8;
+    SceneSourceVtable => 8, 8;
+    ForceSensorVtable => 8, 8;
+    RobotVtable => 24, 8;
+    RegistrationVtable => 8, 8;
+    SamplerVtable => 24, 8;
+    StrategyVtable => 24, 8;
+    ReconstructorVtable => 8, 8;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn enum_codes_round_trip_and_unknown_codes_are_refused() {
+        let step = StrategyStep {
+            command: RobotCommand::wrench(Vec3::new(0.0, 0.0, -2.0), Quat::IDENTITY),
+            status: StrategyStatus::Done,
+            emit_waypoint: 1,
+            waypoint: Vec3::new(1.0, 2.0, 3.0),
+        };
+        let raw = AbiStrategyStep::from(&step);
+        assert_eq!((raw.status, raw.command.mode), (1, 1));
+        assert_eq!(StrategyStep::try_from(raw), Ok(step));
+        let bad_status = AbiStrategyStep { status: 99, ..raw };
+        assert_eq!(
+            StrategyStep::try_from(bad_status).unwrap_err().to_string(),
+            "unknown strategy status code 99"
+        );
+        let mut bad_mode = raw;
+        bad_mode.command.mode = 3;
+        assert_eq!(
+            StrategyStep::try_from(bad_mode),
+            Err(UnknownCode {
+                what: "command mode",
+                code: 3
+            })
+        );
+    }
+
+    #[test]
+    fn a_view_reads_what_it_was_made_from() {
+        let v = [Vec3::new(1.0, 0.0, 0.0), Vec3::Z];
+        let view = AbiSlice::new(&v);
+        // SAFETY: `v` outlives the read.
+        assert_eq!(unsafe { view.as_slice() }, &v);
+        let s = AbiStr::new("héllo");
+        // SAFETY: the literal is static.
+        assert_eq!(unsafe { s.as_str() }, "héllo");
+        // SAFETY: the empty view reads nothing.
+        assert!(unsafe { AbiSlice::<Vec3>::EMPTY.as_slice() }.is_empty());
     }
 }

@@ -162,6 +162,7 @@ unsafe fn context(ctx: *const CreateContext) -> Context {
         trial: ctx.trial,
         // SAFETY: the host keeps the string alive for the call.
         run_dir: unsafe { ctx.run_dir.as_str() }.into_owned(),
+        safety: ctx.safety,
         world,
     }
 }
@@ -238,6 +239,18 @@ unsafe extern "C" fn destroy<S>(inst: *mut c_void) {
     }));
 }
 
+/// `T::Config::default()` as TOML text, built behind a panic guard: the text, or why it failed.
+fn default_config<T: Plugin>() -> Result<String, String> {
+    match catch_unwind(|| toml::to_string(&T::Config::default())) {
+        Ok(Ok(text)) => Ok(text),
+        Ok(Err(e)) => Err(format!("cannot serialise the default config: {e}")),
+        Err(payload) => Err(format!(
+            "the default config panicked: {}",
+            panic_message(payload.as_ref())
+        )),
+    }
+}
+
 fn descriptor<T: Plugin>(
     role: Role,
     version: &'static str,
@@ -245,14 +258,19 @@ fn descriptor<T: Plugin>(
     destroy: DestroyFn,
     vtable: *const c_void,
 ) -> PluginDescriptor {
-    let default_config = toml::to_string(&T::Config::default()).unwrap_or_default();
-    let default_config: &'static str = Box::leak(default_config.into_boxed_str());
+    let (text, error) = match default_config::<T>() {
+        Ok(text) => (text, String::new()),
+        Err(e) => (String::new(), e),
+    };
+    let default_config: &'static str = Box::leak(text.into_boxed_str());
+    let default_config_error: &'static str = Box::leak(error.into_boxed_str());
     PluginDescriptor {
         name: AbiStr::new(T::NAME),
         role: role as u32,
         version: AbiStr::new(version),
         description: AbiStr::new(T::DESCRIPTION),
         default_config: AbiStr::new(default_config),
+        default_config_error: AbiStr::new(default_config_error),
         create,
         destroy,
         vtable,
@@ -381,9 +399,18 @@ pub mod robot {
         // SAFETY: forwarded from the host.
         unsafe { guard::<T>(inst, "state", |p, _| write_out(out, p.state()?)) }
     }
-    unsafe extern "C" fn command<T: Robot>(inst: *mut c_void, cmd: *const RobotCommand) -> Status {
+    unsafe extern "C" fn command<T: Robot>(
+        inst: *mut c_void,
+        cmd: *const AbiRobotCommand,
+    ) -> Status {
         // SAFETY: forwarded from the host.
-        unsafe { guard::<T>(inst, "command", |p, _| p.command(read_in(cmd)?)) }
+        unsafe {
+            guard::<T>(inst, "command", |p, _| {
+                let cmd = RobotCommand::try_from(*read_in(cmd)?)
+                    .map_err(|e| PluginError::input(format!("command: {e}")))?;
+                p.command(&cmd)
+            })
+        }
     }
     unsafe extern "C" fn step<T: Robot>(
         inst: *mut c_void,
@@ -540,12 +567,13 @@ pub mod strategy {
     unsafe extern "C" fn step<T: PalpationStrategy>(
         inst: *mut c_void,
         input: *const ControlInput,
-        out: *mut StrategyStep,
+        out: *mut AbiStrategyStep,
     ) -> Status {
         // SAFETY: forwarded from the host.
         unsafe {
             guard::<T>(inst, "step", |p, _| {
-                write_out(out, p.step(read_in(input)?)?)
+                let step = p.step(read_in(input)?)?;
+                write_out(out, AbiStrategyStep::from(&step))
             })
         }
     }
@@ -671,4 +699,159 @@ macro_rules! export_plugins {
                 .as_ptr()
         }
     };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::{Deserialize, Serialize, Serializer};
+
+    /// A config whose serialisation fails.
+    #[derive(Default, Deserialize)]
+    struct Unserialisable;
+    impl Serialize for Unserialisable {
+        fn serialize<S: Serializer>(&self, _: S) -> Result<S::Ok, S::Error> {
+            Err(serde::ser::Error::custom("no text for this config"))
+        }
+    }
+
+    /// A config whose `Default` panics.
+    #[derive(Serialize, Deserialize)]
+    struct Panicking;
+    impl Default for Panicking {
+        fn default() -> Self {
+            panic!("default config exploded")
+        }
+    }
+
+    /// A config that serialises.
+    #[derive(Default, Serialize, Deserialize)]
+    #[serde(default)]
+    struct Fine {
+        stride: u32,
+    }
+
+    struct Probe<C>(std::marker::PhantomData<C>);
+    impl<C> Plugin for Probe<C>
+    where
+        C: serde::de::DeserializeOwned + Serialize + Default + Send + 'static,
+    {
+        type Config = C;
+        const NAME: &'static str = "probe";
+        const DESCRIPTION: &'static str = "test sampler";
+        fn new(_: C, _: &Context) -> PluginResult<Self> {
+            Ok(Self(std::marker::PhantomData))
+        }
+    }
+    impl<C> Sampler for Probe<C>
+    where
+        C: serde::de::DeserializeOwned + Serialize + Default + Send + 'static,
+    {
+        fn propose(&mut self, _: &GridView<'_>, _: &[Observation]) -> PluginResult<Proposal> {
+            Ok(Proposal::Exhausted)
+        }
+        fn observe(&mut self, _: &Observation) -> PluginResult<()> {
+            Ok(())
+        }
+        fn estimate(&mut self, _: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
+            Ok(Vec::new())
+        }
+    }
+
+    /// The descriptor's (default config, default config error) strings.
+    fn defaults<C>() -> (String, String)
+    where
+        C: serde::de::DeserializeOwned + Serialize + Default + Send + 'static,
+    {
+        let d = sampler::descriptor::<Probe<C>>("0.0.0");
+        // SAFETY: descriptor strings are leaked, so they live for the whole test.
+        unsafe {
+            (
+                d.default_config.as_str().into_owned(),
+                d.default_config_error.as_str().into_owned(),
+            )
+        }
+    }
+
+    #[test]
+    fn a_serialisable_default_config_is_exported_as_toml_without_error() {
+        assert_eq!(
+            defaults::<Fine>(),
+            ("stride = 0\n".to_string(), String::new())
+        );
+    }
+
+    #[test]
+    fn a_default_config_that_cannot_serialise_is_marked_failed_with_the_reason() {
+        let (text, error) = defaults::<Unserialisable>();
+        assert_eq!(text, "");
+        assert!(
+            error.starts_with("cannot serialise the default config: "),
+            "{error}"
+        );
+        assert!(error.contains("no text for this config"), "{error}");
+    }
+
+    #[test]
+    fn a_panicking_default_config_is_caught_and_marked_failed() {
+        let (text, error) = defaults::<Panicking>();
+        assert_eq!(text, "");
+        assert_eq!(
+            error,
+            "the default config panicked: default config exploded"
+        );
+    }
+
+    /// A robot that records the last command it was given.
+    #[derive(Default)]
+    struct Recorder {
+        last: Option<RobotCommand>,
+    }
+    impl Plugin for Recorder {
+        type Config = Fine;
+        const NAME: &'static str = "recorder";
+        const DESCRIPTION: &'static str = "test robot";
+        fn new(_: Fine, _: &Context) -> PluginResult<Self> {
+            Ok(Self::default())
+        }
+    }
+    impl Robot for Recorder {
+        fn state(&mut self) -> PluginResult<RobotState> {
+            Ok(RobotState::default())
+        }
+        fn command(&mut self, command: &RobotCommand) -> PluginResult<()> {
+            self.last = Some(*command);
+            Ok(())
+        }
+        fn step(&mut self, _: f64) -> PluginResult<RobotState> {
+            Ok(RobotState::default())
+        }
+    }
+
+    #[test]
+    fn a_robot_command_with_an_unknown_mode_code_is_refused_before_the_plugin_sees_it() {
+        let d = robot::descriptor::<Recorder>("0.0.0");
+        // SAFETY: the robot descriptor's table is a RobotVtable.
+        let vt = unsafe { *(d.vtable as *const RobotVtable) };
+        let mut inst: *mut c_void = std::ptr::null_mut();
+        // SAFETY: valid config, null context (allowed) and out pointer.
+        let st = unsafe { (d.create)(AbiStr::new(""), std::ptr::null(), &mut inst) };
+        assert_eq!(st, STATUS_OK);
+        let good = AbiRobotCommand::from(&RobotCommand::pose(Pose::default()));
+        let bad = AbiRobotCommand { mode: 99, ..good };
+        // SAFETY: a live instance of this descriptor and a valid input.
+        let st_bad = unsafe { (vt.command)(inst, &bad) };
+        // SAFETY: read on this thread right after the failing call, copied at once.
+        let message = unsafe { last_error().message.as_str().into_owned() };
+        // SAFETY: as for the first call.
+        let st_good = unsafe { (vt.command)(inst, &good) };
+        // SAFETY: the instance was made by this descriptor's create.
+        let last = unsafe { (*(inst as *mut Instance<Recorder>)).plugin.last };
+        // SAFETY: destroyed once.
+        unsafe { (d.destroy)(inst) };
+        assert_eq!(st_bad, STATUS_ERROR);
+        assert_eq!(message, "command: unknown command mode code 99");
+        assert_eq!(st_good, STATUS_OK);
+        assert_eq!(last.map(|c| c.mode), Some(CommandMode::Pose));
+    }
 }

@@ -92,19 +92,28 @@ pub struct Context {
     pub trial: u32,
     /// The run directory of this trial, for plugins that write files of their own.
     pub run_dir: String,
+    /// The trial's safety limits (`[safety]`), to validate a config against.
+    pub safety: SafetyLimits,
     /// This library's world instance, when the experiment has one from the same library.
     pub(crate) world: Option<Arc<dyn Any + Send + Sync>>,
 }
 
 impl Context {
-    /// A context for creating plugins directly in Rust (tests, benchmarks).
+    /// A context for creating plugins directly in Rust (tests, benchmarks), with the runtime's
+    /// default safety limits.
     pub fn new(seed: u64, trial: u32) -> Self {
         Self {
             seed,
             trial,
             run_dir: String::new(),
+            safety: SafetyLimits::default(),
             world: None,
         }
+    }
+    /// The same context with other safety limits.
+    pub fn with_safety(mut self, safety: SafetyLimits) -> Self {
+        self.safety = safety;
+        self
     }
     /// The same context with a world attached (for direct, in-process use).
     pub fn with_world<W: World>(mut self, world: Arc<W>) -> Self {

@@ -1,4 +1,7 @@
-//! Plain data exchanged between the stages, all `#[repr(C)]` so it crosses the ABI as is.
+//! Plain data exchanged between the stages. The `#[repr(C)]` types cross the ABI as they are
+//! (their sizes and alignments are pinned in [`crate::abi`]); the two that hold a Rust enum,
+//! [`RobotCommand`] and [`StrategyStep`], cross as [`crate::abi::AbiRobotCommand`] and
+//! [`crate::abi::AbiStrategyStep`], with the enum as an integer code checked on the way in.
 //!
 //! Units are SI everywhere: positions in metres, forces in newtons, times in seconds,
 //! angles in radians, stiffness in newtons per metre. Frames: unless a name says otherwise
@@ -220,8 +223,33 @@ pub enum CommandMode {
     Pose = 2,
 }
 
-/// A command to the robot for one control tick.
-#[repr(C)]
+/// An integer code that names no variant of the enum it was read as.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown {what} code {code}")]
+pub struct UnknownCode {
+    /// What the code stands for ("command mode", "strategy status").
+    pub what: &'static str,
+    /// The code.
+    pub code: u32,
+}
+
+impl TryFrom<u32> for CommandMode {
+    type Error = UnknownCode;
+    fn try_from(code: u32) -> Result<Self, UnknownCode> {
+        match code {
+            0 => Ok(CommandMode::Hold),
+            1 => Ok(CommandMode::Wrench),
+            2 => Ok(CommandMode::Pose),
+            _ => Err(UnknownCode {
+                what: "command mode",
+                code,
+            }),
+        }
+    }
+}
+
+/// A command to the robot for one control tick (crosses the ABI as
+/// [`crate::abi::AbiRobotCommand`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RobotCommand {
     /// How to read the rest of the command.
@@ -488,8 +516,21 @@ pub enum StrategyStatus {
     Done = 1,
 }
 
-/// What a strategy returns from one tick.
-#[repr(C)]
+impl TryFrom<u32> for StrategyStatus {
+    type Error = UnknownCode;
+    fn try_from(code: u32) -> Result<Self, UnknownCode> {
+        match code {
+            0 => Ok(StrategyStatus::Running),
+            1 => Ok(StrategyStatus::Done),
+            _ => Err(UnknownCode {
+                what: "strategy status",
+                code,
+            }),
+        }
+    }
+}
+
+/// What a strategy returns from one tick (crosses the ABI as [`crate::abi::AbiStrategyStep`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StrategyStep {
     /// Command for the robot (it passes the safety stage first).
@@ -500,6 +541,30 @@ pub struct StrategyStep {
     pub emit_waypoint: u8,
     /// Waypoint (tip position, m) when `emit_waypoint` is 1.
     pub waypoint: Vec3,
+}
+
+/// The trial's safety limits (`[safety]`), handed to every plugin at creation so that it can
+/// validate its own config against them. The runtime's safety stage enforces them regardless.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SafetyLimits {
+    /// Measured contact force above which the robot is retracted at once (N).
+    pub hard_force_limit_n: f64,
+    /// Largest commanded force (N), the admissible force f_adm.
+    pub max_command_force_n: f64,
+    /// Largest tip speed (m/s).
+    pub max_speed_m_s: f64,
+}
+
+impl Default for SafetyLimits {
+    /// The runtime's defaults: 15 N, 10 N, 0.1 m/s.
+    fn default() -> Self {
+        Self {
+            hard_force_limit_n: 15.0,
+            max_command_force_n: 10.0,
+            max_speed_m_s: 0.1,
+        }
+    }
 }
 
 /// A triangle mesh, owned.
