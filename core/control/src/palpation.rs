@@ -20,7 +20,8 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use seebelow_sdk::types::{
-    ControlInput, GridCell, Observation, RobotCommand, StrategyStatus, StrategyStep, Vec3,
+    ControlInput, GridCell, Observation, RobotCommand, SafetyLimits, StrategyStatus, StrategyStep,
+    Vec3,
 };
 use serde::{Deserialize, Serialize};
 
@@ -110,6 +111,22 @@ impl ProbeConfig {
             return Err(ControlError::config(
                 "probe.kp_n_per_m",
                 "kp_n_per_m must be positive",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Checks the probing parameters against the trial's safety limits: the force threshold
+    /// must lie below the hard force limit, or the safety stage retracts every indentation
+    /// before it can reach the threshold.
+    pub fn validate_for(&self, safety: &SafetyLimits) -> Result<(), ControlError> {
+        if self.force_threshold_n >= safety.hard_force_limit_n {
+            return Err(ControlError::config(
+                "probe.force_threshold_n",
+                format!(
+                    "force_threshold_n = {} N must be below [safety] hard_force_limit_n = {} N, or the safety stage retracts every indentation before it reaches the threshold",
+                    self.force_threshold_n, safety.hard_force_limit_n
+                ),
             ));
         }
         Ok(())
@@ -706,6 +723,25 @@ mod tests {
         };
         let e = Palpation::new(ProbeConfig::default(), Some(c)).unwrap_err();
         assert!(e.to_string().contains("contour.e_thres_m"), "{e}");
+    }
+
+    #[test]
+    fn a_force_threshold_at_or_above_the_hard_force_limit_is_refused() {
+        let p = ProbeConfig::default();
+        let safety = |hard: f64| SafetyLimits {
+            hard_force_limit_n: hard,
+            ..SafetyLimits::default()
+        };
+        assert_eq!(p.validate_for(&safety(5.5)), Ok(()));
+        let Err(ControlError::Config { key, message }) = p.validate_for(&safety(5.0)) else {
+            panic!("a threshold equal to the limit must be refused");
+        };
+        assert_eq!(key, "probe.force_threshold_n");
+        assert!(
+            message.contains("[safety] hard_force_limit_n = 5 N"),
+            "{message}"
+        );
+        assert!(message.contains("force_threshold_n = 5 N"), "{message}");
     }
 
     #[test]

@@ -51,7 +51,11 @@ impl Plugin for ContourFollowing {
     const NAME: &'static str = "contour-following";
     const DESCRIPTION: &'static str =
         "Probing, then impedance-controlled contour following to the tumor-muscle boundary";
-    fn new(config: Self::Config, _: &Context) -> PluginResult<Self> {
+    fn new(config: Self::Config, ctx: &Context) -> PluginResult<Self> {
+        config
+            .probe
+            .validate_for(&ctx.safety)
+            .map_err(plugin_error)?;
         Ok(Self {
             palpation: Palpation::new(config.probe, Some(config.contour)).map_err(plugin_error)?,
         })

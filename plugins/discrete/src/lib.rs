@@ -41,7 +41,11 @@ impl Plugin for Discrete {
     const NAME: &'static str = "discrete";
     const DESCRIPTION: &'static str =
         "Discrete probing: indent along the normal to the force threshold, report stiffness";
-    fn new(config: Self::Config, _: &Context) -> PluginResult<Self> {
+    fn new(config: Self::Config, ctx: &Context) -> PluginResult<Self> {
+        config
+            .probe
+            .validate_for(&ctx.safety)
+            .map_err(plugin_error)?;
         Ok(Self {
             palpation: Palpation::new(config.probe, None).map_err(plugin_error)?,
         })
