@@ -264,7 +264,12 @@ fn check_hemisphere(set: &[&str]) -> Result<(), RuntimeError> {
 fn a_force_threshold_above_the_hard_force_limit_is_a_located_config_error() {
     // The defaults (threshold 5 N, hard limit 15 N) pass.
     check_hemisphere(&[]).unwrap();
-    let err = check_hemisphere(&["safety.hard_force_limit_n=4"]).unwrap_err();
+    // (The command limit must not exceed the hard limit, so it comes down with it.)
+    let err = check_hemisphere(&[
+        "safety.hard_force_limit_n=4",
+        "safety.max_command_force_n=4",
+    ])
+    .unwrap_err();
     let RuntimeError::Config(ConfigError::Invalid {
         location,
         key,
@@ -281,5 +286,9 @@ fn a_force_threshold_above_the_hard_force_limit_is_a_located_config_error() {
         "{message}"
     );
     // The plugin saw the limit it was given: 5.5 N lets the 5 N threshold through.
-    check_hemisphere(&["safety.hard_force_limit_n=5.5"]).unwrap();
+    check_hemisphere(&[
+        "safety.hard_force_limit_n=5.5",
+        "safety.max_command_force_n=5.5",
+    ])
+    .unwrap();
 }
