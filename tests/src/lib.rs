@@ -18,8 +18,13 @@ pub fn root() -> PathBuf {
         .unwrap_or_default()
 }
 
-/// The directory holding the built plugin libraries and the `seebelow` binary.
+/// The directory holding the built plugin libraries and the `seebelow` binary: next to the
+/// test binary, or `SEEBELOW_TEST_ARTIFACTS` (the Rerun test, built in its own profile, uses
+/// the default build's plugins: `.ci/run-extended`).
 pub fn artifacts() -> PathBuf {
+    if let Some(dir) = std::env::var_os("SEEBELOW_TEST_ARTIFACTS") {
+        return PathBuf::from(dir);
+    }
     let exe = std::env::current_exe().unwrap_or_default();
     // target/<profile>/deps/<test binary>
     let dir = exe

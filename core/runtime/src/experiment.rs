@@ -415,17 +415,19 @@ pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeErr
         "workers": workers,
         "trials": results.iter().map(|(t, _, s)| json!({"trial": t, "wall_s": s})).collect::<Vec<_>>(),
     });
-    write(
+    // A trial's own failure (e.g. a full disk) is reported before a failure to write timing.json.
+    let timing_written = write(
         &dir.join("timing.json"),
         &format!(
             "{}\n",
             serde_json::to_string_pretty(&timing).unwrap_or_default()
         ),
-    )?;
+    );
     let mut trials = kept;
     for (_, r, _) in results {
         trials.push(r?);
     }
+    timing_written?;
     trials.sort_by_key(|t| t.trial);
     Ok(RunSummary {
         dir: dir.clone(),

@@ -184,3 +184,59 @@ fn a_failing_strategy_is_retracted_before_the_run_stops() {
         "{msg}"
     );
 }
+
+/// Seeded limits in the ranges `check` accepts: hard limit in [6, 40] N, command limit in
+/// [0.3, 1] × the hard limit.
+fn seeded_limits(seed: u64) -> (f64, f64) {
+    let mut z = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(1);
+    let mut next = || {
+        z ^= z << 13;
+        z ^= z >> 7;
+        z ^= z << 17;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let hard = 6.0 + 34.0 * next();
+    let cmd = hard * (0.3 + 0.7 * next());
+    (hard, cmd)
+}
+
+#[test]
+fn with_any_limits_check_accepts_the_commanded_force_never_passes_the_command_limit() {
+    // Every fault mode that pushes, under seeded limits; the CSV's per-palpation maxima are
+    // the runtime's own records of what it measured and what it sent.
+    for (i, behaviour) in ["huge-force", "deep-pose", "leave-workspace", "huge-force"]
+        .into_iter()
+        .enumerate()
+    {
+        let (hard, cmd) = seeded_limits(i as u64 + 1);
+        let h = format!("safety.hard_force_limit_n={hard}");
+        let c = format!("safety.max_command_force_n={cmd}");
+        let (out, events) = run_bad(behaviour, &[h.as_str(), c.as_str()]);
+        let rows = csv_rows(out.path(), "palpations.csv");
+        assert_eq!(rows.len(), 2, "{behaviour}");
+        for row in &rows {
+            let measured: f64 = row[19].parse().expect("max_measured_force_n");
+            let commanded: f64 = row[20].parse().expect("max_commanded_force_n");
+            assert!(
+                commanded <= cmd + 1e-9,
+                "{behaviour}: commanded {commanded} N > limit {cmd} N"
+            );
+            // The hard limit is checked every tick: at most one tick's rise past it is
+            // measured before the retract (the lower-limit test above bounds it at 0.5 N).
+            assert!(
+                measured <= hard + 0.5,
+                "{behaviour}: measured {measured} N, hard limit {hard} N"
+            );
+        }
+        // Any hard-limit stop was followed by its retract.
+        for e in events.iter().filter(|e| e["cause"] == "force-limit") {
+            let p = e["palpation"].as_u64().expect("palpation");
+            assert!(
+                events
+                    .iter()
+                    .any(|r| r["cause"] == "retracted" && r["palpation"] == p),
+                "{behaviour}: {events:?}"
+            );
+        }
+    }
+}
