@@ -216,7 +216,7 @@ mod recording {
     }
 
     #[test]
-    fn a_recording_that_cannot_be_written_fails_the_run_but_keeps_every_other_file() {
+    fn a_recording_that_cannot_be_written_fails_the_trial_naming_it() {
         let out = tempfile::tempdir().unwrap();
         // `recording.rrd` is a directory: the recording cannot even be created. (`run` refuses
         // a directory that holds files, so the trial is run directly.)
