@@ -1,5 +1,5 @@
 //! `[recorder] rerun = true`: a clear located error in a build without the `rerun` feature, and
-//! with it (`cargo test -p seebelow-integration --features rerun --test it rerun::`) a
+//! with it (`bash .ci/run-extended`: the `rerun` profile, with the default build's plugins) a
 //! `recording.rrd` whose decoded contents match the trial's CSV files.
 
 use std::path::Path;
