@@ -76,6 +76,9 @@ enum Command {
         /// Run only shard K of N (work items are the variants' trials, dealt round-robin).
         #[arg(long, value_name = "K/N")]
         shard: Option<String>,
+        /// Replace the files of an earlier sweep's trials in `--out` (refused otherwise).
+        #[arg(long)]
+        force: bool,
         /// Override a config key in every variant (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -130,18 +133,34 @@ enum Command {
 
 fn main() {
     // Output into a closed pipe (`seebelow schema | head`) ends the process quietly, as for
-    // any Unix filter, instead of a panic on the failed write.
+    // any Unix filter, instead of a panic on the failed write. A file-size limit (`ulimit -f`,
+    // set by some batch schedulers) fails the write with EFBIG, reported like a full disk,
+    // instead of killing the process with SIGXFSZ.
     #[cfg(unix)]
-    // SAFETY: called first in `main`, before any other thread exists; SIG_DFL is a valid handler.
+    // SAFETY: called first in `main`, before any other thread exists; SIG_DFL and SIG_IGN are
+    // valid dispositions.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
-    let filter = tracing_subscriber::EnvFilter::try_from_env("SEEBELOW_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_target(true)
+    // `SEEBELOW_LOG` takes `target=level` directives (`debug`, `info,seebelow_runtime=trace`).
+    use tracing_subscriber::filter::{LevelFilter, Targets};
+    use tracing_subscriber::prelude::*;
+    let info = Targets::new().with_default(LevelFilter::INFO);
+    let targets = match std::env::var("SEEBELOW_LOG") {
+        Ok(s) => s.parse::<Targets>().unwrap_or_else(|e| {
+            eprintln!("warning: SEEBELOW_LOG={s:?} is not a log filter ({e}); logging at `info`");
+            info
+        }),
+        Err(_) => info,
+    };
+    tracing_subscriber::registry()
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                .with_target(true),
+        )
+        .with(targets)
         .init();
     if let Err(e) = real_main() {
         eprintln!("error: {e:#}");
@@ -276,9 +295,10 @@ fn real_main() -> Result<()> {
             paths,
             out,
             shard,
+            force,
             set,
             plugin_path,
-        } => sweep_cmd(&paths, out, shard.as_deref(), &set, &plugin_path),
+        } => sweep_cmd(&paths, out, shard.as_deref(), force, &set, &plugin_path),
         Command::Merge { dirs, out } => {
             let summary = sweep::merge(&dirs)?;
             sweep::write_summary(&summary, &out)?;
@@ -338,6 +358,7 @@ fn sweep_cmd(
     paths: &[PathBuf],
     out: Option<PathBuf>,
     shard: Option<&str>,
+    force: bool,
     set: &[String],
     plugin_dirs: &[PathBuf],
 ) -> Result<()> {
@@ -356,7 +377,12 @@ fn sweep_cmd(
         / u64::from(shard.count);
     println!("sweep directory: {}", out.display());
     let start = std::time::Instant::now();
-    let (ran, failures) = sweep::run(&variants, &out, shard, Some(progress_fn(total)))?;
+    let existing = if force {
+        Existing::Replace
+    } else {
+        Existing::Refuse
+    };
+    let (ran, failures) = sweep::run(&variants, &out, shard, existing, Some(progress_fn(total)))?;
     println!(
         "{ran} trials of {} variants in {:.1} s wall",
         variants.len(),

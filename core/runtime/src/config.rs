@@ -112,6 +112,10 @@ pub struct ControlSection {
     pub rate_hz: f64,
     /// Longest a palpation may take before the runtime ends it (s, experiment clock).
     pub max_palpation_s: f64,
+    /// Palpations in a row the safety stage may abort (or that time out) before the trial
+    /// fails: a trial whose every palpation is aborted has not measured anything (an ROI off
+    /// the scanned surface, a strategy that cannot reach the cells).
+    pub max_consecutive_aborts: u32,
 }
 
 impl Default for ControlSection {
@@ -119,6 +123,7 @@ impl Default for ControlSection {
         Self {
             rate_hz: 1000.0,
             max_palpation_s: 30.0,
+            max_consecutive_aborts: 5,
         }
     }
 }
@@ -466,9 +471,31 @@ impl Experiment {
         self.plugins.paths.iter().map(|p| base.join(p)).collect()
     }
 
-    /// The merged config as TOML text.
+    /// The merged config as TOML text, with every path it names (`library`, `plugins.paths`)
+    /// made absolute: the text means the same from any directory (`run --resume` reads it
+    /// back from the run directory).
     pub fn resolved_toml(&self) -> String {
-        toml::to_string(&self.table).unwrap_or_default()
+        let mut table = self.table.clone();
+        let absolute = |p: &Path| {
+            Value::String(
+                std::path::absolute(p)
+                    .unwrap_or_else(|_| p.to_path_buf())
+                    .display()
+                    .to_string(),
+            )
+        };
+        for (role, t) in &self.roles {
+            if let (Some(lib), Some(Value::Table(rt))) = (&t.library, table.get_mut(role.table())) {
+                rt.insert("library".into(), absolute(lib));
+            }
+        }
+        if !self.plugins.paths.is_empty() {
+            let dirs = self.plugin_dirs().iter().map(|d| absolute(d)).collect();
+            if let Some(Value::Table(pt)) = table.get_mut("plugins") {
+                pt.insert("paths".into(), Value::Array(dirs));
+            }
+        }
+        toml::to_string(&table).unwrap_or_default()
     }
 
     /// Maps a plugin's config error on `key` (relative to its role table) to a located error.

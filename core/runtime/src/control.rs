@@ -63,6 +63,31 @@ pub struct PalpationReport {
     pub max_commanded_force_n: f64,
 }
 
+impl PalpationReport {
+    /// Why the runtime ended this palpation early (`max_palpation_s` names the timeout), or
+    /// `None` when the strategy finished it.
+    pub fn abort_reason(&self, max_palpation_s: f64) -> Option<String> {
+        if !self.aborted {
+            return None;
+        }
+        if self.timed_out {
+            return Some(format!(
+                "it timed out after control.max_palpation_s = {max_palpation_s} s"
+            ));
+        }
+        Some(
+            self.safety
+                .iter()
+                .rev()
+                .find(|e| e.cause.retracts())
+                .map_or_else(
+                    || "the safety stage retracted the robot".to_string(),
+                    |e| format!("the safety stage retracted the robot: {:?}", e.cause),
+                ),
+        )
+    }
+}
+
 /// The devices and the strategy the loop drives.
 pub struct ControlLoop {
     /// The robot.

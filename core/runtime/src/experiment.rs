@@ -299,7 +299,7 @@ pub fn provenance(exp: &Experiment, resolved: &Resolved) -> serde_json::Value {
                 "version": info.version,
                 "library": lib.name,
                 "library_file": lib.path.file_name().map(|n| n.to_string_lossy().into_owned()),
-                "library_sha256": lib.sha256,
+                "library_sha256": lib.sha256(),
                 "library_sdk_version": lib.sdk_version,
             })
         })
@@ -775,6 +775,7 @@ async fn drive(
     let mut trace = Vec::new();
     let mut palpated = Vec::new();
     let budget = exp.experiment.palpations;
+    let mut aborts_in_a_row = 0u32;
     let result: Result<(), RuntimeError> = async {
         for number in 0..budget {
             if crate::interrupt::level() >= crate::interrupt::FINISH {
@@ -817,6 +818,7 @@ async fn drive(
                 }
             }
             let fatal = report.fatal.clone();
+            let abort = report.abort_reason(exp.control.max_palpation_s);
             ask(recorder, Record::Palpation {
                 number,
                 cell,
@@ -825,6 +827,13 @@ async fn drive(
             .await?;
             if let Some(e) = fatal {
                 return Err(e.into());
+            }
+            aborts_in_a_row = if abort.is_some() { aborts_in_a_row + 1 } else { 0 };
+            if let Some(last) = abort.filter(|_| aborts_in_a_row >= exp.control.max_consecutive_aborts) {
+                return Err(RuntimeError::Aborting {
+                    count: aborts_in_a_row,
+                    last,
+                });
             }
             ask(&search, Observe(obs)).await?;
             ask(recorder, event(json!({"event": "observe", "palpation": number, "cell": cell_index}))).await?;

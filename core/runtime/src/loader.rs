@@ -18,6 +18,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 use seebelow_sdk::Role;
 use seebelow_sdk::abi::{self, AbiStr, HostApi, LibraryDescriptor, PluginDescriptor};
+use seebelow_sdk::roles::{MAX_NAME_LEN, is_valid_name};
 use sha2::{Digest, Sha256};
 
 use crate::error::LoadError;
@@ -35,8 +36,10 @@ pub struct Library {
     pub name: String,
     /// The SDK version it was built with.
     pub sdk_version: String,
-    /// sha256 of the file, hex.
-    pub sha256: String,
+    /// sha256 of the file (hex), computed when first asked ([`Library::sha256`]).
+    sha256: OnceLock<String>,
+    /// Length and modification time of the file when it was loaded.
+    loaded_as: Option<(u64, std::time::SystemTime)>,
     /// The plugins it exports.
     pub plugins: Vec<PluginInfo>,
     descriptor: *const LibraryDescriptor,
@@ -49,6 +52,24 @@ unsafe impl Send for Library {}
 unsafe impl Sync for Library {}
 
 impl Library {
+    /// sha256 of the library file, hex; computed on first use (a scan loads every library of
+    /// the search path, a run records only the ones it uses). When the file was replaced since
+    /// it was loaded, says so instead of hashing the new file.
+    pub fn sha256(&self) -> &str {
+        self.sha256.get_or_init(|| {
+            let now = std::fs::metadata(&self.path)
+                .ok()
+                .and_then(|m| Some((m.len(), m.modified().ok()?)));
+            if now.is_none() || now != self.loaded_as {
+                return "unknown: the file changed after it was loaded".into();
+            }
+            match std::fs::read(&self.path) {
+                Ok(bytes) => hex(&Sha256::digest(&bytes)),
+                Err(e) => format!("unknown: {e}"),
+            }
+        })
+    }
+
     /// The library's descriptor.
     pub(crate) fn descriptor(&self) -> &LibraryDescriptor {
         // SAFETY: valid for as long as the library is loaded, i.e. as long as `self`.
@@ -163,7 +184,7 @@ fn open(path: &Path) -> Result<Library, LoadError> {
         path: path.to_path_buf(),
         message,
     })?;
-    let sha256 = hex(&Sha256::digest(&bytes));
+    let loaded_as = meta.modified().ok().map(|t| (meta.len(), t));
     // SAFETY: loading a library runs its initialisers; seebelow plugins have none beyond std's.
     let lib = unsafe { libloading::Library::new(path) }.map_err(|e| LoadError::Open {
         path: path.to_path_buf(),
@@ -208,50 +229,149 @@ fn open(path: &Path) -> Result<Library, LoadError> {
             expected: abi::ABI_VERSION,
         });
     }
+    // SAFETY: the descriptor and everything it points to are static data of the library.
+    let (name, sdk_version, plugins) = unsafe { read_descriptor(path, d) }?;
     // SAFETY: HOST_API is a static.
     unsafe { (d.set_host)(&HOST_API) };
-    let mut plugins = Vec::new();
-    // SAFETY: the plugin table is static data of the library.
-    for (index, p) in unsafe { d.plugins.as_slice() }.iter().enumerate() {
-        let role = Role::from_code(p.role).ok_or_else(|| LoadError::Malformed {
-            path: path.to_path_buf(),
-            message: format!("plugin {index} has unknown role code {}", p.role),
-        })?;
-        // SAFETY: descriptor strings are static data of the library.
-        let s = |a: &AbiStr| unsafe { a.as_str() }.into_owned();
-        if p.vtable.is_null() {
-            return Err(LoadError::Malformed {
-                path: path.to_path_buf(),
-                message: format!("plugin `{}` has no function table", s(&p.name)),
-            });
-        }
-        plugins.push(PluginInfo {
-            name: s(&p.name),
-            role,
-            version: s(&p.version),
-            description: s(&p.description),
-            default_config: s(&p.default_config),
-            default_config_error: Some(s(&p.default_config_error)).filter(|e| !e.is_empty()),
-            index,
-            library_path: path.to_path_buf(),
-        });
-    }
-    // SAFETY: static strings of the library.
-    let (name, sdk_version) = unsafe {
-        (
-            d.library_name.as_str().into_owned(),
-            d.sdk_version.as_str().into_owned(),
-        )
-    };
     Ok(Library {
         path: path.to_path_buf(),
         name,
         sdk_version,
-        sha256,
+        sha256: OnceLock::new(),
+        loaded_as,
         plugins,
         descriptor,
         _lib: lib,
     })
+}
+
+/// Most plugins one library may export.
+pub const MAX_PLUGINS_PER_LIBRARY: usize = 256;
+/// Longest version or description string, bytes.
+const MAX_LABEL_LEN: usize = 4096;
+/// Longest default config or default-config error, bytes.
+const MAX_CONFIG_LEN: usize = 1 << 20;
+
+/// Reads a descriptor string of at most `max` bytes; names (`strict`) must be valid UTF-8.
+///
+/// # Safety
+/// `s` must point to `s.len` readable bytes when its length is within `max`.
+unsafe fn read_str(s: &AbiStr, max: usize, strict: bool, what: &str) -> Result<String, String> {
+    if s.len > max {
+        return Err(format!("{what} is {} bytes long (at most {max})", s.len));
+    }
+    if s.len == 0 || s.ptr.is_null() {
+        return Ok(String::new());
+    }
+    // SAFETY: guaranteed by the caller; the length is bounded above.
+    let bytes = unsafe { std::slice::from_raw_parts(s.ptr, s.len) };
+    if strict {
+        std::str::from_utf8(bytes)
+            .map(str::to_owned)
+            .map_err(|_| format!("{what} is not valid UTF-8"))
+    } else {
+        Ok(String::from_utf8_lossy(bytes).into_owned())
+    }
+}
+
+/// Checks a library descriptor and lists its plugins: library name, SDK version, plugins.
+///
+/// Refuses (as [`LoadError::Malformed`]) unknown role codes, missing function tables, names
+/// that are not [`is_valid_name`], strings or tables beyond their bounds, and two plugins of
+/// one role with one name.
+///
+/// # Safety
+/// Every string and the plugin table of `d` must point to as many readable elements as their
+/// lengths say, whenever those lengths are within the bounds checked here.
+pub(crate) unsafe fn read_descriptor(
+    path: &Path,
+    d: &LibraryDescriptor,
+) -> Result<(String, String, Vec<PluginInfo>), LoadError> {
+    let malformed = |message: String| LoadError::Malformed {
+        path: path.to_path_buf(),
+        message,
+    };
+    // SAFETY (all `read_str` calls): guaranteed by the caller.
+    let name = unsafe { read_str(&d.library_name, MAX_NAME_LEN, true, "the library name") }
+        .map_err(malformed)?;
+    if !is_valid_name(&name) {
+        return Err(malformed(format!(
+            "library name {name:?} is not a name (ASCII letters, digits, `-`, `_`, `.`)"
+        )));
+    }
+    let sdk_version = unsafe { read_str(&d.sdk_version, MAX_LABEL_LEN, false, "the SDK version") }
+        .map_err(malformed)?;
+    if d.plugins.len > MAX_PLUGINS_PER_LIBRARY {
+        return Err(malformed(format!(
+            "the plugin table has {} entries (at most {MAX_PLUGINS_PER_LIBRARY})",
+            d.plugins.len
+        )));
+    }
+    // SAFETY: guaranteed by the caller; the length is bounded above.
+    let table = unsafe { d.plugins.as_slice() };
+    let mut plugins: Vec<PluginInfo> = Vec::with_capacity(table.len());
+    for (index, p) in table.iter().enumerate() {
+        let what = |field: &str| format!("plugin {index}'s {field}");
+        let name =
+            unsafe { read_str(&p.name, MAX_NAME_LEN, true, &what("name")) }.map_err(malformed)?;
+        if !is_valid_name(&name) {
+            return Err(malformed(format!(
+                "plugin {index}'s name {name:?} is not a name (1 to {MAX_NAME_LEN} ASCII letters, digits, `-`, `_`, `.`)"
+            )));
+        }
+        let role = Role::from_code(p.role).ok_or_else(|| {
+            malformed(format!(
+                "plugin `{name}` has unknown role code {} (this host knows {})",
+                p.role,
+                Role::ALL
+                    .map(|r| format!("{} = {}", r as u32, r.table()))
+                    .join(", ")
+            ))
+        })?;
+        if p.vtable.is_null() {
+            return Err(malformed(format!("plugin `{name}` has no function table")));
+        }
+        if plugins.iter().any(|q| q.role == role && q.name == name) {
+            return Err(malformed(format!(
+                "two {} plugins are named `{name}`",
+                role.table()
+            )));
+        }
+        let version = unsafe { read_str(&p.version, MAX_LABEL_LEN, false, &what("version")) }
+            .map_err(malformed)?;
+        let description =
+            unsafe { read_str(&p.description, MAX_LABEL_LEN, false, &what("description")) }
+                .map_err(malformed)?;
+        let default_config = unsafe {
+            read_str(
+                &p.default_config,
+                MAX_CONFIG_LEN,
+                true,
+                &what("default config"),
+            )
+        }
+        .map_err(malformed)?;
+        let default_config_error = unsafe {
+            read_str(
+                &p.default_config_error,
+                MAX_CONFIG_LEN,
+                false,
+                &what("default-config error"),
+            )
+        }
+        .map_err(malformed)?;
+        plugins.push(PluginInfo {
+            name,
+            role,
+            version,
+            description,
+            default_config,
+            default_config_error: Some(default_config_error).filter(|e| !e.is_empty()),
+            index,
+            library_path: path.to_path_buf(),
+        });
+    }
+    Ok((name, sdk_version, plugins))
 }
 
 fn hex(bytes: &[u8]) -> String {
@@ -765,5 +885,226 @@ mod tests {
             with(40, &(bytes.len() as u64).to_le_bytes())
                 .starts_with("truncated or corrupt: the section header table")
         );
+    }
+}
+
+#[cfg(test)]
+mod descriptor_tests {
+    use std::ffi::c_void;
+
+    use proptest::prelude::*;
+    use seebelow_sdk::abi::{AbiSlice, CreateContext, ErrorInfo, STATUS_ERROR, Status};
+
+    use super::*;
+
+    unsafe extern "C" fn create(_: AbiStr, _: *const CreateContext, _: *mut *mut c_void) -> Status {
+        STATUS_ERROR
+    }
+    unsafe extern "C" fn destroy(_: *mut c_void) {}
+    unsafe extern "C" fn set_host(_: *const HostApi) {}
+    unsafe extern "C" fn last_error() -> ErrorInfo {
+        ErrorInfo {
+            kind: 0,
+            message: AbiStr::EMPTY,
+            key: AbiStr::EMPTY,
+        }
+    }
+
+    /// Plain bytes standing in for one plugin entry's strings and codes.
+    #[derive(Clone, Debug)]
+    struct Entry {
+        name: Vec<u8>,
+        role: u32,
+        version: Vec<u8>,
+        description: Vec<u8>,
+        default_config: Vec<u8>,
+        default_config_error: Vec<u8>,
+        has_vtable: bool,
+    }
+
+    fn bytes(s: &[u8]) -> AbiStr {
+        AbiStr {
+            ptr: s.as_ptr(),
+            len: s.len(),
+        }
+    }
+
+    static VTABLE: u64 = 0;
+
+    /// Builds the descriptor over `entries` (which must outlive it) and reads it.
+    fn read(
+        library_name: &[u8],
+        entries: &[Entry],
+    ) -> Result<(String, String, Vec<PluginInfo>), LoadError> {
+        let table: Vec<PluginDescriptor> = entries
+            .iter()
+            .map(|e| PluginDescriptor {
+                name: bytes(&e.name),
+                role: e.role,
+                version: bytes(&e.version),
+                description: bytes(&e.description),
+                default_config: bytes(&e.default_config),
+                default_config_error: bytes(&e.default_config_error),
+                create,
+                destroy,
+                vtable: if e.has_vtable {
+                    (&VTABLE as *const u64).cast()
+                } else {
+                    std::ptr::null()
+                },
+            })
+            .collect();
+        let d = LibraryDescriptor {
+            abi_version: abi::ABI_VERSION,
+            sdk_version: AbiStr::new("0.1.0"),
+            library_name: bytes(library_name),
+            plugins: AbiSlice::new(&table),
+            set_host,
+            last_error,
+        };
+        // SAFETY: every string and the table point into live vectors of the stated lengths.
+        unsafe { read_descriptor(Path::new("/lib/x.so"), &d) }
+    }
+
+    fn good(name: &str, role: Role) -> Entry {
+        Entry {
+            name: name.into(),
+            role: role as u32,
+            version: b"1.0.0".to_vec(),
+            description: b"a plugin".to_vec(),
+            default_config: b"seed = 1\n".to_vec(),
+            default_config_error: Vec::new(),
+            has_vtable: true,
+        }
+    }
+
+    fn message(r: Result<(String, String, Vec<PluginInfo>), LoadError>) -> String {
+        match r {
+            Err(LoadError::Malformed { message, .. }) => message,
+            Err(e) => panic!("expected a malformed-descriptor error, got {e}"),
+            Ok(_) => panic!("expected a malformed-descriptor error, got a library"),
+        }
+    }
+
+    #[test]
+    fn a_well_formed_descriptor_reads_back_exactly() {
+        let entries = [
+            good("bo-ei", Role::Sampler),
+            good("bo-ei", Role::Reconstructor),
+        ];
+        let (name, sdk, plugins) = read(b"seebelow_plugin_x", &entries).unwrap();
+        assert_eq!(
+            (name.as_str(), sdk.as_str()),
+            ("seebelow_plugin_x", "0.1.0")
+        );
+        assert_eq!(plugins.len(), 2);
+        assert_eq!(plugins[1].role, Role::Reconstructor);
+        assert_eq!(plugins[0].default_config, "seed = 1\n");
+        assert_eq!(plugins[0].default_config_error, None);
+        assert_eq!(plugins[1].index, 1);
+    }
+
+    #[test]
+    fn each_named_fault_is_refused_with_its_reason() {
+        let mut e = good("x", Role::Sampler);
+        e.role = 99;
+        assert!(message(read(b"lib", &[e])).contains("unknown role code 99"));
+        let mut e = good("x", Role::Sampler);
+        e.has_vtable = false;
+        assert!(message(read(b"lib", &[e])).contains("no function table"));
+        let dup = [good("x", Role::Sampler), good("x", Role::Sampler)];
+        assert!(message(read(b"lib", &dup)).contains("two sampler plugins are named `x`"));
+        for bad in [&b""[..], b"-x", b"a b", b"../x", b"x\n", b"caf\xc3\xa9"] {
+            let m = message(read(
+                b"lib",
+                &[good(&String::from_utf8_lossy(bad), Role::Robot)],
+            ));
+            assert!(m.contains("is not a name"), "{bad:?}: {m}");
+        }
+        let long = good(&"a".repeat(MAX_NAME_LEN + 1), Role::Robot);
+        assert!(message(read(b"lib", &[long])).contains("65 bytes long (at most 64)"));
+        assert!(read(b"lib", &[good(&"a".repeat(MAX_NAME_LEN), Role::Robot)]).is_ok());
+        let mut e = good("x", Role::Robot);
+        e.name = b"x\xff".to_vec();
+        assert!(message(read(b"lib", &[e])).contains("not valid UTF-8"));
+        let mut e = good("x", Role::Robot);
+        e.description = vec![b'd'; MAX_LABEL_LEN + 1];
+        assert!(message(read(b"lib", &[e])).contains("bytes long"));
+        assert!(message(read(b"", &[])).contains("library name"));
+    }
+
+    #[test]
+    fn an_oversized_table_is_refused_before_it_is_read() {
+        // A length far beyond the bound over a dangling pointer: reading it would be UB, so
+        // the bound must be checked first.
+        let mut plugins = AbiSlice::<PluginDescriptor>::EMPTY;
+        plugins.ptr = std::ptr::NonNull::dangling().as_ptr();
+        plugins.len = usize::MAX / 64;
+        let d = LibraryDescriptor {
+            abi_version: abi::ABI_VERSION,
+            sdk_version: AbiStr::EMPTY,
+            library_name: AbiStr::new("lib"),
+            plugins,
+            set_host,
+            last_error,
+        };
+        // SAFETY: the length is beyond the bound, so the table is never read.
+        let r = unsafe { read_descriptor(Path::new("/lib/x.so"), &d) };
+        assert!(message(r).contains("entries (at most 256)"));
+    }
+
+    fn entry() -> impl Strategy<Value = Entry> {
+        let text = prop_oneof![
+            proptest::collection::vec(any::<u8>(), 0..80),
+            "[a-z][a-z0-9_.-]{0,70}".prop_map(String::into_bytes),
+        ];
+        (
+            text.clone(),
+            prop_oneof![0u32..10, any::<u32>()],
+            text.clone(),
+            text.clone(),
+            text.clone(),
+            text,
+            any::<bool>(),
+        )
+            .prop_map(
+                |(name, role, version, description, default_config, error, has_vtable)| Entry {
+                    name,
+                    role,
+                    version,
+                    description,
+                    default_config,
+                    default_config_error: error,
+                    has_vtable,
+                },
+            )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
+
+        /// Arbitrary metadata never panics, and whatever is accepted satisfies every rule.
+        #[test]
+        fn arbitrary_metadata_never_panics_and_accepted_metadata_obeys_the_rules(
+            library in proptest::collection::vec(any::<u8>(), 0..70),
+            entries in proptest::collection::vec(entry(), 0..6),
+        ) {
+            if let Ok((name, _, plugins)) = read(&library, &entries) {
+                prop_assert!(is_valid_name(&name));
+                prop_assert_eq!(plugins.len(), entries.len());
+                for (i, (p, e)) in plugins.iter().zip(&entries).enumerate() {
+                    prop_assert!(is_valid_name(&p.name));
+                    prop_assert_eq!(p.name.as_bytes(), &e.name[..]);
+                    prop_assert_eq!(p.role as u32, e.role);
+                    prop_assert!(e.has_vtable);
+                    prop_assert_eq!(p.index, i);
+                    prop_assert_eq!(p.default_config.as_bytes(), &e.default_config[..]);
+                    prop_assert_eq!(
+                        plugins.iter().filter(|q| q.role == p.role && q.name == p.name).count(),
+                        1
+                    );
+                }
+            }
+        }
     }
 }

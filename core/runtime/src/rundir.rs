@@ -46,9 +46,11 @@ fn err(dir: &Path, message: impl Into<String>) -> RuntimeError {
     }
 }
 
-/// True when `dir` holds the files of a seebelow run.
+/// True when `dir` holds the files of a seebelow run, or of a trial of a sweep variant (a
+/// `summary.json` below a directory that holds a run's files).
 pub fn is_run_dir(dir: &Path) -> bool {
-    MARKERS.iter().any(|m| dir.join(m).is_file())
+    let marked = |d: &Path| MARKERS.iter().any(|m| d.join(m).is_file());
+    marked(dir) || (dir.join("summary.json").is_file() && dir.parent().is_some_and(marked))
 }
 
 /// Creates (if needed) and locks `dir`, treating existing contents as `existing` says.

@@ -15,6 +15,7 @@ use serde_json::Value;
 use crate::config::Experiment;
 use crate::error::RuntimeError;
 use crate::experiment::{ProgressFn, Resolved, Unit, provenance, resolve, run_units};
+use crate::rundir::Existing;
 
 /// Which part of a sweep to run: shard `index` (1-based) of `count`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -115,22 +116,23 @@ pub fn load_variants(
 
 /// Runs this shard's trials of every variant into `out`; returns how many trials ran.
 ///
-/// Trials that fail are recorded (their `summary.json` says why) and counted; the sweep goes on.
+/// Every trial directory this shard owns is taken first ([`crate::rundir::take`]): locked for
+/// the sweep's duration and, when it already holds files, refused or (with
+/// [`Existing::Replace`]) cleared, so nothing of an earlier sweep is overwritten unasked and
+/// two sweeps never write one trial. Shards of one sweep own disjoint trials and may share
+/// `out`. Trials that fail are recorded (their `summary.json` says why) and counted; the sweep
+/// goes on.
 pub fn run(
     variants: &[Variant],
     out: &Path,
     shard: Shard,
+    existing: Existing,
     progress: Option<ProgressFn>,
 ) -> Result<(usize, Vec<String>), RuntimeError> {
     let mut units = Vec::new();
     let mut i = 0usize;
     for v in variants {
         let vdir = out.join(&v.exp.experiment.name);
-        std::fs::create_dir_all(&vdir).map_err(|e| RuntimeError::io(&vdir, e))?;
-        write(&vdir.join("config.resolved.toml"), &v.exp.resolved_toml())?;
-        let prov =
-            serde_json::to_string_pretty(&provenance(&v.exp, &v.resolved)).unwrap_or_default();
-        write(&vdir.join("provenance.json"), &format!("{prov}\n"))?;
         for trial in 0..v.exp.experiment.trials {
             if shard.owns(i) {
                 units.push(Unit {
@@ -142,6 +144,19 @@ pub fn run(
             }
             i += 1;
         }
+    }
+    // All taken before anything is written: a refused trial stops the sweep untouched.
+    let _locks = units
+        .iter()
+        .map(|u| crate::rundir::take(&u.dir, existing))
+        .collect::<Result<Vec<_>, _>>()?;
+    for v in variants {
+        let vdir = out.join(&v.exp.experiment.name);
+        std::fs::create_dir_all(&vdir).map_err(|e| RuntimeError::io(&vdir, e))?;
+        write(&vdir.join("config.resolved.toml"), &v.exp.resolved_toml())?;
+        let prov =
+            serde_json::to_string_pretty(&provenance(&v.exp, &v.resolved)).unwrap_or_default();
+        write(&vdir.join("provenance.json"), &format!("{prov}\n"))?;
     }
     let (results, _) = run_units(&units, progress);
     let failures = results
@@ -161,7 +176,7 @@ pub fn run(
 }
 
 fn write(path: &Path, text: &str) -> Result<(), RuntimeError> {
-    std::fs::write(path, text).map_err(|e| RuntimeError::io(path, e))
+    seebelow_sdk::fs::write_atomic(path, text.as_bytes()).map_err(|e| RuntimeError::io(path, e))
 }
 
 /// Statistics of one metric over trials.

@@ -35,6 +35,8 @@ pub mod ceiling {
     pub const PALPATIONS: u32 = 100_000;
     /// Largest number of trials of one experiment.
     pub const TRIALS: u32 = 10_000;
+    /// Largest number of aborted palpations in a row before a trial fails.
+    pub const CONSECUTIVE_ABORTS: u32 = 1_000;
     /// Largest F-score radius (m).
     pub const RADIUS_M: f64 = 0.1;
     /// Largest number of evaluation samples per surface.
@@ -129,6 +131,11 @@ impl Validate for ControlSection {
             self.max_palpation_s,
             ceiling::PALPATION_S,
             "s",
+        )?;
+        count_up_to(
+            "max_consecutive_aborts",
+            self.max_consecutive_aborts,
+            ceiling::CONSECUTIVE_ABORTS,
         )
     }
 }

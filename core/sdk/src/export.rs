@@ -678,6 +678,12 @@ impl LibraryBox {
 #[macro_export]
 macro_rules! export_plugins {
     ($($role:ident : $ty:ty),+ $(,)?) => {
+        $(
+            const _: () = assert!(
+                $crate::roles::is_valid_name(<$ty as $crate::roles::Plugin>::NAME),
+                "a plugin's NAME must be 1 to 64 ASCII letters, digits, `-`, `_` or `.`, starting with a letter or digit"
+            );
+        )+
         /// The ABI version this library speaks.
         #[unsafe(no_mangle)]
         pub extern "C" fn seebelow_abi_version() -> u32 {

@@ -126,6 +126,29 @@ impl Context {
     }
 }
 
+/// Longest plugin or library name, bytes.
+pub const MAX_NAME_LEN: usize = 64;
+
+/// Whether `name` may name a plugin or library: 1 to [`MAX_NAME_LEN`] ASCII letters, digits,
+/// `-`, `_` and `.`, starting with a letter or digit (names appear in config files, file names
+/// and log lines). `export_plugins!` checks every `Plugin::NAME` with it at compile time, the
+/// host every loaded descriptor.
+pub const fn is_valid_name(name: &str) -> bool {
+    let b = name.as_bytes();
+    if b.is_empty() || b.len() > MAX_NAME_LEN || !b[0].is_ascii_alphanumeric() {
+        return false;
+    }
+    let mut i = 0;
+    while i < b.len() {
+        let c = b[i];
+        if !(c.is_ascii_alphanumeric() || c == b'-' || c == b'_' || c == b'.') {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
 /// What every plugin type provides: identity, config and a constructor.
 pub trait Plugin: Sized + Send + 'static {
     /// The plugin's config, parsed from its TOML table (use `#[serde(deny_unknown_fields)]`).

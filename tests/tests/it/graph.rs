@@ -1,6 +1,7 @@
 //! Whole actor graphs from TOML, with the mock plugins loaded through the real loader.
 
 use seebelow_integration::*;
+use sha2::Digest;
 
 #[test]
 fn a_palpation_cycle_sends_its_messages_in_order() {
@@ -112,6 +113,19 @@ fn a_config_line_swaps_the_sampler_without_rebuilding_core() {
     assert!(["0", "10", "110", "120"].contains(&f[1].as_str()), "{f:?}");
     let prov = read(farthest.path(), "provenance.json");
     assert!(prov.contains("\"plugin\": \"farthest-point\""), "{prov}");
+    // Each library's hash is the sha256 of the file that was loaded.
+    let prov: serde_json::Value = serde_json::from_str(&prov).unwrap();
+    let plugins = prov["plugins"].as_array().unwrap();
+    assert_eq!(plugins.len(), 7, "{prov}");
+    for p in plugins {
+        let file = artifacts().join(p["library_file"].as_str().unwrap());
+        let bytes = std::fs::read(&file).unwrap();
+        let hex: String = sha2::Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(p["library_sha256"].as_str(), Some(hex.as_str()), "{p}");
+    }
 }
 
 #[test]

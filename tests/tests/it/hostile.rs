@@ -334,6 +334,31 @@ fn cases(dir: &Path) -> Vec<Case> {
         expect: Expect::Error,
         needles: vec!["not a sweep output directory"],
     });
+    // A run that measures nothing: every palpation times out (the mock strategy needs 50 ms).
+    c.push(Case {
+        name: "every palpation aborted",
+        args: vec![
+            s("run"),
+            mock(),
+            s("--set"),
+            s("control.max_palpation_s=0.01"),
+            s("--out"),
+            dir.join("aborts").display().to_string(),
+        ],
+        expect: Expect::Error,
+        needles: vec![
+            "5 palpations in a row were aborted",
+            "control.max_palpation_s = 0.01 s",
+            "control.max_consecutive_aborts",
+        ],
+    });
+    for v in ["0", "-1", "1001", "nan"] {
+        c.extend(refused_set(
+            "abort budget",
+            &format!("control.max_consecutive_aborts={v}"),
+            vec!["control.max_consecutive_aborts"],
+        ));
+    }
     // And the well-formed baseline, so the suite also fails if everything is refused.
     c.push(Case {
         name: "the mock experiment",
@@ -474,4 +499,133 @@ fn output_into_a_closed_pipe_exits_quietly() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert!(stderr.trim().is_empty(), "{stderr}");
+}
+
+/// Every JSON file under `dir` parses, and every complete line of every JSONL file does.
+fn assert_json_intact(dir: &Path) {
+    for entry in std::fs::read_dir(dir).expect("read_dir").flatten() {
+        let p = entry.path();
+        if p.is_dir() {
+            assert_json_intact(&p);
+            continue;
+        }
+        let text = std::fs::read_to_string(&p).unwrap_or_default();
+        match p.extension().and_then(|e| e.to_str()) {
+            Some("json") => {
+                let parsed = serde_json::from_str::<serde_json::Value>(&text);
+                assert!(parsed.is_ok(), "{} is not JSON: {text:?}", p.display());
+            }
+            Some("jsonl") => {
+                // Only complete lines count: a write cut off mid-line leaves no newline.
+                let complete = text.rfind('\n').map_or("", |i| &text[..i]);
+                for line in complete.lines() {
+                    let parsed = serde_json::from_str::<serde_json::Value>(line);
+                    assert!(parsed.is_ok(), "{}: bad line {line:?}", p.display());
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// A disk that fills up (here: a file-size limit, `RLIMIT_FSIZE`, which makes writes past it
+/// fail with EFBIG as a full disk makes them fail with ENOSPC) fails the run with a message
+/// naming the file, and leaves every JSON file whole.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_full_disk_fails_the_run_cleanly_and_leaves_every_json_file_whole() {
+    use std::os::unix::process::CommandExt;
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let bin = artifacts().join(format!("seebelow{}", std::env::consts::EXE_SUFFIX));
+    let mut refused = 0;
+    for limit in [300u64, 2_000, 8_000, 30_000, 100_000] {
+        let out = tmp.path().join(format!("limit-{limit}"));
+        let mut cmd = Command::new(&bin);
+        cmd.args(["run", &mock(), "--out"])
+            .arg(&out)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        // SAFETY: setrlimit is async-signal-safe; nothing else runs between fork and exec.
+        unsafe {
+            cmd.pre_exec(move || {
+                let lim = libc::rlimit {
+                    rlim_cur: limit,
+                    rlim_max: limit,
+                };
+                if libc::setrlimit(libc::RLIMIT_FSIZE, &lim) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let ran = cmd.output().expect("run");
+        let stderr = String::from_utf8_lossy(&ran.stderr);
+        assert!(!stderr.contains("panicked"), "limit {limit}: {stderr}");
+        let code = ran.status.code();
+        assert!(
+            code.is_some(),
+            "limit {limit}: killed by a signal: {stderr}"
+        );
+        if code != Some(0) {
+            refused += 1;
+            assert!(
+                stderr.contains("File too large") && stderr.contains(&*out.to_string_lossy()),
+                "limit {limit}: the message names neither the fault nor the file: {stderr}"
+            );
+        }
+        if out.is_dir() {
+            assert_json_intact(&out);
+            // summary.json exists from the trial's start and says how far it got; a run that
+            // failed earlier (writing config.resolved.toml) never started its trial.
+            if !out.join("summary.json").exists() {
+                assert!(
+                    code != Some(0) && !out.join("events.jsonl").exists(),
+                    "limit {limit}"
+                );
+                continue;
+            }
+            let summary = read(&out, "summary.json");
+            let status: serde_json::Value = serde_json::from_str(&summary).expect("summary");
+            let expected = if code == Some(0) {
+                &["ok"][..]
+            } else {
+                &["running", "failed"][..]
+            };
+            assert!(
+                expected.contains(&status["status"].as_str().unwrap_or("")),
+                "limit {limit}: exit {code:?} but {summary}"
+            );
+        }
+    }
+    assert!(refused >= 3, "only {refused} limits were reached");
+}
+
+#[test]
+fn a_sweep_never_overwrites_an_earlier_sweep_unasked() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("sweep");
+    let out_s = out.display().to_string();
+    let sweep = |force: bool| {
+        let mut args = vec![s("sweep"), mock(), s("--out"), out_s.clone()];
+        if force {
+            args.push(s("--force"));
+        }
+        run_bounded(&args, &root())
+    };
+    let first = sweep(false);
+    assert_eq!(first.code, Some(0), "{}", first.stderr);
+    let trial = out.join("mock").join("trial-000");
+    let before = read(&trial, "palpations.csv");
+    let again = sweep(false);
+    assert_ne!(again.code, Some(0));
+    assert!(
+        again.stderr.contains("trial-000") && again.stderr.contains("not empty"),
+        "{}",
+        again.stderr
+    );
+    assert_eq!(read(&trial, "palpations.csv"), before);
+    let forced = sweep(true);
+    assert_eq!(forced.code, Some(0), "{}", forced.stderr);
+    assert_eq!(read(&trial, "palpations.csv"), before);
 }
