@@ -75,6 +75,7 @@ pub fn run_into(config: &str, set: &[&str], out: &Path) -> Result<RunSummary, Ru
             plugin_dirs: vec![artifacts()],
             progress: None,
             existing: Default::default(),
+            jobs: None,
         },
     )
 }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context as _, Result};
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use seebelow_runtime::experiment::{self, Existing, Progress, RunOptions};
 use seebelow_runtime::loader::{self, Registry};
@@ -19,6 +19,40 @@ mod train;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// `seebelow sweep`'s arguments.
+#[derive(Args)]
+struct SweepArgs {
+    /// Experiment files, or directories of them (files starting with `_` are skipped).
+    #[arg(required = true)]
+    paths: Vec<PathBuf>,
+    /// Output directory (default: runs/sweep-<UTC time>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Run only shard K of N (work items are the variants' trials, dealt round-robin).
+    #[arg(long, value_name = "K/N", conflicts_with = "emit_slurm")]
+    shard: Option<String>,
+    /// Replace the files of an earlier sweep's trials in `--out` (refused otherwise).
+    #[arg(long)]
+    force: bool,
+    /// Most trials run at once (default: one per core); with several shards on one host,
+    /// give each its share of the cores. With `--emit-slurm`: CPUs per array task.
+    #[arg(long, value_name = "N")]
+    jobs: Option<std::num::NonZeroUsize>,
+    /// Override a config key in every variant (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Extra plugin directory (repeatable).
+    #[arg(long = "plugin-path", value_name = "DIR")]
+    plugin_path: Vec<PathBuf>,
+    /// Instead of running, write Slurm scripts into DIR: a job array of `--shards` shards
+    /// into `--out`/shards/K, a merge job into `--out`, and `submit.sh` to submit both.
+    #[arg(long, value_name = "DIR", requires = "shards")]
+    emit_slurm: Option<PathBuf>,
+    /// Number of shards (array tasks) for `--emit-slurm`.
+    #[arg(long, value_name = "N", requires = "emit_slurm")]
+    shards: Option<std::num::NonZeroU32>,
 }
 
 #[derive(Subcommand)]
@@ -44,6 +78,10 @@ enum Command {
         /// ones run again, with the directory's own config.resolved.toml.
         #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "out", "set"])]
         resume: Option<PathBuf>,
+        /// Most trials run at once (default: one per core); with several shards on one host,
+        /// give each its share of the cores.
+        #[arg(long, value_name = "N")]
+        jobs: Option<std::num::NonZeroUsize>,
     },
     /// Validate an experiment and load its plugins without running it.
     Check {
@@ -66,26 +104,7 @@ enum Command {
         defaults: bool,
     },
     /// Run several experiment files (variants) × their trials and summarise them.
-    Sweep {
-        /// Experiment files, or directories of them (files starting with `_` are skipped).
-        #[arg(required = true)]
-        paths: Vec<PathBuf>,
-        /// Output directory (default: runs/sweep-<UTC time>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Run only shard K of N (work items are the variants' trials, dealt round-robin).
-        #[arg(long, value_name = "K/N")]
-        shard: Option<String>,
-        /// Replace the files of an earlier sweep's trials in `--out` (refused otherwise).
-        #[arg(long)]
-        force: bool,
-        /// Override a config key in every variant (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Extra plugin directory (repeatable).
-        #[arg(long = "plugin-path", value_name = "DIR")]
-        plugin_path: Vec<PathBuf>,
-    },
+    Sweep(SweepArgs),
     /// Merge sweep outputs (for example the shards of one sweep) into one summary.
     Merge {
         /// Sweep output directories.
@@ -177,6 +196,7 @@ fn real_main() -> Result<()> {
             plugin_path,
             force,
             resume,
+            jobs,
         } => match (resume, config) {
             (Some(dir), _) => {
                 let config = dir.join("config.resolved.toml");
@@ -185,7 +205,7 @@ fn real_main() -> Result<()> {
                     "--resume {}: not a run directory (no config.resolved.toml)",
                     dir.display()
                 );
-                run(&config, Some(dir), &[], plugin_path, Existing::Keep)
+                run(&config, Some(dir), &[], plugin_path, Existing::Keep, jobs)
             }
             (None, Some(config)) => {
                 let existing = if force {
@@ -193,7 +213,7 @@ fn real_main() -> Result<()> {
                 } else {
                     Existing::Refuse
                 };
-                run(&config, out, &set, plugin_path, existing)
+                run(&config, out, &set, plugin_path, existing, jobs)
             }
             (None, None) => anyhow::bail!("give an experiment file, or --resume DIR"),
         },
@@ -291,14 +311,8 @@ fn real_main() -> Result<()> {
             }
             Ok(())
         }
-        Command::Sweep {
-            paths,
-            out,
-            shard,
-            force,
-            set,
-            plugin_path,
-        } => sweep_cmd(&paths, out, shard.as_deref(), force, &set, &plugin_path),
+        Command::Sweep(args) if args.emit_slurm.is_some() => emit_slurm(args),
+        Command::Sweep(args) => sweep_cmd(args),
         Command::Merge { dirs, out } => {
             let summary = sweep::merge(&dirs)?;
             sweep::write_summary(&summary, &out)?;
@@ -337,6 +351,64 @@ fn real_main() -> Result<()> {
     }
 }
 
+/// `sweep --emit-slurm DIR`: checks every variant as `sweep` would, then writes the scripts.
+fn emit_slurm(args: SweepArgs) -> Result<()> {
+    let (Some(dir), Some(shards)) = (args.emit_slurm, args.shards) else {
+        anyhow::bail!("--emit-slurm needs --shards N");
+    };
+    let files = sweep::collect(&args.paths)?;
+    anyhow::ensure!(!files.is_empty(), "no experiment files in the given paths");
+    // Everything a shard would refuse is refused here, before any job is queued.
+    sweep::load_variants(&files, &args.set, &args.plugin_path)?;
+    let abs = |p: &Path| std::path::absolute(p).with_context(|| p.display().to_string());
+    let out = abs(&args.out.unwrap_or_else(|| default_out("sweep")))?;
+    let plan = sweep::SlurmPlan {
+        exe: std::env::current_exe().context("cannot name the seebelow executable")?,
+        paths: args.paths.iter().map(|p| abs(p)).collect::<Result<_>>()?,
+        shards: shards.get(),
+        cpus_per_task: args.jobs.map_or(1, |j| j.get() as u32),
+        out,
+        overrides: args.set,
+        plugin_dirs: args
+            .plugin_path
+            .iter()
+            .map(|p| abs(p))
+            .collect::<Result<_>>()?,
+        name: files
+            .first()
+            .and_then(|f| f.parent())
+            .and_then(|p| p.file_name())
+            .map_or_else(
+                || "seebelow-sweep".into(),
+                |n| format!("seebelow-{}", n.to_string_lossy()),
+            ),
+    };
+    std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+    for (name, text) in plan.scripts() {
+        let path = dir.join(name);
+        anyhow::ensure!(
+            args.force || !path.exists(),
+            "{} exists; pass --force to overwrite it",
+            path.display()
+        );
+        std::fs::write(&path, text).with_context(|| path.display().to_string())?;
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755))
+                .with_context(|| path.display().to_string())?;
+        }
+    }
+    println!(
+        "wrote {}/{{sweep.sbatch, merge.sbatch, submit.sh}}: {} shards into {}/shards; submit with {}/submit.sh",
+        dir.display(),
+        plan.shards,
+        plan.out.display(),
+        dir.display()
+    );
+    Ok(())
+}
+
 fn progress_fn(total: u64) -> experiment::ProgressFn {
     if std::io::stderr().is_terminal() {
         let bar = ProgressBar::new(total);
@@ -354,21 +426,24 @@ fn progress_fn(total: u64) -> experiment::ProgressFn {
     }
 }
 
-fn sweep_cmd(
-    paths: &[PathBuf],
-    out: Option<PathBuf>,
-    shard: Option<&str>,
-    force: bool,
-    set: &[String],
-    plugin_dirs: &[PathBuf],
-) -> Result<()> {
+fn sweep_cmd(args: SweepArgs) -> Result<()> {
+    let SweepArgs {
+        paths,
+        out,
+        shard,
+        force,
+        jobs,
+        set,
+        plugin_path: plugin_dirs,
+        ..
+    } = args;
     let shard = match shard {
-        Some(s) => sweep::Shard::parse(s).map_err(anyhow::Error::msg)?,
+        Some(s) => sweep::Shard::parse(&s).map_err(anyhow::Error::msg)?,
         None => sweep::Shard::ALL,
     };
-    let files = sweep::collect(paths)?;
+    let files = sweep::collect(&paths)?;
     anyhow::ensure!(!files.is_empty(), "no experiment files in the given paths");
-    let variants = sweep::load_variants(&files, set, plugin_dirs)?;
+    let variants = sweep::load_variants(&files, &set, &plugin_dirs)?;
     let out = out.unwrap_or_else(|| default_out("sweep"));
     let total: u64 = variants
         .iter()
@@ -382,7 +457,14 @@ fn sweep_cmd(
     } else {
         Existing::Refuse
     };
-    let (ran, failures) = sweep::run(&variants, &out, shard, existing, Some(progress_fn(total)))?;
+    let (ran, failures) = sweep::run(
+        &variants,
+        &out,
+        shard,
+        existing,
+        jobs,
+        Some(progress_fn(total)),
+    )?;
     println!(
         "{ran} trials of {} variants in {:.1} s wall",
         variants.len(),
@@ -454,6 +536,7 @@ fn run(
     set: &[String],
     plugin_dirs: Vec<PathBuf>,
     existing: Existing,
+    jobs: Option<std::num::NonZeroUsize>,
 ) -> Result<()> {
     let exp = Experiment::load(path, set)?;
     let out_dir = out.unwrap_or_else(|| default_out(&exp.experiment.name));
@@ -464,6 +547,7 @@ fn run(
         plugin_dirs,
         progress: Some(progress),
         existing,
+        jobs,
     };
     println!("run directory: {}", out_dir.display());
     if let Err(e) = seebelow_runtime::interrupt::install() {

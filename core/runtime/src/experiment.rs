@@ -49,6 +49,8 @@ pub struct RunOptions {
     pub progress: Option<ProgressFn>,
     /// What to do when the run directory already holds files (default: refuse).
     pub existing: crate::rundir::Existing,
+    /// Most trials run at once (`--jobs`); `None`: one per core.
+    pub jobs: Option<std::num::NonZeroUsize>,
 }
 
 /// The result of one trial.
@@ -401,7 +403,7 @@ pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeErr
     let prov = serde_json::to_string_pretty(&prov).unwrap_or_default();
     write(&dir.join("provenance.json"), &format!("{prov}\n"))?;
 
-    let (mut results, workers) = run_units(&units, opts.progress.clone());
+    let (mut results, workers) = run_units(&units, opts.jobs, opts.progress.clone());
     // Unit indices back to trial numbers.
     for r in &mut results {
         if let Some(u) = units.get(r.0 as usize) {
@@ -517,10 +519,16 @@ pub struct Unit<'a> {
 /// The outcome of one unit: its index in the input, its result, and its wall time (s).
 pub type UnitResult = (u32, Result<TrialSummary, RuntimeError>, f64);
 
-/// Runs units on a pool of worker threads (one per core); results sorted by unit index.
-pub fn run_units(units: &[Unit<'_>], progress: Option<ProgressFn>) -> (Vec<UnitResult>, usize) {
+/// Runs units on a pool of worker threads (`jobs` of them, or one per core, never more than
+/// there are units); returns the results sorted by unit index and the number of workers.
+pub fn run_units(
+    units: &[Unit<'_>],
+    jobs: Option<std::num::NonZeroUsize>,
+    progress: Option<ProgressFn>,
+) -> (Vec<UnitResult>, usize) {
     let n = units.len() as u32;
-    let workers = std::thread::available_parallelism()
+    let workers = jobs
+        .or_else(|| std::thread::available_parallelism().ok())
         .map_or(1, |p| p.get())
         .min(units.len())
         .max(1);

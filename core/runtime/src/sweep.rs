@@ -127,6 +127,7 @@ pub fn run(
     out: &Path,
     shard: Shard,
     existing: Existing,
+    jobs: Option<std::num::NonZeroUsize>,
     progress: Option<ProgressFn>,
 ) -> Result<(usize, Vec<String>), RuntimeError> {
     let mut units = Vec::new();
@@ -158,7 +159,7 @@ pub fn run(
             serde_json::to_string_pretty(&provenance(&v.exp, &v.resolved)).unwrap_or_default();
         write(&vdir.join("provenance.json"), &format!("{prov}\n"))?;
     }
-    let (results, _) = run_units(&units, progress);
+    let (results, _) = run_units(&units, jobs, progress);
     let failures = results
         .iter()
         .filter_map(|(i, r, _)| {
@@ -565,5 +566,119 @@ mod tests {
         assert!((s.std - (5.0f64 / 3.0).sqrt()).abs() < 1e-12);
         assert_eq!((s.min, s.max, s.n), (1.0, 4.0, 4));
         assert!(Stat::of(&[]).is_none());
+    }
+}
+
+/// What `seebelow sweep --emit-slurm` writes: a job array of shards, then a merge.
+#[derive(Clone, Debug)]
+pub struct SlurmPlan {
+    /// The `seebelow` executable the jobs run (absolute).
+    pub exe: PathBuf,
+    /// Experiment files and directories, as given to `sweep` (made absolute).
+    pub paths: Vec<PathBuf>,
+    /// Number of shards (array tasks).
+    pub shards: u32,
+    /// CPUs per array task, and the shard's `--jobs`.
+    pub cpus_per_task: u32,
+    /// The merged sweep's directory; shard `K` writes `OUT/shards/K`.
+    pub out: PathBuf,
+    /// `--set` overrides passed to every shard.
+    pub overrides: Vec<String>,
+    /// `--plugin-path` directories passed to every shard.
+    pub plugin_dirs: Vec<PathBuf>,
+    /// Job name.
+    pub name: String,
+}
+
+/// Quotes `s` for a POSIX shell: unchanged when it is made only of safe characters, in single
+/// quotes otherwise.
+pub fn shell_quote(s: &str) -> String {
+    let safe = |c: char| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c);
+    if !s.is_empty() && s.chars().all(safe) {
+        return s.to_string();
+    }
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+impl SlurmPlan {
+    fn line(words: impl IntoIterator<Item = String>) -> String {
+        words
+            .into_iter()
+            .map(|w| shell_quote(&w))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    /// The files to write, by name: `sweep.sbatch` (the array), `merge.sbatch` and `submit.sh`
+    /// (submits the array, then the merge with `--dependency=afterok`).
+    pub fn scripts(&self) -> Vec<(&'static str, String)> {
+        let s = |p: &Path| p.display().to_string();
+        let shards_dir = self.out.join("shards");
+        let mut shard = vec![s(&self.exe), "sweep".to_string()];
+        shard.extend(self.paths.iter().map(|p| s(p)));
+        for o in &self.overrides {
+            shard.extend(["--set".to_string(), o.clone()]);
+        }
+        for d in &self.plugin_dirs {
+            shard.extend(["--plugin-path".to_string(), s(d)]);
+        }
+        let sweep = format!(
+            "#!/bin/bash\n\
+             # Written by `seebelow sweep --emit-slurm`: shard K of {n} per array task.\n\
+             #SBATCH --job-name={name}\n\
+             #SBATCH --array=1-{n}\n\
+             #SBATCH --cpus-per-task={c}\n\
+             set -euo pipefail\n\
+             K=${{SLURM_ARRAY_TASK_ID:?run me with sbatch}}\n\
+             {cmd} --shard \"$K/{n}\" --jobs \"${{SLURM_CPUS_PER_TASK:-{c}}}\" --out {shards}/\"$K\"\n",
+            n = self.shards,
+            name = shell_quote(&self.name),
+            c = self.cpus_per_task,
+            cmd = Self::line(shard),
+            shards = shell_quote(&s(&shards_dir)),
+        );
+        let merge = format!(
+            "#!/bin/bash\n\
+             # Written by `seebelow sweep --emit-slurm`: merges the {n} shards into one summary.\n\
+             #SBATCH --job-name={name}-merge\n\
+             #SBATCH --cpus-per-task=1\n\
+             set -euo pipefail\n\
+             {exe} merge {dirs} --out {out}\n",
+            n = self.shards,
+            name = shell_quote(&self.name),
+            exe = shell_quote(&s(&self.exe)),
+            dirs = (1..=self.shards)
+                .map(|k| shell_quote(&s(&shards_dir.join(k.to_string()))))
+                .collect::<Vec<_>>()
+                .join(" "),
+            out = shell_quote(&s(&self.out)),
+        );
+        let submit = "#!/bin/bash\n\
+             # Submits the shards as a job array, then the merge once every shard succeeded.\n\
+             set -euo pipefail\n\
+             cd \"$(dirname \"$0\")\"\n\
+             array=$(sbatch --parsable sweep.sbatch)\n\
+             array=${array%%;*}\n\
+             sbatch --parsable --dependency=\"afterok:$array\" merge.sbatch\n"
+            .to_string();
+        vec![
+            ("sweep.sbatch", sweep),
+            ("merge.sbatch", merge),
+            ("submit.sh", submit),
+        ]
+    }
+}
+
+#[cfg(test)]
+mod slurm_tests {
+    use super::*;
+
+    #[test]
+    fn shell_quoting_survives_spaces_quotes_and_empty_words() {
+        assert_eq!(shell_quote("runs/a-1"), "runs/a-1");
+        assert_eq!(shell_quote("a b"), "'a b'");
+        assert_eq!(shell_quote("it's"), r"'it'\''s'");
+        assert_eq!(shell_quote(""), "''");
+        assert_eq!(shell_quote("$HOME"), "'$HOME'");
     }
 }

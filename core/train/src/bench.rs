@@ -150,7 +150,7 @@ impl Bench {
                 dir: scratch.path().join(format!("ep-{i:05}")),
             });
         }
-        let (results, _) = experiment::run_units(&units, progress);
+        let (results, _) = experiment::run_units(&units, None, progress);
         let mut out: Vec<Result<Outcome, String>> =
             vec![Err("episode did not run".to_string()); episodes.len()];
         for (i, r, _) in results {

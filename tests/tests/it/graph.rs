@@ -283,3 +283,151 @@ fn sharded_sweeps_merge_into_the_same_summary_as_one_sweep() {
     );
     assert!(!md.contains("never-run"));
 }
+
+#[test]
+fn jobs_bounds_the_trial_workers_and_changes_no_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |jobs: Option<&str>, name: &str| {
+        let out = tmp.path().join(name);
+        let mut args = vec![
+            "run",
+            "configs/mock.toml",
+            "--set",
+            "experiment.trials=3",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if let Some(j) = jobs {
+            args.extend(["--jobs", j]);
+        }
+        let o = cli(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let timing: serde_json::Value = serde_json::from_str(&read(&out, "timing.json")).unwrap();
+        (out, timing["workers"].as_u64().unwrap())
+    };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as u64;
+    let (one, w1) = run(Some("1"), "one");
+    let (all, w) = run(None, "all");
+    let (two, w2) = run(Some("2"), "two");
+    assert_eq!((w1, w, w2), (1, cores.min(3), 2));
+    // Trials are seeded per trial: how many run at once changes nothing they write.
+    for t in 0..3 {
+        let trial = format!("trial-{t:03}");
+        let rows = |d: &std::path::Path| read(&d.join(&trial), "palpations.csv");
+        assert_eq!(rows(&one), rows(&all));
+        assert_eq!(rows(&one), rows(&two));
+    }
+    let zero = cli(&["run", "configs/mock.toml", "--jobs", "0"]);
+    assert!(!zero.status.success());
+    assert!(String::from_utf8_lossy(&zero.stderr).contains("--jobs"));
+}
+
+/// A stand-in for Slurm's `sbatch`: runs the script at once (an array's tasks one after
+/// another, with Slurm's variables set), logs each submission and prints a job id.
+const FAKE_SBATCH: &str = r#"#!/bin/bash
+set -euo pipefail
+dep=""; script=""
+for a in "$@"; do
+  case "$a" in
+    --parsable) ;;
+    --dependency=*) dep="${a#--dependency=}" ;;
+    *) script="$a" ;;
+  esac
+done
+echo "${dep:-none} $(basename "$script")" >> "$FAKE_SBATCH_LOG"
+id=$((4240 + $(wc -l < "$FAKE_SBATCH_LOG")))
+range=$(sed -n 's/^#SBATCH --array=//p' "$script")
+cpus=$(sed -n 's/^#SBATCH --cpus-per-task=//p' "$script")
+if [ -n "$range" ]; then
+  for k in $(seq "${range%-*}" "${range#*-}"); do
+    SLURM_ARRAY_TASK_ID=$k SLURM_ARRAY_TASK_COUNT=${range#*-} SLURM_CPUS_PER_TASK=$cpus \
+      bash "$script" > /dev/null
+  done
+else
+  SLURM_CPUS_PER_TASK=$cpus bash "$script" > /dev/null
+fi
+echo "$id"
+"#;
+
+#[cfg(unix)]
+#[test]
+fn emitted_slurm_jobs_run_the_shards_then_merge_into_the_unsharded_summary() {
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let sweep_dir = path("tests/configs/sweep");
+    let whole = tmp.path().join("whole");
+    let o = cli(&[
+        "sweep",
+        sweep_dir.to_str().unwrap(),
+        "--out",
+        whole.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // A directory with a space: every path in the scripts must be quoted.
+    let jobs = tmp.path().join("slurm jobs");
+    let out = tmp.path().join("merged sweep");
+    let o = cli(&[
+        "sweep",
+        sweep_dir.to_str().unwrap(),
+        "--emit-slurm",
+        jobs.to_str().unwrap(),
+        "--shards",
+        "2",
+        "--jobs",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!out.exists(), "emitting runs nothing");
+    let array = read(&jobs, "sweep.sbatch");
+    assert!(array.contains("#SBATCH --array=1-2\n"), "{array}");
+    assert!(array.contains("#SBATCH --cpus-per-task=1\n"), "{array}");
+
+    let bin = tmp.path().join("bin");
+    std::fs::create_dir(&bin).unwrap();
+    std::fs::write(bin.join("sbatch"), FAKE_SBATCH).unwrap();
+    std::fs::set_permissions(bin.join("sbatch"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let log = tmp.path().join("sbatch.log");
+    let path_var = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let submitted = std::process::Command::new("bash")
+        .arg(jobs.join("submit.sh"))
+        .env("PATH", path_var)
+        .env("FAKE_SBATCH_LOG", &log)
+        .output()
+        .unwrap();
+    assert!(
+        submitted.status.success(),
+        "{}",
+        String::from_utf8_lossy(&submitted.stderr)
+    );
+    // The array first, then the merge, held until the array succeeded.
+    assert_eq!(
+        read(tmp.path(), "sbatch.log"),
+        "none sweep.sbatch\nafterok:4241 merge.sbatch\n"
+    );
+    for k in ["1", "2"] {
+        assert!(out.join("shards").join(k).join("a-scripted").is_dir());
+    }
+    for f in ["summary.md", "summary.json"] {
+        assert_eq!(read(&whole, f), read(&out, f), "{f}");
+    }
+    // A variant `sweep` would refuse is refused before any script is written.
+    let bad = cli(&[
+        "sweep",
+        sweep_dir.to_str().unwrap(),
+        "--emit-slurm",
+        tmp.path().join("bad").to_str().unwrap(),
+        "--shards",
+        "2",
+        "--set",
+        "safety.hard_force_limit_n=nan",
+    ]);
+    assert!(!bad.status.success());
+    assert!(!tmp.path().join("bad").exists());
+}
