@@ -703,7 +703,11 @@ async fn drive(
     .await?;
 
     let reg = RegistrationActor(registration).start();
-    let registered = ask(&reg, Register(cloud)).await?;
+    // A registration config error (an ROI off the scan) is located as `check` locates it.
+    let registered = ask(&reg, Register(cloud)).await.map_err(|e| match e {
+        RuntimeError::Call(c) => config_or_call(exp, c),
+        e => e,
+    })?;
     let grid = Arc::new(registered.grid);
     let valid = check_grid(exp, &grid)?;
     ask(

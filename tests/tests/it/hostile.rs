@@ -334,6 +334,25 @@ fn cases(dir: &Path) -> Vec<Case> {
         expect: Expect::Error,
         needles: vec!["not a sweep output directory"],
     });
+    // An ROI off the scanned surface (beyond the simulated phantom's edge): refused by check,
+    // and by run before anything moves.
+    for cmd in ["check", "run"] {
+        let mut args = vec![
+            s(cmd),
+            path("configs/sim-hemisphere.toml").display().to_string(),
+            s("--set"),
+            s("registration.roi.center=[0.8,0.0,0.0]"),
+        ];
+        if cmd == "run" {
+            args.extend([s("--out"), dir.join("roi-run").display().to_string()]);
+        }
+        c.push(Case {
+            name: "ROI off the scanned surface",
+            args,
+            expect: Expect::Error,
+            needles: vec!["registration.roi", "does not lie on the scanned surface"],
+        });
+    }
     // A run that measures nothing: every palpation times out (the mock strategy needs 50 ms).
     c.push(Case {
         name: "every palpation aborted",
