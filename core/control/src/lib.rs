@@ -11,6 +11,7 @@
 //!   [contour] → retract → done), reused by the `discrete` and `contour-following` strategies.
 //!
 //! Units are SI throughout (m, N, s, rad, N/m); the equations are in `docs/control.md`.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub mod gravity;
 pub mod impedance;

@@ -17,6 +17,7 @@
 //!   ground truth, in the world frame and centred.
 //! * [`pipeline`]: the whole registration stage, cloud to [`seebelow_sdk::RegistrationResult`].
 //! * [`synth`]: analytic surfaces and a depth-camera model for tests and benchmarks.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub mod cloud;
 pub mod error;

@@ -10,6 +10,7 @@
 //!   candidate sets, the GP config table and per-cell estimates (stiffness in N/m).
 //! * [`samplers`]: the sampler plugins' implementations (`random`, `bo-ei`, `bo-ucb`, `lse`,
 //!   `coverage`); the plugin crates re-export them and add the library exports.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub mod acquisition;
 pub mod error;

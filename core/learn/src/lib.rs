@@ -2,6 +2,7 @@
 //! the GP posterior and the palpation history ([`features`]), a small scoring policy and its
 //! weights file ([`policy`]), and the sampler itself ([`sampler`]). The trainer is
 //! `seebelow-train`; the plugin library is `plugins/rl`.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub mod features;
 pub mod policy;

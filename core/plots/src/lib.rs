@@ -9,6 +9,7 @@
 //!
 //! Every plot is a PNG file. Text uses DejaVu Sans, shipped in `fonts/` (Bitstream Vera licence, `fonts/LICENSE-DejaVu.txt`)
 //! and registered with plotters on first use. Inputs are in SI units (m, N/m); axes show mm.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use std::collections::HashSet;
 use std::path::Path;

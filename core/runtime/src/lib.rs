@@ -3,6 +3,7 @@
 //!
 //! The entry points are [`config::Experiment::load`], [`experiment::run`] and
 //! [`experiment::check`]; `docs/architecture.md` explains how the pieces fit.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub mod actors;
 pub mod clock;

@@ -291,16 +291,17 @@ pub(crate) unsafe fn read_descriptor(
         path: path.to_path_buf(),
         message,
     };
-    // SAFETY (all `read_str` calls): guaranteed by the caller.
-    let name = unsafe { read_str(&d.library_name, MAX_NAME_LEN, true, "the library name") }
-        .map_err(malformed)?;
+    let read = |s: &AbiStr, max: usize, strict: bool, what: &str| {
+        // SAFETY: every string of `d` is readable for its length (the caller's guarantee).
+        unsafe { read_str(s, max, strict, what) }.map_err(malformed)
+    };
+    let name = read(&d.library_name, MAX_NAME_LEN, true, "the library name")?;
     if !is_valid_name(&name) {
         return Err(malformed(format!(
             "library name {name:?} is not a name (ASCII letters, digits, `-`, `_`, `.`)"
         )));
     }
-    let sdk_version = unsafe { read_str(&d.sdk_version, MAX_LABEL_LEN, false, "the SDK version") }
-        .map_err(malformed)?;
+    let sdk_version = read(&d.sdk_version, MAX_LABEL_LEN, false, "the SDK version")?;
     if d.plugins.len > MAX_PLUGINS_PER_LIBRARY {
         return Err(malformed(format!(
             "the plugin table has {} entries (at most {MAX_PLUGINS_PER_LIBRARY})",
@@ -312,8 +313,7 @@ pub(crate) unsafe fn read_descriptor(
     let mut plugins: Vec<PluginInfo> = Vec::with_capacity(table.len());
     for (index, p) in table.iter().enumerate() {
         let what = |field: &str| format!("plugin {index}'s {field}");
-        let name =
-            unsafe { read_str(&p.name, MAX_NAME_LEN, true, &what("name")) }.map_err(malformed)?;
+        let name = read(&p.name, MAX_NAME_LEN, true, &what("name"))?;
         if !is_valid_name(&name) {
             return Err(malformed(format!(
                 "plugin {index}'s name {name:?} is not a name (1 to {MAX_NAME_LEN} ASCII letters, digits, `-`, `_`, `.`)"
@@ -337,29 +337,20 @@ pub(crate) unsafe fn read_descriptor(
                 role.table()
             )));
         }
-        let version = unsafe { read_str(&p.version, MAX_LABEL_LEN, false, &what("version")) }
-            .map_err(malformed)?;
-        let description =
-            unsafe { read_str(&p.description, MAX_LABEL_LEN, false, &what("description")) }
-                .map_err(malformed)?;
-        let default_config = unsafe {
-            read_str(
-                &p.default_config,
-                MAX_CONFIG_LEN,
-                true,
-                &what("default config"),
-            )
-        }
-        .map_err(malformed)?;
-        let default_config_error = unsafe {
-            read_str(
-                &p.default_config_error,
-                MAX_CONFIG_LEN,
-                false,
-                &what("default-config error"),
-            )
-        }
-        .map_err(malformed)?;
+        let version = read(&p.version, MAX_LABEL_LEN, false, &what("version"))?;
+        let description = read(&p.description, MAX_LABEL_LEN, false, &what("description"))?;
+        let default_config = read(
+            &p.default_config,
+            MAX_CONFIG_LEN,
+            true,
+            &what("default config"),
+        )?;
+        let default_config_error = read(
+            &p.default_config_error,
+            MAX_CONFIG_LEN,
+            false,
+            &what("default-config error"),
+        )?;
         plugins.push(PluginInfo {
             name,
             role,

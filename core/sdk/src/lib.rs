@@ -9,6 +9,7 @@
 //! * [`log`]: logging through the host's `tracing`.
 //!
 //! A plugin crate is a struct, a trait impl and one macro line; see `docs/plugins.md`.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub mod abi;
 pub mod check;

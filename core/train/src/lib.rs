@@ -7,6 +7,7 @@
 //! * [`cem`]: the cross-entropy method over the policy's weights, common random numbers.
 //! * [`heldout`]: the comparison with the other samplers on held-out phantoms.
 //! * [`report`]: weights file, learning curve, training report.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub mod bench;
 pub mod cem;

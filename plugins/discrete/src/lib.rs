@@ -9,6 +9,7 @@
 //!
 //! The state machine and control laws are `seebelow_control::palpation`; parameters and
 //! equations are in `docs/control.md`.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use seebelow_control::ControlError;
 use seebelow_control::palpation::{Palpation, ProbeConfig};

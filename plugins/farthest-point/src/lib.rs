@@ -3,6 +3,7 @@
 //! It palpates the unvisited cell whose distance to the nearest palpated cell is largest
 //! (greedy maximin design), starting from the valid cell closest to the grid's centre. It needs
 //! no model of stiffness, so its estimate is the nearest observation's stiffness.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use seebelow_sdk::serde::{Deserialize, Serialize};
 use seebelow_sdk::*;

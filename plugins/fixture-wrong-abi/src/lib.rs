@@ -1,5 +1,6 @@
 //! A library built "for another ABI version": it exports the version symbol with a version
 //! the host does not speak, so loading it must fail with a message naming both versions.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 /// Claims the next ABI version.
 #[unsafe(no_mangle)]

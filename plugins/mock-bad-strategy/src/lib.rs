@@ -13,6 +13,7 @@
 //!   the hard force limit does).
 //!
 //! It reports done after `duration_s` (except `never-done`), with a finite observation.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use seebelow_sdk::serde::{Deserialize, Serialize};
 use seebelow_sdk::*;

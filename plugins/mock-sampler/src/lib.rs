@@ -1,4 +1,5 @@
 //! `mock-sampler`: visits cells in a scripted order, and can be told to fail.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use seebelow_sdk::serde::{Deserialize, Serialize};
 use seebelow_sdk::*;

@@ -1,6 +1,7 @@
 //! Mock plugins for every role but the sampler (see `seebelow-plugin-mock-sampler`), for
 //! integration tests and `configs/mock.toml`. They are simple on purpose, but real: each one
 //! goes through the real loader and ABI, and each can be told to fail in a chosen way.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use std::io::Write;
 

@@ -1,6 +1,7 @@
 //! Sampler plugin `random` (see `docs/samplers.md`). The implementation lives in
 //! [`seebelow_gp::samplers::random`], so that several samplers can be linked into one test or
 //! benchmark binary; this crate is the loadable plugin library.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub use seebelow_gp::samplers::random::{RandomConfig, RandomSampler};
 

@@ -12,6 +12,7 @@
 //! optional `offset_correction_m` moves every vertex inward along the fitted surface's normal
 //! (or along −grid normal). Fewer than three points or collinear points give a vertex-only
 //! mesh. See `docs/reconstruction.md`.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{UnitQuaternion, Vector3};

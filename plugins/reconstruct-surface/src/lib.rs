@@ -10,6 +10,7 @@
 //! collinear points or points that leave no triangle give a vertex-only mesh (the points,
 //! offset-corrected along −grid normal), so that a run with few hits still finishes.
 //! See `docs/reconstruction.md`.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use nalgebra::{UnitQuaternion, Vector3};
 use seebelow_geometry::SurfaceMesh;

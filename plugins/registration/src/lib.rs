@@ -6,6 +6,7 @@
 //! uniform (u, v) grid with Sibson's C1 natural-neighbour interpolation. The work is done by
 //! [`seebelow_geometry::pipeline`]; this crate maps its config and errors. See
 //! `docs/registration.md` for every key and default.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use seebelow_geometry::GeometryError;
 use seebelow_geometry::pipeline::{RegistrationParams, register};

@@ -5,6 +5,7 @@
 //! ([`SimLoadCell`], `sim-loadcell`) and the depth camera ([`SimCamera`], `sim-camera`) share
 //! it. Units are SI (m, N, s, rad). The model and its parameters are described in
 //! `docs/simulator.md`.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub mod camera;
 pub mod config;
