@@ -115,3 +115,42 @@ pub fn events(dir: &Path) -> Vec<String> {
         })
         .collect()
 }
+
+/// Every JSONL line up to the last complete one parses; every complete CSV row has the header's
+/// number of fields.
+pub fn assert_parseable(dir: &Path) {
+    for e in std::fs::read_dir(dir).expect("dir").filter_map(|e| e.ok()) {
+        let p = e.path();
+        let name = p
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned();
+        let text = std::fs::read_to_string(&p).unwrap_or_default();
+        let complete = match text.rfind('\n') {
+            Some(i) => &text[..=i],
+            None => "",
+        };
+        if name.ends_with(".jsonl") {
+            for line in complete.lines() {
+                serde_json::from_str::<serde_json::Value>(line)
+                    .unwrap_or_else(|e| panic!("{name}: {e}: {line}"));
+            }
+        } else if name.ends_with(".csv") {
+            let mut lines = complete.lines();
+            let Some(header) = lines.next() else { continue };
+            let fields = header.split(',').count();
+            for line in lines {
+                assert_eq!(line.split(',').count(), fields, "{name}: {line}");
+            }
+        } else if name.ends_with(".json") {
+            serde_json::from_str::<serde_json::Value>(&text)
+                .unwrap_or_else(|e| panic!("{name} is not whole JSON: {e}"));
+        }
+    }
+}
+
+/// Asserts that a `seebelow` call succeeded, showing its stderr when it did not.
+pub fn assert_ok(o: &Output) {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

@@ -301,7 +301,7 @@ fn jobs_bounds_the_trial_workers_and_changes_no_result() {
             args.extend(["--jobs", j]);
         }
         let o = cli(&args);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_ok(&o);
         let timing: serde_json::Value = serde_json::from_str(&read(&out, "timing.json")).unwrap();
         (out, timing["workers"].as_u64().unwrap())
     };
@@ -362,7 +362,7 @@ fn emitted_slurm_jobs_run_the_shards_then_merge_into_the_unsharded_summary() {
         "--out",
         whole.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
 
     // A directory with a space: every path in the scripts must be quoted.
     let jobs = tmp.path().join("slurm jobs");
@@ -379,7 +379,7 @@ fn emitted_slurm_jobs_run_the_shards_then_merge_into_the_unsharded_summary() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
     assert!(!out.exists(), "emitting runs nothing");
     let array = read(&jobs, "sweep.sbatch");
     assert!(array.contains("#SBATCH --array=1-2\n"), "{array}");
@@ -401,11 +401,7 @@ fn emitted_slurm_jobs_run_the_shards_then_merge_into_the_unsharded_summary() {
         .env("FAKE_SBATCH_LOG", &log)
         .output()
         .unwrap();
-    assert!(
-        submitted.status.success(),
-        "{}",
-        String::from_utf8_lossy(&submitted.stderr)
-    );
+    assert_ok(&submitted);
     // The array first, then the merge, held until the array succeeded.
     assert_eq!(
         read(tmp.path(), "sbatch.log"),

@@ -520,36 +520,9 @@ fn output_into_a_closed_pipe_exits_quietly() {
     assert!(stderr.trim().is_empty(), "{stderr}");
 }
 
-/// Every JSON file under `dir` parses, and every complete line of every JSONL file does.
-fn assert_json_intact(dir: &Path) {
-    for entry in std::fs::read_dir(dir).expect("read_dir").flatten() {
-        let p = entry.path();
-        if p.is_dir() {
-            assert_json_intact(&p);
-            continue;
-        }
-        let text = std::fs::read_to_string(&p).unwrap_or_default();
-        match p.extension().and_then(|e| e.to_str()) {
-            Some("json") => {
-                let parsed = serde_json::from_str::<serde_json::Value>(&text);
-                assert!(parsed.is_ok(), "{} is not JSON: {text:?}", p.display());
-            }
-            Some("jsonl") => {
-                // Only complete lines count: a write cut off mid-line leaves no newline.
-                let complete = text.rfind('\n').map_or("", |i| &text[..i]);
-                for line in complete.lines() {
-                    let parsed = serde_json::from_str::<serde_json::Value>(line);
-                    assert!(parsed.is_ok(), "{}: bad line {line:?}", p.display());
-                }
-            }
-            _ => {}
-        }
-    }
-}
-
 /// A disk that fills up (here: a file-size limit, `RLIMIT_FSIZE`, which makes writes past it
 /// fail with EFBIG as a full disk makes them fail with ENOSPC) fails the run with a message
-/// naming the file, and leaves every JSON file whole.
+/// naming the file, and leaves every JSON file whole (and every complete JSONL line and CSV row parseable).
 #[cfg(target_os = "linux")]
 #[test]
 fn a_full_disk_fails_the_run_cleanly_and_leaves_every_json_file_whole() {
@@ -594,7 +567,7 @@ fn a_full_disk_fails_the_run_cleanly_and_leaves_every_json_file_whole() {
             );
         }
         if out.is_dir() {
-            assert_json_intact(&out);
+            assert_parseable(&out);
             // summary.json exists from the trial's start and says how far it got; a run that
             // failed earlier (writing config.resolved.toml) never started its trial.
             if !out.join("summary.json").exists() {
