@@ -114,8 +114,12 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Print the JSON Schema of experiment files.
-    Schema,
+    /// Print the JSON Schema of experiment files, or write the run directory's record schemas.
+    Schema {
+        /// Write the JSON Schema of every run-directory file (`<file>.schema.json`) into DIR.
+        #[arg(long, value_name = "DIR")]
+        records: Option<PathBuf>,
+    },
     /// Train the `rl` sampler's policy in the simulator (cross-entropy method).
     TrainSampler {
         /// The training file (e.g. configs/train/rl.toml).
@@ -320,8 +324,19 @@ fn real_main() -> Result<()> {
             println!("\nsummary: {}", out.join("summary.md").display());
             Ok(())
         }
-        Command::Schema => {
+        Command::Schema { records: None } => {
             println!("{}", config::json_schema());
+            Ok(())
+        }
+        Command::Schema { records: Some(dir) } => {
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            for (file, schema) in seebelow_runtime::records::schemas() {
+                let path = dir.join(seebelow_runtime::records::schema_file(file));
+                let text = seebelow_runtime::records::json_file(&schema);
+                std::fs::write(&path, text)
+                    .with_context(|| format!("writing {}", path.display()))?;
+                println!("{}", path.display());
+            }
             Ok(())
         }
         Command::TrainSampler {
@@ -576,11 +591,11 @@ fn run(
         println!(
             "trial {}: {} palpations, {} hits, {} reconstruction points, {:.2} s palpating (clock), {} safety events",
             t.trial,
-            t.palpations,
-            t.hits,
-            t.reconstruction_points,
-            t.palpation_time_s,
-            t.safety_events
+            t.counts.palpations,
+            t.counts.hits,
+            t.counts.reconstruction_points,
+            t.counts.palpation_time_s,
+            t.counts.safety_events
         );
         if let Some(e) = &t.evaluation {
             println!(

@@ -77,6 +77,22 @@ impl EvalParams {
     }
 }
 
+/// A non-finite number as JSON `null` (which is what serde_json writes for it), and back as NaN.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        match v.is_finite() {
+            true => s.serialize_f64(*v),
+            false => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
 /// A surface to evaluate: a mesh (sampled by area) or a point set (used as given).
 #[derive(Clone, Copy, Debug)]
 pub enum SurfaceInput<'a> {
@@ -87,7 +103,7 @@ pub enum SurfaceInput<'a> {
 }
 
 /// How a surface was turned into points.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PointSource {
     /// Sampled uniformly by area from a mesh.
@@ -99,7 +115,7 @@ pub enum PointSource {
 }
 
 /// The scores of one protocol.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Scores {
     /// Share of reconstructed points within `r` of the ground truth, in [0, 1].
     pub precision: f64,
@@ -107,14 +123,19 @@ pub struct Scores {
     pub recall: f64,
     /// Harmonic mean of precision and recall (0 when both are 0).
     pub fscore: f64,
-    /// Symmetric Chamfer distance: mean of the two directed mean nearest-neighbour distances (m).
+    /// Symmetric Chamfer distance: mean of the two directed mean nearest-neighbour distances (m);
+    /// NaN (`null` in JSON) when a side has no points.
+    #[serde(with = "nan_as_null")]
+    #[schemars(with = "Option<f64>")]
     pub chamfer_m: f64,
-    /// Distance between the centroids of the two point sets (m).
+    /// Distance between the centroids of the two point sets (m); NaN (`null`) as above.
+    #[serde(with = "nan_as_null")]
+    #[schemars(with = "Option<f64>")]
     pub centroid_error_m: f64,
 }
 
 /// An evaluation under both protocols.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Evaluation {
     /// F-score radius `r` (m).
     pub radius_m: f64,

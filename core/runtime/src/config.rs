@@ -200,6 +200,9 @@ pub struct RecorderSection {
     /// Also write a Rerun recording of each trial (`recording.rrd`: scan, grid, ground truth,
     /// palpation trajectories, estimates, reconstruction; needs the `rerun` cargo feature).
     pub rerun: bool,
+    /// Also write an MCAP recording of each trial (`recording.mcap`, Foxglove schemas: scan,
+    /// grid, tip pose and force at the control rate, waypoints, estimates, meshes).
+    pub mcap: bool,
 }
 
 /// True when this build has the `rerun` feature (Rerun recordings).
@@ -215,6 +218,7 @@ impl Default for RecorderSection {
             waypoints: true,
             estimate_every_palpation: false,
             rerun: false,
+            mcap: false,
         }
     }
 }

@@ -61,6 +61,9 @@ pub struct PalpationReport {
     pub fatal: Option<CallError>,
     /// Largest force (norm, N) sent to the robot in wrench mode, after the safety stage.
     pub max_commanded_force_n: f64,
+    /// Every control tick's input (robot state, compensated force), retract included, when
+    /// [`ControlLoop::record_ticks`] is set; else empty.
+    pub samples: Vec<ControlInput>,
 }
 
 impl PalpationReport {
@@ -106,6 +109,10 @@ pub struct ControlLoop {
     pub max_palpation_s: f64,
     /// Longest retract (s).
     pub max_retract_s: f64,
+    /// Keep every tick's input in the report (for the MCAP sink).
+    pub record_ticks: bool,
+    /// The ticks of the palpation under way (`record_ticks`); start with it empty.
+    pub samples: Vec<ControlInput>,
 }
 
 impl ControlLoop {
@@ -125,7 +132,11 @@ impl ControlLoop {
         self.robot.command(command)?;
         let state = self.robot.step(self.clock.dt())?;
         self.clock.tick();
-        self.input(state)
+        let input = self.input(state)?;
+        if self.record_ticks {
+            self.samples.push(input);
+        }
+        Ok(input)
     }
 
     /// Backs the tip off along the tool axis by the retract distance, moving the pose target
@@ -170,6 +181,7 @@ impl ControlLoop {
     /// Runs one palpation to its end.
     pub fn palpate(&mut self, req: &PalpationRequest) -> Result<PalpationReport, RuntimeError> {
         let overruns0 = self.clock.overruns();
+        self.samples.clear();
         let state = self.robot.state()?;
         let mut input = self.input(state)?;
         let t0 = input.t;
@@ -258,6 +270,7 @@ impl ControlLoop {
             max_measured_force_n: self.safety.max_measured_force,
             max_commanded_force_n: self.safety.max_commanded_force,
             fatal,
+            samples: std::mem::take(&mut self.samples),
         })
     }
 }

@@ -14,13 +14,17 @@ pub mod experiment;
 pub mod interrupt;
 pub mod loader;
 pub mod plugin;
+pub mod pool;
+pub mod provenance;
 pub mod recorder;
-#[cfg(feature = "rerun")]
-pub mod rerun_sink;
+pub mod records;
+pub mod resolve;
 pub mod rundir;
 pub mod safety;
+pub mod seeds;
 pub mod sensing;
 pub mod sweep;
+pub mod trial;
 pub mod validate;
 
 pub use config::Experiment;

@@ -35,7 +35,7 @@ pub const BRAKE_DAMPING: f64 = 200.0;
 pub const DEFAULT_WATCHDOG_S: f64 = 0.25;
 
 /// Why the safety stage stepped in.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(tag = "cause", rename_all = "kebab-case")]
 pub enum Cause {
     /// The robot reported a fault.

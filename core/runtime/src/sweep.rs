@@ -9,12 +9,13 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
-use serde_json::Value;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
-use crate::config::Experiment;
+use crate::config::{Experiment, ExperimentSection, Reference};
 use crate::error::RuntimeError;
 use crate::experiment::{ProgressFn, Resolved, Unit, provenance, resolve, run_units};
+use crate::records::{self, SCHEMA_VERSION, Status, TrialCounts, TrialRecord};
 use crate::rundir::Existing;
 
 /// Which part of a sweep to run: shard `index` (1-based) of `count`.
@@ -155,9 +156,8 @@ pub fn run(
         let vdir = out.join(&v.exp.experiment.name);
         std::fs::create_dir_all(&vdir).map_err(|e| RuntimeError::io(&vdir, e))?;
         write(&vdir.join("config.resolved.toml"), &v.exp.resolved_toml())?;
-        let prov =
-            serde_json::to_string_pretty(&provenance(&v.exp, &v.resolved)).unwrap_or_default();
-        write(&vdir.join("provenance.json"), &format!("{prov}\n"))?;
+        let prov = records::json_file(&provenance(&v.exp, &v.resolved));
+        write(&vdir.join("provenance.json"), &prov)?;
     }
     let (results, _) = run_units(&units, jobs, progress);
     let failures = results
@@ -181,7 +181,7 @@ fn write(path: &Path, text: &str) -> Result<(), RuntimeError> {
 }
 
 /// Statistics of one metric over trials.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, JsonSchema, PartialEq)]
 pub struct Stat {
     /// Mean.
     pub mean: f64,
@@ -219,7 +219,7 @@ impl Stat {
 }
 
 /// One variant's summary.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
 pub struct VariantSummary {
     /// Experiment name.
     pub name: String,
@@ -250,7 +250,7 @@ pub struct VariantSummary {
     /// World-frame F-score after the tip-offset correction, when computed.
     pub fscore_world_corrected: Option<Stat>,
     /// Published reference results, quoted from the config.
-    pub reference: Option<Value>,
+    pub reference: Option<Reference>,
     /// Every trial's world-frame F-score, in trial order.
     pub fscores_world: Vec<f64>,
     /// Every trial's centred F-score, in trial order.
@@ -260,130 +260,195 @@ pub struct VariantSummary {
     pub fscores_world_corrected: Vec<f64>,
 }
 
-/// The summary of a sweep.
-#[derive(Clone, Debug, Serialize)]
+/// The summary of a sweep (the sweep directory's `summary.json`).
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
 pub struct SweepSummary {
+    /// [`SCHEMA_VERSION`] of the records it was merged from.
+    pub schema_version: u32,
     /// One entry per variant, in name order.
     pub variants: Vec<VariantSummary>,
 }
 
-fn num(v: &Value, path: &[&str]) -> Option<f64> {
-    let mut cur = v;
-    for p in path {
-        cur = cur.get(p)?;
-    }
-    cur.as_f64()
+/// What `merge` needs of a variant's `config.resolved.toml`.
+#[derive(Deserialize)]
+struct VariantConfig {
+    experiment: ExperimentSection,
+    #[serde(default)]
+    sampler: Option<PluginName>,
+    #[serde(default)]
+    strategy: Option<PluginName>,
 }
 
+/// A role table's plugin name.
+#[derive(Deserialize)]
+struct PluginName {
+    plugin: String,
+}
+
+fn run_dir_error(path: &Path, message: impl std::fmt::Display) -> RuntimeError {
+    RuntimeError::RunDirectory {
+        path: path.to_path_buf(),
+        message: message.to_string(),
+    }
+}
+
+/// The variant directories of one sweep output directory, sorted.
+fn variant_dirs(dir: &Path) -> Result<Vec<PathBuf>, RuntimeError> {
+    if !dir.is_dir() {
+        return Err(run_dir_error(
+            dir,
+            "is not a directory (expected a sweep output directory)",
+        ));
+    }
+    let entries = std::fs::read_dir(dir).map_err(|e| RuntimeError::io(dir, e))?;
+    let mut vdirs: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    vdirs.sort();
+    vdirs.retain(|v| v.join("config.resolved.toml").is_file());
+    if vdirs.is_empty() {
+        return Err(run_dir_error(
+            dir,
+            "is not a sweep output directory (no variant directory with config.resolved.toml)",
+        ));
+    }
+    Ok(vdirs)
+}
+
+/// A variant directory's trial directories that hold a `summary.json`, sorted.
+fn trial_dirs(vdir: &Path) -> Result<Vec<PathBuf>, RuntimeError> {
+    let mut tdirs: Vec<PathBuf> = std::fs::read_dir(vdir)
+        .map_err(|e| RuntimeError::io(vdir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("trial-"))
+                && p.join("summary.json").is_file()
+        })
+        .collect();
+    tdirs.sort();
+    Ok(tdirs)
+}
+
+/// One variant's config and trial records, by trial directory name.
+type Found = BTreeMap<String, (VariantConfig, BTreeMap<String, TrialRecord>)>;
+
 /// Reads every `<dir>/<variant>/trial-*/summary.json` under `dirs` and summarises per variant.
+/// Trial records of another schema version than this seebelow's, or of several versions, are
+/// refused with the directories that hold each.
 pub fn merge(dirs: &[PathBuf]) -> Result<SweepSummary, RuntimeError> {
-    // variant name → (config table, trial number → summary); later dirs never double-count.
-    let mut found: BTreeMap<String, (toml::Table, BTreeMap<String, Value>)> = BTreeMap::new();
+    let mut found: Found = BTreeMap::new();
+    let mut versions: BTreeMap<u32, PathBuf> = BTreeMap::new();
     for dir in dirs {
-        if !dir.is_dir() {
-            return Err(RuntimeError::RunDirectory {
-                path: dir.clone(),
-                message: "is not a directory (expected a sweep output directory)".into(),
-            });
-        }
-        let entries = std::fs::read_dir(dir).map_err(|e| RuntimeError::io(dir, e))?;
-        let mut vdirs: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
-        vdirs.sort();
-        if !vdirs
-            .iter()
-            .any(|v| v.join("config.resolved.toml").is_file())
-        {
-            return Err(RuntimeError::RunDirectory {
-                path: dir.clone(),
-                message: "is not a sweep output directory (no variant directory with config.resolved.toml)".into(),
-            });
-        }
-        for vdir in vdirs {
+        for vdir in variant_dirs(dir)? {
             let cfg_path = vdir.join("config.resolved.toml");
-            let Ok(text) = std::fs::read_to_string(&cfg_path) else {
-                continue;
-            };
-            let table: toml::Table = toml::from_str(&text).map_err(|e| RuntimeError::Output {
-                path: cfg_path.clone(),
-                message: e.to_string(),
-            })?;
-            let Some(name) = vdir.file_name().map(|n| n.to_string_lossy().into_owned()) else {
-                continue;
-            };
-            let entry = found
-                .entry(name)
-                .or_insert_with(|| (table, BTreeMap::new()));
-            let mut tdirs: Vec<PathBuf> = std::fs::read_dir(&vdir)
-                .map_err(|e| RuntimeError::io(&vdir, e))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| {
-                    p.file_name()
-                        .and_then(|n| n.to_str())
-                        .is_some_and(|n| n.starts_with("trial-"))
-                })
-                .collect();
-            tdirs.sort();
-            for tdir in tdirs {
-                let sp = tdir.join("summary.json");
-                let Ok(text) = std::fs::read_to_string(&sp) else {
-                    continue;
-                };
-                let v: Value = serde_json::from_str(&text).map_err(|e| RuntimeError::Output {
-                    path: sp.clone(),
+            let text =
+                std::fs::read_to_string(&cfg_path).map_err(|e| RuntimeError::io(&cfg_path, e))?;
+            let config: VariantConfig =
+                toml::from_str(&text).map_err(|e| RuntimeError::Output {
+                    path: cfg_path.clone(),
                     message: e.to_string(),
                 })?;
+            let name = vdir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let entry = found
+                .entry(name)
+                .or_insert_with(|| (config, BTreeMap::new()));
+            for tdir in trial_dirs(&vdir)? {
+                let path = tdir.join("summary.json");
+                let version = records::file_version(&path).map_err(|e| run_dir_error(&tdir, e))?;
+                versions.entry(version).or_insert_with(|| tdir.clone());
                 let key = tdir
                     .file_name()
                     .map(|n| n.to_string_lossy().into_owned())
                     .unwrap_or_default();
-                entry.1.entry(key).or_insert(v);
+                if version == SCHEMA_VERSION && !entry.1.contains_key(&key) {
+                    let record = records::read_trial(&tdir).map_err(|e| run_dir_error(&tdir, e))?;
+                    entry.1.insert(key, record);
+                }
             }
         }
     }
-    let mut variants = Vec::new();
-    for (name, (cfg, trials)) in found {
-        let get = |t: &str, k: &str| {
-            cfg.get(t)
-                .and_then(|t| t.get(k))
-                .and_then(|v| v.as_str())
-                .unwrap_or("")
-                .to_string()
-        };
-        let ok: Vec<&Value> = trials.values().filter(|v| v["status"] == "ok").collect();
-        let collect =
-            |path: &[&str]| -> Vec<f64> { ok.iter().filter_map(|v| num(v, path)).collect() };
-        let fscores_world = collect(&["evaluation", "world", "fscore"]);
-        let fscores_centred = collect(&["evaluation", "centred", "fscore"]);
-        let fscores_world_corrected = collect(&["evaluation_corrected", "world", "fscore"]);
-        variants.push(VariantSummary {
-            description: get("experiment", "description"),
-            sampler: get("sampler", "plugin"),
-            strategy: get("strategy", "plugin"),
-            budget: cfg
-                .get("experiment")
-                .and_then(|e| e.get("palpations"))
-                .and_then(|p| p.as_integer())
-                .unwrap_or(0) as u32,
-            trials: trials.len(),
-            failed: trials.len() - ok.len(),
-            palpations: Stat::of(&collect(&["trial", "palpations"])),
-            hits: Stat::of(&collect(&["trial", "hits"])),
-            fscore_world: Stat::of(&fscores_world),
-            fscore_centred: Stat::of(&fscores_centred),
-            chamfer_world_m: Stat::of(&collect(&["evaluation", "world", "chamfer_m"])),
-            centroid_error_m: Stat::of(&collect(&["evaluation", "world", "centroid_error_m"])),
-            fscore_world_corrected: Stat::of(&fscores_world_corrected),
-            reference: cfg
-                .get("experiment")
-                .and_then(|e| e.get("reference"))
-                .and_then(|r| serde_json::to_value(r).ok()),
-            fscores_world,
-            fscores_centred,
-            fscores_world_corrected,
-            name,
-        });
+    check_versions(&versions)?;
+    let variants = found
+        .into_iter()
+        .map(|(name, (cfg, trials))| summarise(name, &cfg, &trials))
+        .collect();
+    Ok(SweepSummary {
+        schema_version: SCHEMA_VERSION,
+        variants,
+    })
+}
+
+/// Refuses trial records of several schema versions, or of one this seebelow does not read.
+fn check_versions(versions: &BTreeMap<u32, PathBuf>) -> Result<(), RuntimeError> {
+    let mixed = versions.len() > 1;
+    let Some((version, dir)) = versions.iter().find(|(v, _)| **v != SCHEMA_VERSION) else {
+        return Ok(());
+    };
+    let listing: Vec<String> = versions
+        .iter()
+        .map(|(v, d)| format!("version {v} (e.g. {})", d.display()))
+        .collect();
+    let message = match mixed {
+        true => format!(
+            "the trials to merge were written with different record schema versions: {}; merge only runs of one seebelow version",
+            listing.join(", ")
+        ),
+        false => format!(
+            "summary.json has record schema version {version}, this seebelow reads version {SCHEMA_VERSION}"
+        ),
+    };
+    Err(run_dir_error(dir, message))
+}
+
+/// One variant's statistics over its trials.
+fn summarise(
+    name: String,
+    cfg: &VariantConfig,
+    trials: &BTreeMap<String, TrialRecord>,
+) -> VariantSummary {
+    let ok: Vec<&TrialRecord> = trials.values().filter(|t| t.status == Status::Ok).collect();
+    let collect = |f: &dyn Fn(&TrialRecord) -> Option<f64>| -> Vec<f64> {
+        ok.iter().filter_map(|t| f(t)).collect()
+    };
+    let world = |t: &TrialRecord| t.evaluation.as_ref().map(|e| e.world);
+    let fscores_world = collect(&|t| world(t).map(|s| s.fscore));
+    let fscores_centred = collect(&|t| t.evaluation.as_ref().map(|e| e.centred.fscore));
+    let fscores_world_corrected =
+        collect(&|t| t.evaluation_corrected.as_ref().map(|e| e.world.fscore));
+    // Non-finite values (a trial with no reconstruction has no Chamfer distance) are left out.
+    let finite = |v: Vec<f64>| v.into_iter().filter(|x| x.is_finite()).collect::<Vec<_>>();
+    let counts = |f: fn(&TrialCounts) -> f64| collect(&|t| t.counts.as_ref().map(f));
+    VariantSummary {
+        description: cfg.experiment.description.clone(),
+        sampler: cfg
+            .sampler
+            .as_ref()
+            .map(|p| p.plugin.clone())
+            .unwrap_or_default(),
+        strategy: cfg
+            .strategy
+            .as_ref()
+            .map(|p| p.plugin.clone())
+            .unwrap_or_default(),
+        budget: cfg.experiment.palpations,
+        trials: trials.len(),
+        failed: trials.len() - ok.len(),
+        palpations: Stat::of(&counts(|c| f64::from(c.palpations))),
+        hits: Stat::of(&counts(|c| f64::from(c.hits))),
+        fscore_world: Stat::of(&fscores_world),
+        fscore_centred: Stat::of(&fscores_centred),
+        chamfer_world_m: Stat::of(&finite(collect(&|t| world(t).map(|s| s.chamfer_m)))),
+        centroid_error_m: Stat::of(&finite(collect(&|t| world(t).map(|s| s.centroid_error_m)))),
+        fscore_world_corrected: Stat::of(&fscores_world_corrected),
+        reference: cfg.experiment.reference.clone(),
+        fscores_world,
+        fscores_centred,
+        fscores_world_corrected,
+        name,
     }
-    Ok(SweepSummary { variants })
 }
 
 fn fmt_stat(s: &Option<Stat>, digits: usize) -> (String, String) {
@@ -420,11 +485,10 @@ pub fn markdown(summary: &SweepSummary) -> String {
             .hits
             .as_ref()
             .map_or("–".into(), |h| format!("{:.1}", h.mean));
-        let r = |k: &str| {
+        let r = |pick: fn(&Reference) -> Option<f64>| {
             v.reference
                 .as_ref()
-                .and_then(|r| r.get(k))
-                .and_then(|x| x.as_f64())
+                .and_then(pick)
                 .map_or("–".into(), |x| format!("{x:.2}"))
         };
         let trials = if v.failed > 0 {
@@ -446,8 +510,8 @@ pub fn markdown(summary: &SweepSummary) -> String {
             corr,
             chamfer,
             hits,
-            r("mean_f"),
-            r("max_f")
+            r(|r| r.mean_f),
+            r(|r| r.max_f)
         ));
     }
     s
@@ -458,8 +522,7 @@ pub fn markdown(summary: &SweepSummary) -> String {
 /// `fscore_world_corrected.png` into `out`.
 pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeError> {
     std::fs::create_dir_all(out).map_err(|e| RuntimeError::io(out, e))?;
-    let json = serde_json::to_string_pretty(summary).unwrap_or_default();
-    write(&out.join("summary.json"), &format!("{json}\n"))?;
+    write(&out.join("summary.json"), &records::json_file(summary))?;
     write(&out.join("summary.md"), &markdown(summary))?;
     type Pick = fn(&VariantSummary) -> Vec<f64>;
     let world: Pick = |v| v.fscores_world.clone();
@@ -526,6 +589,7 @@ mod tests {
             |d: &Path, f: &str| std::fs::read(d.join(f)).is_ok_and(|b| b.starts_with(b"\x89PNG"));
         let dir = tempfile::tempdir().unwrap();
         let with = SweepSummary {
+            schema_version: SCHEMA_VERSION,
             variants: vec![
                 variant("a", &[0.5, 0.6], &[0.8, 0.9]),
                 variant("b", &[0.1], &[]),
@@ -541,6 +605,7 @@ mod tests {
         }
         let dir = tempfile::tempdir().unwrap();
         let without = SweepSummary {
+            schema_version: SCHEMA_VERSION,
             variants: vec![variant("a", &[0.5], &[])],
         };
         write_summary(&without, dir.path()).unwrap();

@@ -165,7 +165,7 @@ impl Bench {
                             .evaluation_corrected
                             .as_ref()
                             .map_or(e.world.fscore, |c| c.world.fscore),
-                        hits: s.hits,
+                        hits: s.counts.hits,
                     }),
                     None => Err("the world has no ground truth to score against".into()),
                 },

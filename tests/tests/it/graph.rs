@@ -8,7 +8,7 @@ fn a_palpation_cycle_sends_its_messages_in_order() {
     let out = tempfile::tempdir().unwrap();
     let summary = run_into("configs/mock.toml", &[], out.path()).unwrap();
     assert_eq!(summary.trials.len(), 1);
-    assert_eq!(summary.trials[0].palpations, 12);
+    assert_eq!(summary.trials[0].counts.palpations, 12);
     let mut expected = vec!["capture".to_string(), "register".to_string()];
     for _ in 0..12 {
         expected.extend(["propose", "palpate", "observe"].map(String::from));
@@ -41,14 +41,16 @@ fn the_reconstructor_receives_exactly_the_waypoints_of_the_hit_palpations() {
         .map(|r| r[0].clone())
         .collect();
     assert!(!hits.is_empty(), "the scripted sweep crosses the disc");
-    let expected: Vec<String> = csv_rows(out.path(), "waypoints.csv")
+    // Compared as numbers: the two files format floats differently.
+    let xyz = |fields: &[&str]| -> Vec<f64> { fields.iter().map(|f| f.parse().unwrap()).collect() };
+    let expected: Vec<Vec<f64>> = csv_rows(out.path(), "waypoints.csv")
         .into_iter()
         .filter(|r| hits.contains(&r[0]))
-        .map(|r| format!("{},{},{}", r[2], r[3], r[4]))
+        .map(|r| xyz(&[&r[2], &r[3], &r[4]]))
         .collect();
-    let got: Vec<String> = read(out.path(), "mock_reconstructor_input.csv")
+    let got: Vec<Vec<f64>> = read(out.path(), "mock_reconstructor_input.csv")
         .lines()
-        .map(str::to_string)
+        .map(|l| xyz(&l.split(',').collect::<Vec<_>>()))
         .collect();
     assert_eq!(got, expected);
     // 50 ticks per palpation, a waypoint every 10 ticks

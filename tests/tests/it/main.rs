@@ -9,6 +9,7 @@ mod failures;
 mod graph;
 mod hostile;
 mod interrupt;
+mod records;
 mod registration_sim;
 mod rerun;
 mod rl;

@@ -103,7 +103,7 @@ mod recording {
             out.path(),
         )
         .unwrap();
-        let n = summary.trials[0].palpations as usize;
+        let n = summary.trials[0].counts.palpations as usize;
         assert_eq!(n, 12);
 
         let rrd = out.path().join("recording.rrd");

@@ -3,6 +3,7 @@
 //! the smoke config, and the held-out comparison's output.
 
 use seebelow_integration::*;
+use seebelow_runtime::records;
 
 fn text(out: &std::process::Output) -> (String, String) {
     (
@@ -52,20 +53,14 @@ fn one_config_line_swaps_rl_in_and_it_runs_end_to_end() {
     ]);
     let (stdout, stderr) = text(&out);
     assert!(out.status.success(), "{stdout}\n{stderr}");
-    let prov: serde_json::Value =
-        serde_json::from_str(&read(dir.path(), "provenance.json")).unwrap();
-    let sampler = prov["plugins"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["role"] == "sampler")
-        .unwrap()
-        .clone();
-    assert_eq!(sampler["plugin"], "rl");
-    let summary: serde_json::Value =
-        serde_json::from_str(&read(dir.path(), "summary.json")).unwrap();
-    assert_eq!(summary["status"], "ok", "{summary}");
-    assert_eq!(summary["trial"]["palpations"], 4);
+    let prov: records::Provenance =
+        records::read_json(&dir.path().join("provenance.json")).unwrap();
+    let sampler = prov.plugins.iter().find(|p| p.role == "sampler").unwrap();
+    assert_eq!(sampler.plugin, "rl");
+    let summary = records::read_trial(dir.path()).unwrap();
+    assert_eq!(summary.status, records::Status::Ok, "{summary:?}");
+    let counts = summary.counts.clone().unwrap();
+    assert_eq!(counts.palpations, 4);
     // The first palpation (search phase, no initial random design) is the ROI's centre
     // cell, (10, 10) of the 20 × 20 grid or one of its equally central neighbours.
     let rows = csv_rows(dir.path(), "palpations.csv");
@@ -75,8 +70,12 @@ fn one_config_line_swaps_rl_in_and_it_runs_end_to_end() {
         "first cell ({u}, {v})"
     );
     // The hemisphere is under the centre: it is found, so there is a reconstruction to score.
-    assert!(summary["trial"]["hits"].as_u64().unwrap() >= 1, "{summary}");
-    assert!(summary["evaluation"]["world"]["fscore"].as_f64().is_some());
+    assert!(counts.hits >= 1, "{summary:?}");
+    assert!(
+        summary
+            .evaluation
+            .is_some_and(|e| e.world.fscore.is_finite())
+    );
 }
 
 #[test]

@@ -31,8 +31,8 @@ use rerun::{
 };
 use seebelow_sdk::*;
 
+use super::{Cloud, Record, Sink, Surface};
 use crate::error::RuntimeError;
-use crate::recorder::Record;
 
 /// File name of the recording, in the trial directory.
 pub const FILE: &str = "recording.rrd";
@@ -143,33 +143,39 @@ impl RerunSink {
                 .with_albedo_factor(rerun::Rgba32::from(color.to_array())),
         )
     }
+}
 
+impl Sink for RerunSink {
     /// Mirrors one record into the recording.
-    pub fn record(&mut self, msg: &Record) -> Result<(), RuntimeError> {
+    fn record(&mut self, msg: &Record) -> Result<(), RuntimeError> {
         match msg {
             Record::Event(_) => Ok(()),
-            Record::Points { name, points } => {
-                let (color, radius) = match *name {
-                    "scan" => (Color::from_rgb(150, 150, 150), 0.0003),
-                    _ => (Color::from_rgb(40, 180, 90), self.spacing_m * 0.2),
+            Record::Points { cloud, points } => {
+                let (color, radius) = match cloud {
+                    Cloud::Scan => (Color::from_rgb(150, 150, 150), 0.0003),
+                    Cloud::ReconstructionPoints => {
+                        (Color::from_rgb(40, 180, 90), self.spacing_m * 0.2)
+                    }
                 };
                 self.at(self.palpations, self.sim_time_s);
                 self.log(
-                    &format!("world/{name}"),
+                    &format!("world/{}", cloud.stem()),
                     &Points3D::new(points.iter().map(p3))
                         .with_colors([color])
                         .with_radii([radius as f32]),
                 )
             }
-            Record::Mesh { name, mesh } => {
-                let color = match *name {
-                    "ground_truth" => Color::from_unmultiplied_rgba(240, 160, 30, 160),
-                    "reconstruction" => Color::from_rgb(40, 180, 90),
-                    "reconstruction_corrected" => Color::from_rgb(30, 150, 160),
-                    _ => Color::from_unmultiplied_rgba(200, 170, 150, 90),
+            Record::Mesh { surface, mesh } => {
+                let color = match surface {
+                    Surface::GroundTruth => Color::from_unmultiplied_rgba(240, 160, 30, 160),
+                    Surface::Reconstruction => Color::from_rgb(40, 180, 90),
+                    Surface::ReconstructionCorrected => Color::from_rgb(30, 150, 160),
+                    Surface::SurfaceMesh | Surface::RoiMesh => {
+                        Color::from_unmultiplied_rgba(200, 170, 150, 90)
+                    }
                 };
                 self.at(self.palpations, self.sim_time_s);
-                self.mesh(&format!("world/{name}"), mesh, color)
+                self.mesh(&format!("world/{}", surface.stem()), mesh, color)
             }
             Record::Grid(grid) => {
                 self.spacing_m = grid.info.dx.min(grid.info.dy);
@@ -270,7 +276,6 @@ impl RerunSink {
                         .with_radii([(self.spacing_m * 0.35) as f32]),
                 )
             }
-            Record::Plots(_) => Ok(()),
             Record::Summary(v) => {
                 self.at(self.palpations, self.sim_time_s);
                 let text = serde_json::to_string_pretty(v).unwrap_or_default();
@@ -280,7 +285,7 @@ impl RerunSink {
     }
 
     /// Flushes everything to `recording.rrd` and closes it.
-    pub fn finish(self) -> Result<(), RuntimeError> {
+    fn finish(&mut self) -> Result<(), RuntimeError> {
         self.rec.flush_blocking().map_err(|e| fail(&self.path, e))?;
         self.rec.disconnect();
         Ok(())

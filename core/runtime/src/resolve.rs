@@ -1,0 +1,191 @@
+//! Finding an experiment's plugins, checking it without running it, and creating one trial's
+//! plugin instances.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use seebelow_sdk::*;
+
+use crate::config::Experiment;
+use crate::error::{CallError, Failure, RuntimeError};
+use crate::loader::{self, Library, PluginInfo, Registry};
+use crate::plugin::*;
+use crate::seeds::derive_seed;
+
+/// The plugins an experiment uses, resolved once.
+pub struct Resolved {
+    /// Per role: plugin and library.
+    pub plugins: BTreeMap<Role, (PluginInfo, Arc<Library>)>,
+    /// Libraries skipped while scanning, with the reason.
+    pub skipped: Vec<String>,
+}
+
+/// The search directories for an experiment.
+pub fn plugin_dirs(exp: &Experiment, extra: &[PathBuf]) -> Vec<PathBuf> {
+    let mut dirs = extra.to_vec();
+    dirs.extend(exp.plugin_dirs());
+    dirs.extend(loader::default_dirs());
+    dirs
+}
+
+/// Finds every plugin the experiment names; fails on the first one missing or ambiguous, and
+/// when a directory of `extra_dirs` (`--plugin-path`) does not exist. Libraries skipped while
+/// scanning are logged as warnings and kept in [`Resolved::skipped`].
+pub fn resolve(exp: &Experiment, extra_dirs: &[PathBuf]) -> Result<Resolved, RuntimeError> {
+    loader::check_dirs(extra_dirs)?;
+    let needs_scan = exp.roles.values().any(|t| t.library.is_none());
+    let registry = if needs_scan {
+        Registry::scan(&plugin_dirs(exp, extra_dirs))
+    } else {
+        Registry::default()
+    };
+    for s in &registry.skipped {
+        tracing::warn!("skipped: {s}");
+    }
+    let mut plugins = BTreeMap::new();
+    for (role, table) in &exp.roles {
+        let found = registry.resolve(*role, &table.plugin, table.library.as_deref())?;
+        plugins.insert(*role, found);
+    }
+    Ok(Resolved {
+        plugins,
+        skipped: registry.skipped,
+    })
+}
+
+/// Checks an experiment without running it: resolves and creates every plugin once.
+pub fn check(exp: &Experiment, extra_dirs: &[PathBuf]) -> Result<Resolved, RuntimeError> {
+    let resolved = resolve(exp, extra_dirs)?;
+    let dir = std::env::temp_dir();
+    let mut plugins = create_plugins(exp, &resolved, 0, exp.experiment.seed, &dir)?;
+    // Everything up to the first motion: one scan, registered (no robot command is sent), so
+    // that an ROI off the scanned surface or a grid the registration refuses fails here too.
+    let cloud = plugins.scene.capture()?;
+    let registered = plugins
+        .registration
+        .register(&cloud)
+        .map_err(|e| config_or_call(exp, e))?;
+    check_grid(exp, &registered.grid)?;
+    drop(plugins);
+    Ok(resolved)
+}
+
+/// A registered grid must have cells to palpate: none means the ROI misses the scanned surface.
+pub(crate) fn check_grid(exp: &Experiment, grid: &Grid) -> Result<usize, RuntimeError> {
+    let valid = grid.cells.iter().filter(|c| c.valid != 0).count();
+    if valid == 0 {
+        return Err(RuntimeError::Config(exp.plugin_config_error(
+            Role::Registration,
+            Some("roi"),
+            &format!(
+                "the registered grid has no valid cell ({} cells, none on the scanned surface): the ROI does not lie on the scan",
+                grid.cells.len()
+            ),
+        )));
+    }
+    Ok(valid)
+}
+
+/// One trial's plugin instances.
+pub(crate) struct Plugins {
+    pub(crate) world: Option<WorldHandle>,
+    pub(crate) scene: SceneHandle,
+    pub(crate) sensor: ForceSensorHandle,
+    pub(crate) robot: RobotHandle,
+    pub(crate) registration: RegistrationHandle,
+    pub(crate) sampler: SamplerHandle,
+    pub(crate) strategy: StrategyHandle,
+    pub(crate) reconstructor: ReconstructorHandle,
+    /// A second reconstructor with the tip-offset correction, when `[evaluation]` asks for it.
+    pub(crate) corrected: Option<ReconstructorHandle>,
+}
+
+pub(crate) fn create_plugins(
+    exp: &Experiment,
+    resolved: &Resolved,
+    trial: u32,
+    seed: u64,
+    dir: &Path,
+) -> Result<Plugins, RuntimeError> {
+    let run_dir = dir.to_string_lossy().into_owned();
+    let safety = SafetyLimits {
+        hard_force_limit_n: exp.safety.hard_force_limit_n,
+        max_command_force_n: exp.safety.max_command_force_n,
+        max_speed_m_s: exp.safety.max_speed_m_s,
+    };
+    let make_with = |role: Role,
+                     world: Option<&WorldHandle>,
+                     extra: Option<(&str, toml::Value)>|
+     -> Result<Instance, RuntimeError> {
+        let missing = || RuntimeError::Internal(format!("no plugin resolved for {role}"));
+        let (info, lib) = resolved.plugins.get(&role).ok_or_else(missing)?;
+        let table = exp.roles.get(&role).ok_or_else(missing)?;
+        let mut config = table.config.clone();
+        let corrected = extra.is_some();
+        if let Some((k, v)) = extra {
+            config.insert(k.to_string(), v);
+        }
+        let text = toml::to_string(&config).unwrap_or_default();
+        let spec = CreateSpec {
+            seed: derive_seed(seed, role as u64),
+            trial,
+            run_dir: &run_dir,
+            world,
+            safety,
+        };
+        Instance::create(info, lib.clone(), &text, &spec).map_err(|e| match e.key.as_deref() {
+            // The key was added by `[evaluation] offset_correction_m`: say so, and point there.
+            Some("offset_correction_m") if corrected => {
+                RuntimeError::Config(crate::error::ConfigError::Invalid {
+                    location: exp
+                        .sources
+                        .locate("evaluation.offset_correction_m")
+                        .unwrap_or_else(|| crate::error::Location::file(&exp.path)),
+                    key: "evaluation.offset_correction_m".into(),
+                    message: format!(
+                        "the {role} plugin `{}` has no `offset_correction_m`, so it cannot build the offset-corrected reconstruction; set this to 0 or use a reconstructor that has it",
+                        e.plugin
+                    ),
+                })
+            }
+            _ => config_or_call(exp, e),
+        })
+    };
+    let make = |role: Role, world: Option<&WorldHandle>| make_with(role, world, None);
+    let world = match resolved.plugins.contains_key(&Role::World) {
+        true => Some(WorldHandle::new(make(Role::World, None)?)?),
+        false => None,
+    };
+    let w = world.as_ref();
+    Ok(Plugins {
+        scene: SceneHandle::new(make(Role::SceneSource, w)?)?,
+        sensor: ForceSensorHandle::new(make(Role::ForceSensor, w)?)?,
+        robot: RobotHandle::new(make(Role::Robot, w)?)?,
+        registration: RegistrationHandle::new(make(Role::Registration, w)?)?,
+        sampler: SamplerHandle::new(make(Role::Sampler, w)?)?,
+        strategy: StrategyHandle::new(make(Role::PalpationStrategy, w)?)?,
+        reconstructor: ReconstructorHandle::new(make(Role::Reconstructor, w)?)?,
+        corrected: match exp.evaluation.offset_correction_m {
+            d if d > 0.0 => Some(ReconstructorHandle::new(make_with(
+                Role::Reconstructor,
+                w,
+                Some(("offset_correction_m", toml::Value::Float(d))),
+            )?)?),
+            _ => None,
+        },
+        world,
+    })
+}
+
+/// A plugin's config error becomes a located config error; anything else stays a call error.
+pub(crate) fn config_or_call(exp: &Experiment, e: CallError) -> RuntimeError {
+    match e.failure {
+        Failure::Plugin(ErrorKind::Config) => RuntimeError::Config(exp.plugin_config_error(
+            e.role,
+            e.key.as_deref(),
+            &format!("plugin `{}`: {}", e.plugin, e.message),
+        )),
+        _ => RuntimeError::Call(e),
+    }
+}
