@@ -51,47 +51,54 @@ pub enum GravityError {
     Degenerate,
 }
 
-/// Parameters of the compensation: the cell's offset and the tip's mass.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+/// The load-cell calibration: whether to compensate, the cell's offset and the tip's mass. This
+/// is the `[sensing]` table of an experiment file, key for key (SI units in the names).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct GravityConfig {
+    /// Apply the compensation to every valid sample (off: forces pass through as read).
+    pub gravity_compensation: bool,
     /// Load-cell offset in the tool frame (N): bias plus the z-axis "voltage offset".
-    pub offset: [f64; 3],
+    pub offset_n: [f64; 3],
     /// Mass of the palpation tip hanging on the cell (kg).
-    pub tip_mass: f64,
+    pub tip_mass_kg: f64,
     /// Gravitational acceleration (m/s²).
-    pub g: f64,
+    pub gravity_m_s2: f64,
 }
 
 impl Default for GravityConfig {
     fn default() -> Self {
         Self {
-            offset: [0.0; 3],
-            tip_mass: 0.0,
-            g: STANDARD_GRAVITY,
+            gravity_compensation: false,
+            offset_n: [0.0; 3],
+            tip_mass_kg: 0.0,
+            gravity_m_s2: STANDARD_GRAVITY,
         }
     }
 }
 
 impl GravityConfig {
-    /// Checks that every value is finite and in range.
+    /// Checks that every value is finite and in range; errors name the key.
     pub fn validate(&self) -> Result<(), GravityError> {
-        if !self.offset.iter().all(|v| v.is_finite()) {
+        if !self.offset_n.iter().all(|v| v.is_finite()) {
             return Err(GravityError::Config {
-                key: "offset",
+                key: "offset_n",
                 message: "must be finite".into(),
             });
         }
-        if !(self.tip_mass.is_finite() && self.tip_mass >= 0.0) {
+        if !(self.tip_mass_kg.is_finite() && self.tip_mass_kg >= 0.0) {
             return Err(GravityError::Config {
-                key: "tip_mass",
-                message: format!("must be a finite mass ≥ 0 kg, got {}", self.tip_mass),
+                key: "tip_mass_kg",
+                message: format!("must be a finite mass ≥ 0 kg, got {}", self.tip_mass_kg),
             });
         }
-        if !(self.g.is_finite() && self.g > 0.0) {
+        if !(self.gravity_m_s2.is_finite() && self.gravity_m_s2 > 0.0) {
             return Err(GravityError::Config {
-                key: "g",
-                message: format!("must be a finite acceleration > 0 m/s², got {}", self.g),
+                key: "gravity_m_s2",
+                message: format!(
+                    "must be a finite acceleration > 0 m/s², got {}",
+                    self.gravity_m_s2
+                ),
             });
         }
         Ok(())
@@ -116,8 +123,8 @@ impl GravityCompensator {
     pub fn new(config: GravityConfig) -> Result<Self, GravityError> {
         config.validate()?;
         Ok(Self {
-            offset: Vector3::from(config.offset),
-            weight: Vector3::new(0.0, 0.0, -config.tip_mass * config.g),
+            offset: Vector3::from(config.offset_n),
+            weight: Vector3::new(0.0, 0.0, -config.tip_mass_kg * config.gravity_m_s2),
             config,
         })
     }
@@ -196,9 +203,10 @@ pub fn calibrate(samples: &[ForceSample], g: f64) -> Result<GravityConfig, Gravi
     }
     let x = ata.cholesky().ok_or(GravityError::Degenerate)?.solve(&atb);
     Ok(GravityConfig {
-        offset: [x[0], x[1], x[2]],
-        tip_mass: x[3],
-        g,
+        gravity_compensation: true,
+        offset_n: [x[0], x[1], x[2]],
+        tip_mass_kg: x[3],
+        gravity_m_s2: g,
     })
 }
 
@@ -250,9 +258,10 @@ mod tests {
     fn compensation_recovers_contact_force_exactly() {
         let offset = Vector3::new(0.03, -0.02, 0.8);
         let comp = GravityCompensator::new(GravityConfig {
-            offset: offset.into(),
-            tip_mass: 0.05,
-            g: 9.81,
+            gravity_compensation: true,
+            offset_n: offset.into(),
+            tip_mass_kg: 0.05,
+            gravity_m_s2: 9.81,
         })
         .unwrap();
         for (i, rpy) in [
@@ -275,9 +284,10 @@ mod tests {
     #[test]
     fn dropouts_pass_through() {
         let comp = GravityCompensator::new(GravityConfig {
-            offset: [1.0, 1.0, 1.0],
-            tip_mass: 0.1,
-            g: 9.81,
+            gravity_compensation: true,
+            offset_n: [1.0, 1.0, 1.0],
+            tip_mass_kg: 0.1,
+            gravity_m_s2: 9.81,
         })
         .unwrap();
         let s = ForceSample {
@@ -308,9 +318,9 @@ mod tests {
         })
         .collect();
         let cfg = calibrate(&samples, 9.81).unwrap();
-        assert!((cfg.tip_mass - m).abs() < 1e-12, "{cfg:?}");
+        assert!((cfg.tip_mass_kg - m).abs() < 1e-12, "{cfg:?}");
         assert!(
-            (Vector3::from(cfg.offset) - offset).norm() < 1e-12,
+            (Vector3::from(cfg.offset_n) - offset).norm() < 1e-12,
             "{cfg:?}"
         );
     }
@@ -336,14 +346,14 @@ mod tests {
     #[test]
     fn bad_config_is_rejected() {
         let err = GravityCompensator::new(GravityConfig {
-            tip_mass: -1.0,
+            tip_mass_kg: -1.0,
             ..GravityConfig::default()
         })
         .unwrap_err();
         assert!(matches!(
             err,
             GravityError::Config {
-                key: "tip_mass",
+                key: "tip_mass_kg",
                 ..
             }
         ));

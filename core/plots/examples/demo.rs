@@ -1,5 +1,5 @@
 //! Writes the three plots on synthetic data into a directory (default `plots-demo`):
-//! `cargo run -p seebelow-plots --example demo -- OUT_DIR`.
+//! `cargo run -p seebelow-plots --features demo --example demo -- OUT_DIR`.
 
 use seebelow_plots::{EstimateField, plot_estimate, plot_sweep, plot_waypoints};
 use seebelow_sdk::{CellEstimate, Grid, Mesh, Vec3};

@@ -11,6 +11,9 @@
 //! and registered with plotters on first use. Inputs are in SI units (m, N/m); axes show mm.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
+/// The plotting library, for callers of [`render`].
+pub use plotters;
+
 use std::collections::HashSet;
 use std::path::Path;
 use std::sync::OnceLock;
@@ -100,16 +103,31 @@ fn draw_err(path: &Path) -> impl Fn(String) -> PlotError + '_ {
     }
 }
 
-/// Runs `draw` on a PNG backend of `size` pixels and writes `path`.
-fn render<F>(path: &Path, size: (u32, u32), draw: F) -> PlotResult<()>
+/// Runs `draw` on a bitmap of `size` pixels and writes it to `path` as PNG.
+pub fn render<F>(path: &Path, size: (u32, u32), draw: F) -> PlotResult<()>
 where
     F: FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
 {
     ensure_font()?;
-    let root = BitMapBackend::new(path, size).into_drawing_area();
-    draw(&root)
-        .and_then(|()| root.present().map_err(|e| e.to_string()))
-        .map_err(draw_err(path))
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw(&root)
+            .and_then(|()| root.present().map_err(|e| e.to_string()))
+            .map_err(draw_err(path))?;
+    }
+    write_png(path, size, &rgb).map_err(draw_err(path))
+}
+
+/// Writes 8-bit RGB pixels as a PNG file.
+fn write_png(path: &Path, (width, height): (u32, u32), rgb: &[u8]) -> Result<(), String> {
+    let file = std::fs::File::create(path).map_err(|e| e.to_string())?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+    writer.write_image_data(rgb).map_err(|e| e.to_string())?;
+    writer.finish().map_err(|e| e.to_string())
 }
 
 /// Viridis colour at `t` in [0, 1] (piecewise linear through 9 anchors).

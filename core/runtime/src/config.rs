@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
 use crate::error::{ConfigError, Location};
+pub use crate::sensing::SensingSection;
 use crate::validate::Validate;
 
 /// How the experiment clock runs.
@@ -158,31 +159,6 @@ impl Default for SafetySection {
             workspace_margin_m: 0.03,
             sensor_timeout_s: 0.05,
             watchdog_s: crate::safety::DEFAULT_WATCHDOG_S,
-        }
-    }
-}
-
-/// `[sensing]`: the load-cell calibration applied before the strategy sees the force.
-#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct SensingSection {
-    /// Apply gravity compensation.
-    pub gravity_compensation: bool,
-    /// Load-cell offset to remove (N, sensor frame).
-    pub offset_n: [f64; 3],
-    /// Mass of the tip hanging on the load cell (kg).
-    pub tip_mass_kg: f64,
-    /// Gravitational acceleration (m/s²).
-    pub gravity_m_s2: f64,
-}
-
-impl Default for SensingSection {
-    fn default() -> Self {
-        Self {
-            gravity_compensation: false,
-            offset_n: [0.0; 3],
-            tip_mass_kg: 0.0,
-            gravity_m_s2: 9.81,
         }
     }
 }
@@ -338,6 +314,52 @@ const CORE_SECTIONS: [&str; 8] = [
     "extends",
 ];
 
+/// A role's table: its `plugin`, its `library` (resolved against the file that set it) and the
+/// rest, the plugin's own config.
+fn role_table(
+    path: &Path,
+    name: &str,
+    value: &Value,
+    sources: &SourceMap,
+    err_at: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<RoleTable, ConfigError> {
+    let Value::Table(t) = value else {
+        return Err(err_at(name, format!("`{name}` must be a table")));
+    };
+    let mut config = t.clone();
+    let plugin = match config.remove("plugin") {
+        Some(Value::String(s)) => s,
+        Some(_) => {
+            let key = format!("{name}.plugin");
+            return Err(err_at(&key, "`plugin` must be a string".into()));
+        }
+        None => {
+            let message = format!("[{name}] needs `plugin = \"NAME\"` (see `seebelow plugins`)");
+            return Err(err_at(name, message));
+        }
+    };
+    let library = match config.remove("library") {
+        Some(Value::String(s)) => {
+            let file = sources
+                .locate(&format!("{name}.library"))
+                .map(|l| l.file)
+                .unwrap_or_else(|| path.to_path_buf());
+            let base_dir = path.parent().unwrap_or(Path::new("."));
+            Some(file.parent().unwrap_or(base_dir).join(s))
+        }
+        Some(_) => {
+            let key = format!("{name}.library");
+            return Err(err_at(&key, "`library` must be a string".into()));
+        }
+        None => None,
+    };
+    Ok(RoleTable {
+        plugin,
+        library,
+        config,
+    })
+}
+
 impl Experiment {
     /// Loads an experiment file, following `extends`, then applies `--set` overrides.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Self, ConfigError> {
@@ -392,7 +414,6 @@ impl Experiment {
                 .map_err(|e| err_at(&format!("{name}.{}", e.key), e.message))?;
         }
 
-        let base_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let mut roles = BTreeMap::new();
         for role in Role::ALL {
             let name = role.table();
@@ -405,49 +426,7 @@ impl Experiment {
                     format!("missing the [{name}] table naming the {role} plugin"),
                 ));
             };
-            let Value::Table(t) = value else {
-                return Err(err_at(name, format!("`{name}` must be a table")));
-            };
-            let mut config = t.clone();
-            let plugin = match config.remove("plugin") {
-                Some(Value::String(s)) => s,
-                Some(_) => {
-                    return Err(err_at(
-                        &format!("{name}.plugin"),
-                        "`plugin` must be a string".into(),
-                    ));
-                }
-                None => {
-                    return Err(err_at(
-                        name,
-                        format!("[{name}] needs `plugin = \"NAME\"` (see `seebelow plugins`)"),
-                    ));
-                }
-            };
-            let library = match config.remove("library") {
-                Some(Value::String(s)) => {
-                    let file = sources
-                        .locate(&format!("{name}.library"))
-                        .map(|l| l.file)
-                        .unwrap_or_else(|| path.to_path_buf());
-                    Some(file.parent().unwrap_or(&base_dir).join(s))
-                }
-                Some(_) => {
-                    return Err(err_at(
-                        &format!("{name}.library"),
-                        "`library` must be a string".into(),
-                    ));
-                }
-                None => None,
-            };
-            roles.insert(
-                role,
-                RoleTable {
-                    plugin,
-                    library,
-                    config,
-                },
-            );
+            roles.insert(role, role_table(path, name, value, &sources, &err_at)?);
         }
         Ok(Self {
             path: path.to_path_buf(),

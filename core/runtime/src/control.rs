@@ -183,63 +183,10 @@ impl ControlLoop {
         let overruns0 = self.clock.overruns();
         self.samples.clear();
         let state = self.robot.state()?;
-        let mut input = self.input(state)?;
-        let t0 = input.t;
-        self.safety.begin_palpation(t0);
+        let input = self.input(state)?;
+        self.safety.begin_palpation(input.t);
         self.strategy.begin(&req.cell, &input)?;
-        let mut waypoints = Vec::new();
-        let mut ticks = 0u64;
-        let mut aborted = false;
-        let mut timed_out = false;
-        loop {
-            let started = Instant::now();
-            let step = match self.strategy.step(&input) {
-                Ok(step) => step,
-                Err(e) => {
-                    // The watchdog: a failing strategy leaves the robot retracted.
-                    self.safety.record(
-                        input.t,
-                        Cause::StrategyFailed {
-                            message: e.to_string(),
-                        },
-                    );
-                    self.retract(input)?;
-                    return Err(e.into());
-                }
-            };
-            let elapsed = started.elapsed().as_secs_f64();
-            if step.emit_waypoint != 0 {
-                waypoints.push(Waypoint {
-                    t: input.t,
-                    p: step.waypoint,
-                });
-            }
-            if crate::interrupt::level() >= crate::interrupt::ABORT {
-                self.safety.record(input.t, Cause::Interrupted);
-                aborted = true;
-                ticks += self.retract(input)?;
-                break;
-            }
-            let cmd = match self.safety.filter_timed(&step.command, &input, elapsed) {
-                Verdict::Pass(cmd) => cmd,
-                Verdict::Retract => {
-                    aborted = true;
-                    ticks += self.retract(input)?;
-                    break;
-                }
-            };
-            if step.status == StrategyStatus::Done {
-                break;
-            }
-            input = self.advance(&cmd)?;
-            ticks += 1;
-            if input.t - t0 >= self.max_palpation_s {
-                timed_out = true;
-                aborted = true;
-                ticks += self.retract(input)?;
-                break;
-            }
-        }
+        let run = self.run_ticks(input)?;
         let events = std::mem::take(&mut self.safety.events);
         // A non-finite command is a misbehaving plugin: the robot is retracted, the palpation is
         // recorded, and the experiment stops.
@@ -261,18 +208,78 @@ impl ControlLoop {
         observation.cell = req.cell_index;
         Ok(PalpationReport {
             observation,
-            waypoints,
+            waypoints: run.waypoints,
             safety: events,
-            ticks,
+            ticks: run.ticks,
             overruns: self.clock.overruns() - overruns0,
-            aborted,
-            timed_out,
+            aborted: run.aborted,
+            timed_out: run.timed_out,
             max_measured_force_n: self.safety.max_measured_force,
             max_commanded_force_n: self.safety.max_commanded_force,
             fatal,
             samples: std::mem::take(&mut self.samples),
         })
     }
+
+    /// The fixed-step loop of one palpation: strategy → safety stage → devices, until the
+    /// strategy is done, the safety stage retracts, the run is interrupted or time runs out.
+    fn run_ticks(&mut self, mut input: ControlInput) -> Result<TickRun, RuntimeError> {
+        let t0 = input.t;
+        let mut run = TickRun::default();
+        loop {
+            let started = Instant::now();
+            let step = match self.strategy.step(&input) {
+                Ok(step) => step,
+                Err(e) => {
+                    // The watchdog: a failing strategy leaves the robot retracted.
+                    let message = e.to_string();
+                    self.safety
+                        .record(input.t, Cause::StrategyFailed { message });
+                    self.retract(input)?;
+                    return Err(e.into());
+                }
+            };
+            let elapsed = started.elapsed().as_secs_f64();
+            if step.emit_waypoint != 0 {
+                let (t, p) = (input.t, step.waypoint);
+                run.waypoints.push(Waypoint { t, p });
+            }
+            if crate::interrupt::level() >= crate::interrupt::ABORT {
+                self.safety.record(input.t, Cause::Interrupted);
+                run.aborted = true;
+                run.ticks += self.retract(input)?;
+                return Ok(run);
+            }
+            let cmd = match self.safety.filter_timed(&step.command, &input, elapsed) {
+                Verdict::Pass(cmd) => cmd,
+                Verdict::Retract => {
+                    run.aborted = true;
+                    run.ticks += self.retract(input)?;
+                    return Ok(run);
+                }
+            };
+            if step.status == StrategyStatus::Done {
+                return Ok(run);
+            }
+            input = self.advance(&cmd)?;
+            run.ticks += 1;
+            if input.t - t0 >= self.max_palpation_s {
+                run.timed_out = true;
+                run.aborted = true;
+                run.ticks += self.retract(input)?;
+                return Ok(run);
+            }
+        }
+    }
+}
+
+/// What the tick loop of one palpation did.
+#[derive(Default)]
+struct TickRun {
+    waypoints: Vec<Waypoint>,
+    ticks: u64,
+    aborted: bool,
+    timed_out: bool,
 }
 
 /// A palpation request with its reply channel.

@@ -656,6 +656,36 @@ pub fn check_elf(bytes: &[u8]) -> Result<(), String> {
     )) {
         return Ok(());
     }
+    check_elf_header(bytes)?;
+    let len = bytes.len();
+    let phoff = u64_at(bytes, 32, "program header offset")?;
+    let phentsize = u16_at(bytes, 54, "program header entry size")?;
+    let phnum = u16_at(bytes, 56, "program header count")?;
+    check_segments(bytes, phoff, phentsize, phnum)?;
+    let shoff = u64_at(bytes, 40, "section header offset")?;
+    let shentsize = u16_at(bytes, 58, "section header entry size")?;
+    let shnum = u16_at(bytes, 60, "section header count")?;
+    if shoff != 0 {
+        if usize::from(shentsize) != elf::SHDR_SIZE {
+            return Err(format!(
+                "section header entries of {shentsize} bytes (expected {})",
+                elf::SHDR_SIZE
+            ));
+        }
+        // With more than 0xff00 sections, `e_shnum` is 0 and section 0's `sh_size` holds the count.
+        let count = if shnum == 0 {
+            table_within(len, shoff, 1, elf::SHDR_SIZE, "section header table")?;
+            u64_at(bytes, shoff as usize + 32, "section count")?
+        } else {
+            u64::from(shnum)
+        };
+        table_within(len, shoff, count, elf::SHDR_SIZE, "section header table")?;
+    }
+    Ok(())
+}
+
+/// The ELF identification and header: magic, class, byte order, type, machine.
+fn check_elf_header(bytes: &[u8]) -> Result<(), String> {
     let len = bytes.len();
     if bytes.get(..4) != Some(b"\x7fELF".as_slice()) {
         return Err(if len < 4 {
@@ -692,13 +722,12 @@ pub fn check_elf(bytes: &[u8]) -> Result<(), String> {
             "built for another machine (ELF machine {machine}, this host is {host})"
         ));
     }
-    let phoff = u64_at(bytes, 32, "program header offset")?;
-    let shoff = u64_at(bytes, 40, "section header offset")?;
-    let phentsize = u16_at(bytes, 54, "program header entry size")?;
-    let phnum = u16_at(bytes, 56, "program header count")?;
-    let shentsize = u16_at(bytes, 58, "section header entry size")?;
-    let shnum = u16_at(bytes, 60, "section header count")?;
+    Ok(())
+}
 
+/// The program header table, and every loadable segment's file image, lie within the file.
+fn check_segments(bytes: &[u8], phoff: u64, phentsize: u16, phnum: u16) -> Result<(), String> {
+    let len = bytes.len();
     if phnum == 0 {
         return Err("no program headers: nothing to load".into());
     }
@@ -734,22 +763,6 @@ pub fn check_elf(bytes: &[u8]) -> Result<(), String> {
                 ));
             }
         }
-    }
-    if shoff != 0 {
-        if usize::from(shentsize) != elf::SHDR_SIZE {
-            return Err(format!(
-                "section header entries of {shentsize} bytes (expected {})",
-                elf::SHDR_SIZE
-            ));
-        }
-        // With more than 0xff00 sections, `e_shnum` is 0 and section 0's `sh_size` holds the count.
-        let count = if shnum == 0 {
-            table_within(len, shoff, 1, elf::SHDR_SIZE, "section header table")?;
-            u64_at(bytes, shoff as usize + 32, "section count")?
-        } else {
-            u64::from(shnum)
-        };
-        table_within(len, shoff, count, elf::SHDR_SIZE, "section header table")?;
     }
     Ok(())
 }

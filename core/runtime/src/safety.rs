@@ -309,117 +309,115 @@ impl SafetyStage {
         input: &ControlInput,
         elapsed_s: f64,
     ) -> Verdict {
-        if let Some(cause) = self.check_state(input) {
+        let cause = self
+            .check_state(input)
+            .or_else(|| self.leaving_workspace(command, input))
+            .or_else(|| (elapsed_s > self.watchdog_s).then_some(Cause::Watchdog { elapsed_s }))
+            .or_else(|| (!command.is_finite()).then_some(Cause::NonFiniteCommand));
+        if let Some(cause) = cause {
             self.record(input.t, cause);
-            return Verdict::Retract;
-        }
-        // Outside the workspace only a command that brings the tip back passes.
-        let p = input.robot.pose.position;
-        if let Some(ws) = &self.workspace
-            && !ws.contains(&p)
-        {
-            let inward = ws.clamp(&p).na() - p.na();
-            let moving_out = input.robot.twist.linear.na().dot(&inward) < 0.0;
-            let returns = match command.mode {
-                CommandMode::Wrench => command.wrench.force.na().dot(&inward) > 0.0,
-                CommandMode::Pose => true,
-                CommandMode::Hold => false,
-            };
-            if moving_out || !returns {
-                self.record(
-                    input.t,
-                    Cause::Workspace {
-                        position: [p.x, p.y, p.z],
-                    },
-                );
-                return Verdict::Retract;
-            }
-        }
-        if elapsed_s > self.watchdog_s {
-            self.record(input.t, Cause::Watchdog { elapsed_s });
-            return Verdict::Retract;
-        }
-        if !command.is_finite() {
-            self.record(input.t, Cause::NonFiniteCommand);
             return Verdict::Retract;
         }
         let mut cmd = *command;
         match cmd.mode {
             CommandMode::Wrench => {
-                let limit = self.cfg.max_command_force_n;
-                let mut f = cmd.wrench.force.na();
-                let commanded = f.norm();
-                if commanded > limit {
-                    f *= limit / commanded;
-                    self.record(
-                        input.t,
-                        Cause::ForceClamped {
-                            commanded_n: commanded,
-                        },
-                    );
-                }
-                let v = input.robot.twist.linear.na();
-                let speed = v.norm();
-                let v_lim = self.cfg.max_speed_m_s;
-                if speed > v_lim {
-                    let dir = v / speed;
-                    f += dir * (-f.dot(&dir).max(0.0) - BRAKE_DAMPING * (speed - v_lim));
-                    self.record_once(
-                        input.t,
-                        Cause::SpeedLimited {
-                            speed_m_s: speed,
-                            limit_m_s: v_lim,
-                        },
-                    );
-                }
-                // In contact, the speed into the contact (against the measured reaction force)
-                // is limited much more, so that the tip cannot hit a stiff inclusion hard.
-                let reaction = input.robot.pose.orientation.na() * input.force.force.na();
-                let fr = reaction.norm();
-                if input.force.valid != 0 && fr > CONTACT_FORCE_N && fr.is_finite() {
-                    let out = reaction / fr;
-                    let pressing = -v.dot(&out);
-                    if pressing > PRESS_SPEED_M_S {
-                        f += out
-                            * ((-f.dot(&out)).max(0.0)
-                                + BRAKE_DAMPING * (pressing - PRESS_SPEED_M_S));
-                        self.record_once(
-                            input.t,
-                            Cause::SpeedLimited {
-                                speed_m_s: pressing,
-                                limit_m_s: PRESS_SPEED_M_S,
-                            },
-                        );
-                    }
-                }
-                let n = f.norm();
-                if n > limit {
-                    f *= limit / n;
-                }
+                let f = self.limit_wrench(cmd.wrench.force.na(), input);
                 cmd.wrench.force = Vec3::from(f);
                 self.max_commanded_force = self.max_commanded_force.max(f.norm());
             }
-            CommandMode::Pose => {
-                let mut target = cmd.target.position;
-                if let Some(ws) = &self.workspace {
-                    target = ws.clamp(&target);
-                }
-                let p = input.robot.pose.position.na();
-                let d = target.na() - p;
-                // A pose target within `max_speed · τ` (τ = 50 ms, a typical servo horizon)
-                // keeps the robot's own controller under the speed limit.
-                let reach = self.cfg.max_speed_m_s * 0.05;
-                if d.norm() > reach {
-                    target = Vec3::from(p + d * (reach / d.norm()));
-                }
-                if target != cmd.target.position {
-                    cmd.target.position = target;
-                    self.record_once(input.t, Cause::TargetLimited);
-                }
-            }
+            CommandMode::Pose => self.limit_pose(&mut cmd, input),
             CommandMode::Hold => {}
         }
         Verdict::Pass(cmd)
+    }
+
+    /// Outside the workspace only a command that brings the tip back passes: the cause when
+    /// this one does not.
+    fn leaving_workspace(&self, command: &RobotCommand, input: &ControlInput) -> Option<Cause> {
+        let p = input.robot.pose.position;
+        let ws = self.workspace.as_ref().filter(|ws| !ws.contains(&p))?;
+        let inward = ws.clamp(&p).na() - p.na();
+        let moving_out = input.robot.twist.linear.na().dot(&inward) < 0.0;
+        let returns = match command.mode {
+            CommandMode::Wrench => command.wrench.force.na().dot(&inward) > 0.0,
+            CommandMode::Pose => true,
+            CommandMode::Hold => false,
+        };
+        (moving_out || !returns).then_some(Cause::Workspace {
+            position: [p.x, p.y, p.z],
+        })
+    }
+
+    /// A wrench command's force within f_adm and the speed limits (rules 3 and 4).
+    fn limit_wrench(
+        &mut self,
+        mut f: nalgebra::Vector3<f64>,
+        input: &ControlInput,
+    ) -> nalgebra::Vector3<f64> {
+        let limit = self.cfg.max_command_force_n;
+        let commanded = f.norm();
+        if commanded > limit {
+            f *= limit / commanded;
+            let commanded_n = commanded;
+            self.record(input.t, Cause::ForceClamped { commanded_n });
+        }
+        let v = input.robot.twist.linear.na();
+        let speed = v.norm();
+        let v_lim = self.cfg.max_speed_m_s;
+        if speed > v_lim {
+            let dir = v / speed;
+            f += dir * (-f.dot(&dir).max(0.0) - BRAKE_DAMPING * (speed - v_lim));
+            self.record_once(
+                input.t,
+                Cause::SpeedLimited {
+                    speed_m_s: speed,
+                    limit_m_s: v_lim,
+                },
+            );
+        }
+        // In contact, the speed into the contact (against the measured reaction force) is
+        // limited much more, so that the tip cannot hit a stiff inclusion hard.
+        let reaction = input.robot.pose.orientation.na() * input.force.force.na();
+        let fr = reaction.norm();
+        if input.force.valid != 0 && fr > CONTACT_FORCE_N && fr.is_finite() {
+            let out = reaction / fr;
+            let pressing = -v.dot(&out);
+            if pressing > PRESS_SPEED_M_S {
+                f += out * ((-f.dot(&out)).max(0.0) + BRAKE_DAMPING * (pressing - PRESS_SPEED_M_S));
+                self.record_once(
+                    input.t,
+                    Cause::SpeedLimited {
+                        speed_m_s: pressing,
+                        limit_m_s: PRESS_SPEED_M_S,
+                    },
+                );
+            }
+        }
+        let n = f.norm();
+        if n > limit {
+            f *= limit / n;
+        }
+        f
+    }
+
+    /// A pose target inside the workspace and within the speed limit's reach (rule 5).
+    fn limit_pose(&mut self, cmd: &mut RobotCommand, input: &ControlInput) {
+        let mut target = cmd.target.position;
+        if let Some(ws) = &self.workspace {
+            target = ws.clamp(&target);
+        }
+        let p = input.robot.pose.position.na();
+        let d = target.na() - p;
+        // A pose target within `max_speed · τ` (τ = 50 ms, a typical servo horizon) keeps the
+        // robot's own controller under the speed limit.
+        let reach = self.cfg.max_speed_m_s * 0.05;
+        if d.norm() > reach {
+            target = Vec3::from(p + d * (reach / d.norm()));
+        }
+        if target != cmd.target.position {
+            cmd.target.position = target;
+            self.record_once(input.t, Cause::TargetLimited);
+        }
     }
 
     /// The command that backs the tip off along the tool axis from `from` by the full

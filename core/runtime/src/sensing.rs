@@ -1,13 +1,16 @@
-//! The core sensing path: load-cell calibration applied before any strategy sees a force.
+//! The core sensing stage: load-cell calibration applied before any strategy sees a force.
 //!
 //! With `[sensing] gravity_compensation = true` every valid sample goes through the paper's
 //! two-step compensation ([`seebelow_control::gravity`]): offset removal, then removal of the
-//! tip's weight in the inertial frame using the IMU orientation.
+//! tip's weight in the inertial frame using the IMU orientation. The `[sensing]` table is that
+//! module's [`GravityConfig`], declared once there; the runtime adds only its trust ceilings
+//! (`crate::validate`).
 
-use seebelow_control::gravity::{GravityCompensator, GravityConfig};
+use seebelow_control::gravity::{GravityCompensator, GravityConfig, GravityError};
 use seebelow_sdk::ForceSample;
 
-use crate::config::SensingSection;
+/// `[sensing]`: the load-cell calibration (the control library's [`GravityConfig`]).
+pub type SensingSection = GravityConfig;
 
 /// Load-cell calibration for one trial.
 #[derive(Clone, Debug)]
@@ -17,26 +20,12 @@ pub struct Sensing {
 
 impl Sensing {
     /// Calibration from config; fails naming the `[sensing]` key that is out of range.
-    pub fn new(cfg: &SensingSection) -> Result<Self, (String, String)> {
-        if !cfg.gravity_compensation {
-            return Ok(Self { compensator: None });
-        }
-        let gc = GravityConfig {
-            offset: cfg.offset_n,
-            tip_mass: cfg.tip_mass_kg,
-            g: cfg.gravity_m_s2,
+    pub fn new(cfg: &SensingSection) -> Result<Self, GravityError> {
+        let compensator = match cfg.gravity_compensation {
+            true => Some(GravityCompensator::new(*cfg)?),
+            false => None,
         };
-        let compensator = GravityCompensator::new(gc).map_err(|e| {
-            let key = match e.to_string() {
-                s if s.contains("tip_mass") => "sensing.tip_mass_kg",
-                s if s.contains("offset") => "sensing.offset_n",
-                _ => "sensing.gravity_m_s2",
-            };
-            (key.to_string(), e.to_string())
-        })?;
-        Ok(Self {
-            compensator: Some(compensator),
-        })
+        Ok(Self { compensator })
     }
 
     /// The calibrated sample (unchanged when compensation is off or the sample is a dropout).

@@ -279,7 +279,8 @@ impl Trial<'_> {
     ) -> Result<Control, RuntimeError> {
         let exp = self.exp;
         // Validated when the config was loaded.
-        let sensing = Sensing::new(&exp.sensing).map_err(|(_, m)| RuntimeError::Internal(m))?;
+        let sensing =
+            Sensing::new(&exp.sensing).map_err(|e| RuntimeError::Internal(e.to_string()))?;
         let dt = 1.0 / exp.control.rate_hz;
         let clock: Box<dyn Clock> = match exp.experiment.clock {
             ClockMode::Virtual => Box::new(VirtualClock::new(dt)),

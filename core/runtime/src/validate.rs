@@ -5,6 +5,8 @@
 //! a limit, never lift it past a ceiling or switch it off (NaN, ∞, 0 or a negative value are all
 //! errors, not "no limit").
 
+use seebelow_control::gravity::GravityError;
+
 use crate::config::{
     ControlSection, EvaluationSection, ExperimentSection, RecorderSection, SafetySection,
     SensingSection,
@@ -208,16 +210,14 @@ impl Validate for SensingSection {
         }
         within("tip_mass_kg", self.tip_mass_kg, (0.0, 10.0), "kg")?;
         within("gravity_m_s2", self.gravity_m_s2, (9.7, 9.9), "m/s²")?;
-        crate::sensing::Sensing::new(self)
-            .map(|_| ())
-            .map_err(|(key, message)| Invalid {
-                key: match key.as_str() {
-                    "sensing.tip_mass_kg" => "tip_mass_kg",
-                    "sensing.offset_n" => "offset_n",
-                    _ => "gravity_m_s2",
-                },
-                message,
-            })
+        // The calibration's own checks, by the keys it declares.
+        SensingSection::validate(self).map_err(|e| match e {
+            GravityError::Config { key, message } => Invalid { key, message },
+            e => Invalid {
+                key: "gravity_compensation",
+                message: e.to_string(),
+            },
+        })
     }
 }
 

@@ -2,7 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use plotters::prelude::*;
+use seebelow_plots::plotters::coord::Shift;
+use seebelow_plots::plotters::prelude::*;
 use serde_json::json;
 
 use crate::cem::{self, Trained};
@@ -35,10 +36,9 @@ pub fn plot_curve(path: &Path, trained: &Trained, trained_reward: Reward) -> Tra
         .fold(1.0f64, f64::min);
     let hi = gens.iter().map(|g| g.best_reward).fold(0.0f64, f64::max);
     let (y0, y1) = ((lo - 0.05).max(0.0), (hi + 0.05).min(1.05).max(lo + 0.1));
-    let draw = || -> Result<(), String> {
-        let root = BitMapBackend::new(path, (1000, 620)).into_drawing_area();
+    let draw = |root: &DrawingArea<BitMapBackend<'_>, Shift>| -> Result<(), String> {
         root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(
                 format!(
                     "rl sampler training (CEM, {} episodes, {:.0} s wall)",
@@ -95,10 +95,9 @@ pub fn plot_curve(path: &Path, trained: &Trained, trained_reward: Reward) -> Tra
             .label_font(("sans-serif", 15))
             .position(SeriesLabelPosition::LowerRight)
             .draw()
-            .map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())
+            .map_err(|e| e.to_string())
     };
-    draw().map_err(|e| TrainError::Plot(format!("{}: {e}", path.display())))
+    seebelow_plots::render(path, (1000, 620), draw).map_err(|e| TrainError::Plot(e.to_string()))
 }
 
 /// Writes the weights, the plot and the reports into `out`; returns the weights file.

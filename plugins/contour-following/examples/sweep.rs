@@ -27,9 +27,10 @@ fn main() {
     let mut robot = SimRobot::new(rc, &ctx).unwrap();
     let mut cell = SimLoadCell::new(LoadCellConfig::default(), &ctx).unwrap();
     let comp = GravityCompensator::new(GravityConfig {
-        offset: [0.03, -0.02, 0.8],
-        tip_mass: 0.05,
-        g: 9.80665,
+        gravity_compensation: true,
+        offset_n: [0.03, -0.02, 0.8],
+        tip_mass_kg: 0.05,
+        gravity_m_s2: 9.80665,
     })
     .unwrap();
     let contour = std::env::args().nth(1).is_some_and(|a| a == "contour");

@@ -31,6 +31,8 @@ use rerun::{
 };
 use seebelow_sdk::*;
 
+use crate::control::PalpationReport;
+
 use super::{Cloud, Record, Sink, Surface};
 use crate::error::RuntimeError;
 
@@ -143,6 +145,108 @@ impl RerunSink {
                 .with_albedo_factor(rerun::Rgba32::from(color.to_array())),
         )
     }
+
+    /// The surface grid: its valid cells and their normals.
+    fn grid(&mut self, grid: &Grid) -> Result<(), RuntimeError> {
+        self.spacing_m = grid.info.dx.min(grid.info.dy);
+        if !(self.spacing_m.is_finite() && self.spacing_m > 0.0) {
+            self.spacing_m = 0.002;
+        }
+        self.cells = grid
+            .cells
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|(_, c)| c.valid != 0)
+            .collect();
+        let half = self.spacing_m * 0.5;
+        self.at(self.palpations, self.sim_time_s);
+        self.log(
+            "world/grid",
+            &Points3D::new(self.cells.iter().map(|(_, c)| p3(&c.point)))
+                .with_colors([Color::from_rgb(90, 90, 90)])
+                .with_radii([(self.spacing_m * 0.1) as f32]),
+        )?;
+        self.log(
+            "world/grid/normals",
+            &Arrows3D::from_vectors(self.cells.iter().map(|(_, c)| {
+                [
+                    (c.normal.x * half) as f32,
+                    (c.normal.y * half) as f32,
+                    (c.normal.z * half) as f32,
+                ]
+            }))
+            .with_origins(self.cells.iter().map(|(_, c)| p3(&c.point)))
+            .with_colors([Color::from_rgb(120, 120, 200)]),
+        )
+    }
+
+    /// One palpation: its trajectory, contact point and scalars.
+    fn palpation(&mut self, number: u32, report: &PalpationReport) -> Result<(), RuntimeError> {
+        let o = &report.observation;
+        let color = if o.hit != 0 { hit() } else { miss() };
+        let base = format!("world/palpations/{number}");
+        for w in &report.waypoints {
+            self.at(number, w.t);
+            self.log(
+                "world/probe",
+                &Points3D::new([p3(&w.p)])
+                    .with_colors([color])
+                    .with_radii([(self.spacing_m * 0.3) as f32]),
+            )?;
+        }
+        let end = match report.waypoints.last() {
+            Some(w) if w.t.is_finite() => w.t.max(self.sim_time_s),
+            _ => self.sim_time_s + o.duration.max(0.0),
+        };
+        if end.is_finite() {
+            self.sim_time_s = end;
+        }
+        self.at(number, self.sim_time_s);
+        self.log(
+            &format!("{base}/trajectory"),
+            &LineStrips3D::new([report.waypoints.iter().map(|w| p3(&w.p))])
+                .with_colors([color])
+                .with_radii([(self.spacing_m * 0.05) as f32]),
+        )?;
+        self.log(
+            &format!("{base}/contact"),
+            &Points3D::new([p3(&o.contact)])
+                .with_colors([color])
+                .with_radii([(self.spacing_m * 0.3) as f32]),
+        )?;
+        self.log("plots/stiffness_n_per_m", &Scalars::single(o.stiffness))?;
+        self.log("plots/max_force_n", &Scalars::single(o.max_force))?;
+        self.palpations = self.palpations.max(number + 1);
+        Ok(())
+    }
+
+    /// An estimate: the valid cells coloured by p_tumor.
+    fn estimate(
+        &mut self,
+        palpations: u32,
+        estimate: &[CellEstimate],
+        history: bool,
+    ) -> Result<(), RuntimeError> {
+        // After every palpation: at that palpation; the final one: at the end (N).
+        let step = if history {
+            palpations.saturating_sub(1)
+        } else {
+            palpations
+        };
+        self.at(step, self.sim_time_s);
+        let cells: Vec<_> = self
+            .cells
+            .iter()
+            .filter_map(|(i, c)| estimate.get(*i).map(|e| (c, e)))
+            .collect();
+        self.log(
+            "world/estimate",
+            &Points3D::new(cells.iter().map(|(c, _)| p3(&c.point)))
+                .with_colors(cells.iter().map(|(_, e)| ramp(e.p_tumor)))
+                .with_radii([(self.spacing_m * 0.35) as f32]),
+        )
+    }
 }
 
 impl Sink for RerunSink {
@@ -177,105 +281,13 @@ impl Sink for RerunSink {
                 self.at(self.palpations, self.sim_time_s);
                 self.mesh(&format!("world/{}", surface.stem()), mesh, color)
             }
-            Record::Grid(grid) => {
-                self.spacing_m = grid.info.dx.min(grid.info.dy);
-                if !(self.spacing_m.is_finite() && self.spacing_m > 0.0) {
-                    self.spacing_m = 0.002;
-                }
-                self.cells = grid
-                    .cells
-                    .iter()
-                    .copied()
-                    .enumerate()
-                    .filter(|(_, c)| c.valid != 0)
-                    .collect();
-                let half = self.spacing_m * 0.5;
-                self.at(self.palpations, self.sim_time_s);
-                self.log(
-                    "world/grid",
-                    &Points3D::new(self.cells.iter().map(|(_, c)| p3(&c.point)))
-                        .with_colors([Color::from_rgb(90, 90, 90)])
-                        .with_radii([(self.spacing_m * 0.1) as f32]),
-                )?;
-                self.log(
-                    "world/grid/normals",
-                    &Arrows3D::from_vectors(self.cells.iter().map(|(_, c)| {
-                        [
-                            (c.normal.x * half) as f32,
-                            (c.normal.y * half) as f32,
-                            (c.normal.z * half) as f32,
-                        ]
-                    }))
-                    .with_origins(self.cells.iter().map(|(_, c)| p3(&c.point)))
-                    .with_colors([Color::from_rgb(120, 120, 200)]),
-                )
-            }
-            Record::Palpation {
-                number,
-                cell: _,
-                report,
-            } => {
-                let o = &report.observation;
-                let color = if o.hit != 0 { hit() } else { miss() };
-                let base = format!("world/palpations/{number}");
-                for w in &report.waypoints {
-                    self.at(*number, w.t);
-                    self.log(
-                        "world/probe",
-                        &Points3D::new([p3(&w.p)])
-                            .with_colors([color])
-                            .with_radii([(self.spacing_m * 0.3) as f32]),
-                    )?;
-                }
-                let end = match report.waypoints.last() {
-                    Some(w) if w.t.is_finite() => w.t.max(self.sim_time_s),
-                    _ => self.sim_time_s + o.duration.max(0.0),
-                };
-                if end.is_finite() {
-                    self.sim_time_s = end;
-                }
-                self.at(*number, self.sim_time_s);
-                self.log(
-                    &format!("{base}/trajectory"),
-                    &LineStrips3D::new([report.waypoints.iter().map(|w| p3(&w.p))])
-                        .with_colors([color])
-                        .with_radii([(self.spacing_m * 0.05) as f32]),
-                )?;
-                self.log(
-                    &format!("{base}/contact"),
-                    &Points3D::new([p3(&o.contact)])
-                        .with_colors([color])
-                        .with_radii([(self.spacing_m * 0.3) as f32]),
-                )?;
-                self.log("plots/stiffness_n_per_m", &Scalars::single(o.stiffness))?;
-                self.log("plots/max_force_n", &Scalars::single(o.max_force))?;
-                self.palpations = self.palpations.max(number + 1);
-                Ok(())
-            }
+            Record::Grid(grid) => self.grid(grid),
+            Record::Palpation { number, report, .. } => self.palpation(*number, report),
             Record::Estimate {
                 palpations,
                 estimate,
                 history,
-            } => {
-                // After every palpation: at that palpation; the final one: at the end (N).
-                let step = if *history {
-                    palpations.saturating_sub(1)
-                } else {
-                    *palpations
-                };
-                self.at(step, self.sim_time_s);
-                let cells: Vec<_> = self
-                    .cells
-                    .iter()
-                    .filter_map(|(i, c)| estimate.get(*i).map(|e| (c, e)))
-                    .collect();
-                self.log(
-                    "world/estimate",
-                    &Points3D::new(cells.iter().map(|(c, _)| p3(&c.point)))
-                        .with_colors(cells.iter().map(|(_, e)| ramp(e.p_tumor)))
-                        .with_radii([(self.spacing_m * 0.35) as f32]),
-                )
-            }
+            } => self.estimate(*palpations, estimate, *history),
             Record::Summary(v) => {
                 self.at(self.palpations, self.sim_time_s);
                 let text = serde_json::to_string_pretty(v).unwrap_or_default();

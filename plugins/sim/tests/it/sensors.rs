@@ -71,9 +71,10 @@ fn contact_force_reads_as_compression_along_the_probe() {
     let f_env = w.snapshot().unwrap().contact.force;
     let s = cell.read(0.0).unwrap();
     let comp = GravityCompensator::new(seebelow_control::gravity::GravityConfig {
-        offset: [0.03, -0.02, 0.8],
-        tip_mass: 0.05,
-        g: 9.80665,
+        gravity_compensation: true,
+        offset_n: [0.03, -0.02, 0.8],
+        tip_mass_kg: 0.05,
+        gravity_m_s2: 9.80665,
     })
     .unwrap();
     let f = comp.compensate(&s).force;
@@ -167,10 +168,10 @@ fn gravity_compensation_holds_through_many_orientations() {
         calib.extend((0..200).map(|_| read(&mut cell)));
     }
     let est = calibrate(&calib, cfg.gravity).unwrap();
-    assert!((est.tip_mass - cfg.tip_mass).abs() < 1e-3, "{est:?}");
+    assert!((est.tip_mass_kg - cfg.tip_mass).abs() < 1e-3, "{est:?}");
     let offset = Vector3::new(cfg.bias[0], cfg.bias[1], cfg.bias[2] + cfg.z_offset);
     assert!(
-        (Vector3::from(est.offset) - offset).norm() < 5e-3,
+        (Vector3::from(est.offset_n) - offset).norm() < 5e-3,
         "{est:?}"
     );
     let comp = GravityCompensator::new(est).unwrap();
