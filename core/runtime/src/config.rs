@@ -9,8 +9,12 @@ use seebelow_sdk::Role;
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
+pub use crate::control::ControlSection;
 use crate::error::{ConfigError, Location};
+pub use crate::recorder::RecorderSection;
+pub use crate::safety::SafetySection;
 pub use crate::sensing::SensingSection;
+pub use crate::trial::EvaluationSection;
 use crate::validate::Validate;
 
 /// How the experiment clock runs.
@@ -66,32 +70,6 @@ pub struct Reference {
     pub palpations: Option<u32>,
 }
 
-/// `[evaluation]`: how reconstructions are scored against the world's ground truth.
-#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct EvaluationSection {
-    /// F-score radius r (m).
-    pub radius_m: f64,
-    /// Points sampled uniformly by area from each surface.
-    pub samples: usize,
-    /// Seed of the sampling.
-    pub seed: u64,
-    /// Tip-to-tumor offset (m) to correct in a second, separately reported reconstruction
-    /// (the reconstructor's `offset_correction_m`); 0: raw only.
-    pub offset_correction_m: f64,
-}
-
-impl Default for EvaluationSection {
-    fn default() -> Self {
-        Self {
-            radius_m: 0.003,
-            samples: 10_000,
-            seed: 0,
-            offset_correction_m: 0.0,
-        }
-    }
-}
-
 fn one() -> u32 {
     1
 }
@@ -105,99 +83,11 @@ pub struct PluginsSection {
     pub paths: Vec<String>,
 }
 
-/// `[control]`: the fixed-step control loop.
-#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct ControlSection {
-    /// Control rate (Hz).
-    pub rate_hz: f64,
-    /// Longest a palpation may take before the runtime ends it (s, experiment clock).
-    pub max_palpation_s: f64,
-    /// Palpations in a row the safety stage may abort (or that time out) before the trial
-    /// fails: a trial whose every palpation is aborted has not measured anything (an ROI off
-    /// the scanned surface, a strategy that cannot reach the cells).
-    pub max_consecutive_aborts: u32,
-}
-
-impl Default for ControlSection {
-    fn default() -> Self {
-        Self {
-            rate_hz: 1000.0,
-            max_palpation_s: 30.0,
-            max_consecutive_aborts: 5,
-        }
-    }
-}
-
-/// `[safety]`: limits the runtime's safety stage enforces on every command.
-#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct SafetySection {
-    /// Largest commanded force (N), the admissible force f_adm.
-    pub max_command_force_n: f64,
-    /// Measured contact force above which the robot is retracted at once (N).
-    pub hard_force_limit_n: f64,
-    /// Largest tip speed (m/s); faster commands are scaled down.
-    pub max_speed_m_s: f64,
-    /// Distance the tip backs off along the tool axis when retracting (m).
-    pub retract_distance_m: f64,
-    /// Margin added around the ROI box to form the allowed workspace (m).
-    pub workspace_margin_m: f64,
-    /// Longest a force-sensor dropout may last before the robot is retracted (s).
-    pub sensor_timeout_s: f64,
-    /// Wall-clock budget of one strategy tick (s): a slower tick retracts the robot (watchdog).
-    pub watchdog_s: f64,
-}
-
-impl Default for SafetySection {
-    fn default() -> Self {
-        Self {
-            max_command_force_n: 10.0,
-            hard_force_limit_n: 15.0,
-            max_speed_m_s: 0.1,
-            retract_distance_m: 0.02,
-            workspace_margin_m: 0.03,
-            sensor_timeout_s: 0.05,
-            watchdog_s: crate::safety::DEFAULT_WATCHDOG_S,
-        }
-    }
-}
-
-/// `[recorder]`: what the recorder writes.
-#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct RecorderSection {
-    /// Draw PNG plots (sampler estimate, trajectories) at the end of each trial.
-    pub plots: bool,
-    /// Record contour/probing waypoints.
-    pub waypoints: bool,
-    /// Write the sampler's estimate after every palpation (`estimates.csv`), not only at the end.
-    pub estimate_every_palpation: bool,
-    /// Also write a Rerun recording of each trial (`recording.rrd`: scan, grid, ground truth,
-    /// palpation trajectories, estimates, reconstruction; needs the `rerun` cargo feature).
-    pub rerun: bool,
-    /// Also write an MCAP recording of each trial (`recording.mcap`, Foxglove schemas: scan,
-    /// grid, tip pose and force at the control rate, waypoints, estimates, meshes).
-    pub mcap: bool,
-}
-
 /// True when this build has the `rerun` feature (Rerun recordings).
 pub const RERUN_SUPPORTED: bool = cfg!(feature = "rerun");
 
 /// Why `[recorder] rerun = true` is refused by a build without the `rerun` feature.
 pub const NO_RERUN: &str = "this seebelow was built without Rerun support; rebuild with `cargo build --release -p seebelow-cli --features rerun`";
-
-impl Default for RecorderSection {
-    fn default() -> Self {
-        Self {
-            plots: true,
-            waypoints: true,
-            estimate_every_palpation: false,
-            rerun: false,
-            mcap: false,
-        }
-    }
-}
 
 /// A role table: the plugin's name, optionally its library, and the plugin's own config.
 #[derive(Clone, Debug, PartialEq)]

@@ -16,6 +16,9 @@ use crate::error::{CallError, RuntimeError};
 use crate::plugin::{ForceSensorHandle, RobotHandle, StrategyHandle};
 use crate::safety::{Cause, SafetyEvent, SafetyStage, Verdict};
 use crate::sensing::Sensing;
+use crate::validate::{Invalid, Validate, ceiling, count_up_to, positive_up_to, within};
+use schemars::JsonSchema;
+use serde::Deserialize;
 
 /// A recorded trajectory waypoint.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -313,4 +316,48 @@ pub fn spawn(mut control: ControlLoop, name: String) -> Result<ControlThread, Ru
         })
         .map_err(|e| RuntimeError::Internal(format!("cannot start the control thread: {e}")))?;
     Ok(ControlThread { jobs: tx, handle })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Config
+
+/// `[control]`: the fixed-step control loop.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlSection {
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// Longest a palpation may take before the runtime ends it (s, experiment clock).
+    pub max_palpation_s: f64,
+    /// Palpations in a row the safety stage may abort (or that time out) before the trial
+    /// fails: a trial whose every palpation is aborted has not measured anything (an ROI off
+    /// the scanned surface, a strategy that cannot reach the cells).
+    pub max_consecutive_aborts: u32,
+}
+
+impl Default for ControlSection {
+    fn default() -> Self {
+        Self {
+            rate_hz: 1000.0,
+            max_palpation_s: 30.0,
+            max_consecutive_aborts: 5,
+        }
+    }
+}
+
+impl Validate for ControlSection {
+    fn validate(&self) -> Result<(), Invalid> {
+        within("rate_hz", self.rate_hz, ceiling::RATE_HZ, "Hz")?;
+        positive_up_to(
+            "max_palpation_s",
+            self.max_palpation_s,
+            ceiling::PALPATION_S,
+            "s",
+        )?;
+        count_up_to(
+            "max_consecutive_aborts",
+            self.max_consecutive_aborts,
+            ceiling::CONSECUTIVE_ABORTS,
+        )
+    }
 }

@@ -22,8 +22,9 @@
 use seebelow_sdk::*;
 use serde::Serialize;
 
-use crate::config::SafetySection;
-use crate::validate::Validate;
+use crate::validate::{Invalid, Validate, ceiling, positive_up_to, within};
+use schemars::JsonSchema;
+use serde::Deserialize;
 
 /// Measured force (N) above which the tip counts as in contact for the speed limit.
 pub const CONTACT_FORCE_N: f64 = 1.0;
@@ -647,5 +648,93 @@ mod tests {
         };
         let c = s.retract_command(&from);
         assert!((c.target.position.x - 0.02).abs() < 1e-12);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Config
+
+/// `[safety]`: limits the runtime's safety stage enforces on every command.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetySection {
+    /// Largest commanded force (N), the admissible force f_adm.
+    pub max_command_force_n: f64,
+    /// Measured contact force above which the robot is retracted at once (N).
+    pub hard_force_limit_n: f64,
+    /// Largest tip speed (m/s); faster commands are scaled down.
+    pub max_speed_m_s: f64,
+    /// Distance the tip backs off along the tool axis when retracting (m).
+    pub retract_distance_m: f64,
+    /// Margin added around the ROI box to form the allowed workspace (m).
+    pub workspace_margin_m: f64,
+    /// Longest a force-sensor dropout may last before the robot is retracted (s).
+    pub sensor_timeout_s: f64,
+    /// Wall-clock budget of one strategy tick (s): a slower tick retracts the robot (watchdog).
+    pub watchdog_s: f64,
+}
+
+impl Default for SafetySection {
+    fn default() -> Self {
+        Self {
+            max_command_force_n: 10.0,
+            hard_force_limit_n: 15.0,
+            max_speed_m_s: 0.1,
+            retract_distance_m: 0.02,
+            workspace_margin_m: 0.03,
+            sensor_timeout_s: 0.05,
+            watchdog_s: crate::safety::DEFAULT_WATCHDOG_S,
+        }
+    }
+}
+
+impl Validate for SafetySection {
+    fn validate(&self) -> Result<(), Invalid> {
+        positive_up_to(
+            "hard_force_limit_n",
+            self.hard_force_limit_n,
+            ceiling::FORCE_N,
+            "N",
+        )?;
+        positive_up_to(
+            "max_command_force_n",
+            self.max_command_force_n,
+            ceiling::FORCE_N,
+            "N",
+        )?;
+        if self.max_command_force_n > self.hard_force_limit_n {
+            return Err(Invalid {
+                key: "max_command_force_n",
+                message: format!(
+                    "`max_command_force_n` = {} N is above `hard_force_limit_n` = {} N: the command limit must not exceed the hard limit",
+                    self.max_command_force_n, self.hard_force_limit_n
+                ),
+            });
+        }
+        positive_up_to(
+            "max_speed_m_s",
+            self.max_speed_m_s,
+            ceiling::SPEED_M_S,
+            "m/s",
+        )?;
+        within(
+            "retract_distance_m",
+            self.retract_distance_m,
+            ceiling::RETRACT_M,
+            "m",
+        )?;
+        positive_up_to(
+            "workspace_margin_m",
+            self.workspace_margin_m,
+            ceiling::WORKSPACE_MARGIN_M,
+            "m",
+        )?;
+        positive_up_to(
+            "sensor_timeout_s",
+            self.sensor_timeout_s,
+            ceiling::SENSOR_TIMEOUT_S,
+            "s",
+        )?;
+        positive_up_to("watchdog_s", self.watchdog_s, ceiling::WATCHDOG_S, "s")
     }
 }

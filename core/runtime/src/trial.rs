@@ -29,6 +29,9 @@ use crate::resolve::{Plugins, Resolved, check_grid, config_or_call, create_plugi
 use crate::safety::{SafetyStage, Workspace};
 use crate::seeds::trial_seed;
 use crate::sensing::Sensing;
+use crate::validate::{Invalid, Validate, ceiling, count_up_to, positive_up_to, show};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
 /// Runs one trial into `dir` on its own actor system.
 pub fn run_trial(
@@ -581,4 +584,53 @@ fn score(exp: &Experiment, mesh: &Mesh, gt: &Mesh) -> Result<Evaluation, Runtime
         });
     }
     evaluate(mesh, gt, &params).map_err(|e| RuntimeError::Internal(format!("evaluation: {e}")))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Config
+
+/// `[evaluation]`: how reconstructions are scored against the world's ground truth.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationSection {
+    /// F-score radius r (m).
+    pub radius_m: f64,
+    /// Points sampled uniformly by area from each surface.
+    pub samples: usize,
+    /// Seed of the sampling.
+    pub seed: u64,
+    /// Tip-to-tumor offset (m) to correct in a second, separately reported reconstruction
+    /// (the reconstructor's `offset_correction_m`); 0: raw only.
+    pub offset_correction_m: f64,
+}
+
+impl Default for EvaluationSection {
+    fn default() -> Self {
+        Self {
+            radius_m: 0.003,
+            samples: 10_000,
+            seed: 0,
+            offset_correction_m: 0.0,
+        }
+    }
+}
+
+impl Validate for EvaluationSection {
+    fn validate(&self) -> Result<(), Invalid> {
+        positive_up_to("radius_m", self.radius_m, ceiling::RADIUS_M, "m")?;
+        count_up_to("samples", self.samples, ceiling::SAMPLES)?;
+        if !(self.offset_correction_m.is_finite()
+            && (0.0..=ceiling::RADIUS_M).contains(&self.offset_correction_m))
+        {
+            return Err(Invalid {
+                key: "offset_correction_m",
+                message: format!(
+                    "`offset_correction_m` = {} is out of range: must be finite, in [0, {}] m",
+                    show(self.offset_correction_m),
+                    ceiling::RADIUS_M
+                ),
+            });
+        }
+        Ok(())
+    }
 }

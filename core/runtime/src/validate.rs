@@ -1,5 +1,9 @@
 //! Validation of the core config sections: every value finite and in its allowed range, and the
 //! combinations that must agree, checked before anything moves (by `check` and `run` alike).
+//! This module holds the trait, the range checks and the ceilings; each section's
+//! [`Validate`] impl sits next to its type, with the stage that uses it (`[control]` in
+//! `control`, `[safety]` in `safety`, `[sensing]` in `validate` over the control library's
+//! type, `[recorder]` in `recorder`, `[evaluation]` in `trial`).
 //!
 //! The safety ranges are ceilings compiled into the runtime ([`ceiling`]): a config may tighten
 //! a limit, never lift it past a ceiling or switch it off (NaN, ∞, 0 or a negative value are all
@@ -7,10 +11,7 @@
 
 use seebelow_control::gravity::GravityError;
 
-use crate::config::{
-    ControlSection, EvaluationSection, ExperimentSection, RecorderSection, SafetySection,
-    SensingSection,
-};
+use crate::config::{ExperimentSection, SensingSection};
 
 /// The ranges no config can leave: the runtime's own ceilings on the safety limits, the control
 /// rate and the sizes of a run (SI units).
@@ -60,7 +61,7 @@ pub trait Validate {
     fn validate(&self) -> Result<(), Invalid>;
 }
 
-fn show(v: f64) -> String {
+pub(crate) fn show(v: f64) -> String {
     if v.is_nan() {
         "NaN".into()
     } else {
@@ -69,7 +70,12 @@ fn show(v: f64) -> String {
 }
 
 /// Requires `lo < v ≤ hi` (finite).
-fn positive_up_to(key: &'static str, v: f64, hi: f64, unit: &str) -> Result<(), Invalid> {
+pub(crate) fn positive_up_to(
+    key: &'static str,
+    v: f64,
+    hi: f64,
+    unit: &str,
+) -> Result<(), Invalid> {
     if v.is_finite() && v > 0.0 && v <= hi {
         return Ok(());
     }
@@ -83,7 +89,12 @@ fn positive_up_to(key: &'static str, v: f64, hi: f64, unit: &str) -> Result<(), 
 }
 
 /// Requires `lo ≤ v ≤ hi` (finite).
-fn within(key: &'static str, v: f64, (lo, hi): (f64, f64), unit: &str) -> Result<(), Invalid> {
+pub(crate) fn within(
+    key: &'static str,
+    v: f64,
+    (lo, hi): (f64, f64),
+    unit: &str,
+) -> Result<(), Invalid> {
     if v.is_finite() && v >= lo && v <= hi {
         return Ok(());
     }
@@ -97,7 +108,7 @@ fn within(key: &'static str, v: f64, (lo, hi): (f64, f64), unit: &str) -> Result
 }
 
 /// Requires `1 ≤ n ≤ hi`.
-fn count_up_to<T: PartialOrd + From<u8> + std::fmt::Display>(
+pub(crate) fn count_up_to<T: PartialOrd + From<u8> + std::fmt::Display>(
     key: &'static str,
     n: T,
     hi: T,
@@ -122,74 +133,6 @@ impl Validate for ExperimentSection {
             });
         }
         Ok(())
-    }
-}
-
-impl Validate for ControlSection {
-    fn validate(&self) -> Result<(), Invalid> {
-        within("rate_hz", self.rate_hz, ceiling::RATE_HZ, "Hz")?;
-        positive_up_to(
-            "max_palpation_s",
-            self.max_palpation_s,
-            ceiling::PALPATION_S,
-            "s",
-        )?;
-        count_up_to(
-            "max_consecutive_aborts",
-            self.max_consecutive_aborts,
-            ceiling::CONSECUTIVE_ABORTS,
-        )
-    }
-}
-
-impl Validate for SafetySection {
-    fn validate(&self) -> Result<(), Invalid> {
-        positive_up_to(
-            "hard_force_limit_n",
-            self.hard_force_limit_n,
-            ceiling::FORCE_N,
-            "N",
-        )?;
-        positive_up_to(
-            "max_command_force_n",
-            self.max_command_force_n,
-            ceiling::FORCE_N,
-            "N",
-        )?;
-        if self.max_command_force_n > self.hard_force_limit_n {
-            return Err(Invalid {
-                key: "max_command_force_n",
-                message: format!(
-                    "`max_command_force_n` = {} N is above `hard_force_limit_n` = {} N: the command limit must not exceed the hard limit",
-                    self.max_command_force_n, self.hard_force_limit_n
-                ),
-            });
-        }
-        positive_up_to(
-            "max_speed_m_s",
-            self.max_speed_m_s,
-            ceiling::SPEED_M_S,
-            "m/s",
-        )?;
-        within(
-            "retract_distance_m",
-            self.retract_distance_m,
-            ceiling::RETRACT_M,
-            "m",
-        )?;
-        positive_up_to(
-            "workspace_margin_m",
-            self.workspace_margin_m,
-            ceiling::WORKSPACE_MARGIN_M,
-            "m",
-        )?;
-        positive_up_to(
-            "sensor_timeout_s",
-            self.sensor_timeout_s,
-            ceiling::SENSOR_TIMEOUT_S,
-            "s",
-        )?;
-        positive_up_to("watchdog_s", self.watchdog_s, ceiling::WATCHDOG_S, "s")
     }
 }
 
@@ -221,41 +164,10 @@ impl Validate for SensingSection {
     }
 }
 
-impl Validate for EvaluationSection {
-    fn validate(&self) -> Result<(), Invalid> {
-        positive_up_to("radius_m", self.radius_m, ceiling::RADIUS_M, "m")?;
-        count_up_to("samples", self.samples, ceiling::SAMPLES)?;
-        if !(self.offset_correction_m.is_finite()
-            && (0.0..=ceiling::RADIUS_M).contains(&self.offset_correction_m))
-        {
-            return Err(Invalid {
-                key: "offset_correction_m",
-                message: format!(
-                    "`offset_correction_m` = {} is out of range: must be finite, in [0, {}] m",
-                    show(self.offset_correction_m),
-                    ceiling::RADIUS_M
-                ),
-            });
-        }
-        Ok(())
-    }
-}
-
-impl Validate for RecorderSection {
-    fn validate(&self) -> Result<(), Invalid> {
-        if self.rerun && !crate::config::RERUN_SUPPORTED {
-            return Err(Invalid {
-                key: "rerun",
-                message: crate::config::NO_RERUN.into(),
-            });
-        }
-        Ok(())
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::{ControlSection, EvaluationSection, RecorderSection, SafetySection};
 
     #[test]
     fn defaults_are_valid() {

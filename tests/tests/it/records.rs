@@ -139,3 +139,45 @@ fn a_simulator_trial_reads_back_typed_and_its_mcap_matches_its_csvs() {
     );
     check(&python, &["mcap", &dir.display().to_string()]);
 }
+
+#[test]
+fn merge_refuses_trials_of_mixed_record_versions() {
+    let sweep = tempfile::tempdir().unwrap();
+    let sweep_dir = path("tests/configs/sweep");
+    let out = cli(&[
+        "sweep",
+        sweep_dir.to_str().unwrap(),
+        "--out",
+        sweep.path().to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let merged = tempfile::tempdir().unwrap();
+    let merge = |dirs: &[&Path]| {
+        let mut args = vec!["merge".to_string()];
+        args.extend(dirs.iter().map(|d| d.display().to_string()));
+        args.extend(["--out".into(), merged.path().display().to_string()]);
+        cli(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    assert_ok(&merge(&[sweep.path()]));
+    let typed: records::TrialRecord =
+        records::read_json(&sweep.path().join("b-farthest/trial-000/summary.json")).unwrap();
+    assert_eq!(typed.status, Status::Ok);
+    // One trial written by a future seebelow (version 2): merge names both versions.
+    let trial = sweep.path().join("b-farthest/trial-001/summary.json");
+    let text = std::fs::read_to_string(&trial).unwrap();
+    std::fs::write(
+        &trial,
+        text.replace("\"schema_version\": 1", "\"schema_version\": 2"),
+    )
+    .unwrap();
+    let out = merge(&[sweep.path()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("different record schema versions")
+            && err.contains("version 1")
+            && err.contains("version 2")
+            && err.contains("trial-001"),
+        "{err}"
+    );
+}

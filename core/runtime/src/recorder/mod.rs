@@ -19,10 +19,12 @@ use std::path::Path;
 use actix::prelude::*;
 use seebelow_sdk::*;
 
-use crate::config::RecorderSection;
 use crate::control::PalpationReport;
 use crate::error::RuntimeError;
 use crate::records::{Event, Status, TrialRecord};
+use crate::validate::{Invalid, Validate};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
 pub mod files;
 pub mod mcap;
@@ -221,5 +223,50 @@ pub(crate) fn output(path: &Path, e: impl std::fmt::Display) -> RuntimeError {
     RuntimeError::Output {
         path: path.to_path_buf(),
         message: e.to_string(),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Config
+
+/// `[recorder]`: what the recorder writes.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecorderSection {
+    /// Draw PNG plots (sampler estimate, trajectories) at the end of each trial.
+    pub plots: bool,
+    /// Record contour/probing waypoints.
+    pub waypoints: bool,
+    /// Write the sampler's estimate after every palpation (`estimates.csv`), not only at the end.
+    pub estimate_every_palpation: bool,
+    /// Also write a Rerun recording of each trial (`recording.rrd`: scan, grid, ground truth,
+    /// palpation trajectories, estimates, reconstruction; needs the `rerun` cargo feature).
+    pub rerun: bool,
+    /// Also write an MCAP recording of each trial (`recording.mcap`, Foxglove schemas: scan,
+    /// grid, tip pose and force at the control rate, waypoints, estimates, meshes).
+    pub mcap: bool,
+}
+
+impl Default for RecorderSection {
+    fn default() -> Self {
+        Self {
+            plots: true,
+            waypoints: true,
+            estimate_every_palpation: false,
+            rerun: false,
+            mcap: false,
+        }
+    }
+}
+
+impl Validate for RecorderSection {
+    fn validate(&self) -> Result<(), Invalid> {
+        if self.rerun && !crate::config::RERUN_SUPPORTED {
+            return Err(Invalid {
+                key: "rerun",
+                message: crate::config::NO_RERUN.into(),
+            });
+        }
+        Ok(())
     }
 }
