@@ -13,6 +13,7 @@ use crate::error::RuntimeError;
 use crate::records::{
     self, RecordError, Resume, SCHEMA_VERSION, Status, Timing, TrialCounts, TrialTiming,
 };
+use crate::rundir::write;
 
 pub use crate::pool::{Unit, UnitResult, run_units};
 pub use crate::provenance::provenance;
@@ -90,10 +91,6 @@ pub struct RunSummary {
     pub trials: Vec<TrialSummary>,
     /// Wall time (s).
     pub wall_s: f64,
-}
-
-fn write(path: &Path, text: &str) -> Result<(), RuntimeError> {
-    seebelow_sdk::fs::write_atomic(path, text.as_bytes()).map_err(|e| RuntimeError::io(path, e))
 }
 
 fn record_error(dir: &Path, e: RecordError) -> RuntimeError {

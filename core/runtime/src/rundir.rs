@@ -39,6 +39,12 @@ pub enum Existing {
     Keep,
 }
 
+/// Writes `text` to `path` atomically (temporary file, then rename), as every whole-file record
+/// of a run directory is written.
+pub(crate) fn write(path: &Path, text: &str) -> Result<(), RuntimeError> {
+    seebelow_sdk::fs::write_atomic(path, text.as_bytes()).map_err(|e| RuntimeError::io(path, e))
+}
+
 fn err(dir: &Path, message: impl Into<String>) -> RuntimeError {
     RuntimeError::RunDirectory {
         path: dir.to_path_buf(),

@@ -17,6 +17,7 @@ use crate::error::RuntimeError;
 use crate::experiment::{ProgressFn, Resolved, Unit, provenance, resolve, run_units};
 use crate::records::{self, SCHEMA_VERSION, Status, TrialCounts, TrialRecord};
 use crate::rundir::Existing;
+use crate::rundir::write;
 
 /// Which part of a sweep to run: shard `index` (1-based) of `count`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -174,10 +175,6 @@ pub fn run(
         })
         .collect();
     Ok((units.len(), failures))
-}
-
-fn write(path: &Path, text: &str) -> Result<(), RuntimeError> {
-    seebelow_sdk::fs::write_atomic(path, text.as_bytes()).map_err(|e| RuntimeError::io(path, e))
 }
 
 /// Statistics of one metric over trials.

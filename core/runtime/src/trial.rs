@@ -26,6 +26,7 @@ use crate::plugin::*;
 use crate::recorder::{Cloud, Record, Recorder, Surface};
 use crate::records::{self, Event, Status, TrialRecord};
 use crate::resolve::{Plugins, Resolved, check_grid, config_or_call, create_plugins};
+use crate::rundir::write;
 use crate::safety::{SafetyStage, Workspace};
 use crate::seeds::trial_seed;
 use crate::sensing::Sensing;
@@ -91,10 +92,6 @@ fn summary_record(
         }
     }
     record
-}
-
-fn write(path: &Path, text: &str) -> Result<(), RuntimeError> {
-    seebelow_sdk::fs::write_atomic(path, text.as_bytes()).map_err(|e| RuntimeError::io(path, e))
 }
 
 async fn ask<A, M, T>(addr: &Addr<A>, msg: M) -> Result<T, RuntimeError>

@@ -68,7 +68,10 @@ impl FileSink {
     ) -> Result<(), RuntimeError> {
         let path = self.dir.join(name);
         let text = records::csv_text(rows, false).map_err(|e| output(&path, e))?;
-        let header = records::csv_header::<T>().map_err(|e| output(&path, e))?;
+        let header = match self.files.contains_key(name) {
+            true => String::new(),
+            false => records::csv_header::<T>().map_err(|e| output(&path, e))?,
+        };
         self.append(name, &header, &text)
     }
 
