@@ -136,7 +136,12 @@ impl GravityCompensator {
 
     /// Compensates one tool-frame force (N) read with the tool at IMU attitude `rpy` (rad).
     pub fn compensate_force(&self, force: Vec3, rpy: Vec3) -> Vec3 {
-        let r = rotation_from_rpy(rpy);
+        self.compensate_rotated(force, &rotation_from_rpy(rpy))
+    }
+
+    /// Compensates one sensor-frame force (N) read with the sensor at orientation `r`
+    /// (sensor → base), however that orientation is known (IMU or robot pose).
+    pub fn compensate_rotated(&self, force: Vec3, r: &Matrix3<f64>) -> Vec3 {
         // Step (a): offset removal.
         let f1 = force.na() - self.offset;
         // Step (b): to the inertial frame, remove the weight, back to the tool frame.
@@ -291,10 +296,8 @@ mod tests {
         })
         .unwrap();
         let s = ForceSample {
-            t: 1.0,
-            force: Vec3::new(5.0, 6.0, 7.0),
-            rpy: Vec3::ZERO,
             valid: 0,
+            ..ForceSample::with_imu(1.0, Vec3::new(5.0, 6.0, 7.0), Vec3::ZERO)
         };
         assert_eq!(comp.compensate(&s), s);
     }
@@ -310,12 +313,7 @@ mod tests {
             Vec3::new(1.2, 0.3, 0.4),
         ]
         .into_iter()
-        .map(|rpy| ForceSample {
-            t: 0.0,
-            force: reading(offset, m, rpy, Vector3::zeros()),
-            rpy,
-            valid: 1,
-        })
+        .map(|rpy| ForceSample::with_imu(0.0, reading(offset, m, rpy, Vector3::zeros()), rpy))
         .collect();
         let cfg = calibrate(&samples, 9.81).unwrap();
         assert!((cfg.tip_mass_kg - m).abs() < 1e-12, "{cfg:?}");
@@ -330,12 +328,11 @@ mod tests {
         let q = UnitQuaternion::from_euler_angles(3.0, 0.1, 0.0);
         let (r, p, y) = q.euler_angles();
         let rpy = Vec3::new(r, p, y);
-        let s = ForceSample {
-            t: 0.0,
-            force: reading(Vector3::zeros(), 0.05, rpy, Vector3::zeros()),
+        let s = ForceSample::with_imu(
+            0.0,
+            reading(Vector3::zeros(), 0.05, rpy, Vector3::zeros()),
             rpy,
-            valid: 1,
-        };
+        );
         assert_eq!(calibrate(&[s; 10], 9.81), Err(GravityError::Degenerate));
         assert!(matches!(
             calibrate(&[s], 9.81),

@@ -15,17 +15,19 @@
 //! * **retract**: a minimum-jerk move back along `+n` to `approach_height_m` above the contact
 //!   plane, then done.
 //!
-//! Every motion is commanded as a Cartesian force (the robot's wrench mode) from the
-//! operational-space PD or, in contour following, the clamped impedance law. Units: SI.
+//! Every motion follows the operational-space PD or, in contour following, the clamped
+//! impedance law, sent either as a Cartesian force computed every tick (the robot's wrench
+//! mode) or as the law's equilibrium, stiffness, damping and feed-forward for the robot's own
+//! impedance controller ([`CommandOutput`]). Units: SI.
 
 use nalgebra::{UnitQuaternion, Vector3};
 use seebelow_sdk::types::{
-    ControlInput, GridCell, Observation, RobotCommand, SafetyLimits, StrategyStatus, StrategyStep,
-    Vec3,
+    CommandMode, ControlInput, GridCell, Impedance, ModeSet, Observation, Pose, RobotCommand,
+    SafetyLimits, StrategyStatus, StrategyStep, Vec3,
 };
 use serde::{Deserialize, Serialize};
 
-use crate::impedance::{CartesianPd, ClampedImpedance};
+use crate::impedance::{CartesianPd, ClampedImpedance, clamp_norm};
 use crate::minjerk::{Move, Oscillation};
 use crate::probe::{Indentation, is_tumor, stiffness};
 use crate::{ControlError, check_nonneg, check_pos};
@@ -254,6 +256,52 @@ pub enum ContourEnd {
     Timeout,
 }
 
+/// How a palpation hands its control laws to the robot (`[strategy] command_mode`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CommandOutput {
+    /// A Cartesian force computed here every tick ([`CommandMode::Wrench`]).
+    #[default]
+    Wrench,
+    /// The law's equilibrium, stiffness, damping and feed-forward, for the robot's own
+    /// impedance controller to close ([`CommandMode::Impedance`]: deoxys, libfranka).
+    Impedance,
+}
+
+impl CommandOutput {
+    /// The robot command modes this output uses.
+    pub fn modes(self) -> ModeSet {
+        match self {
+            CommandOutput::Wrench => ModeSet::of(&[CommandMode::Wrench]),
+            CommandOutput::Impedance => ModeSet::of(&[CommandMode::Impedance]),
+        }
+    }
+}
+
+/// Rotational stiffness of impedance commands (N·m/rad): holds the tool's orientation.
+pub const ROT_K: f64 = 50.0;
+/// Rotational damping of impedance commands (N·m·s/rad).
+pub const ROT_D: f64 = 5.0;
+
+/// The control law of one tick, before it becomes a wrench or an impedance command.
+#[derive(Clone, Copy, Debug)]
+enum Law {
+    /// No force.
+    Idle,
+    /// The operational-space PD toward `p_d` moving at `v_d`.
+    Pd {
+        p_d: Vector3<f64>,
+        v_d: Vector3<f64>,
+    },
+    /// The clamped impedance law toward `p_d`, with the press-speed limit.
+    Contour {
+        p_d: Vector3<f64>,
+        v_d: Vector3<f64>,
+        reaction: Vector3<f64>,
+        max_press_speed: f64,
+    },
+}
+
 /// One palpation: call [`Palpation::begin`], then [`Palpation::step`] every control tick until
 /// it reports done, then read [`Palpation::outcome`].
 #[derive(Clone, Debug)]
@@ -282,6 +330,7 @@ pub struct Palpation {
     next_waypoint: f64,
     contour_end: Option<ContourEnd>,
     waypoints: u32,
+    output: CommandOutput,
 }
 
 impl Palpation {
@@ -316,7 +365,19 @@ impl Palpation {
             next_waypoint: 0.0,
             contour_end: None,
             waypoints: 0,
+            output: CommandOutput::Wrench,
         })
+    }
+
+    /// The same palpation sending its laws as `output`.
+    pub fn with_output(mut self, output: CommandOutput) -> Self {
+        self.output = output;
+        self
+    }
+
+    /// How the laws reach the robot.
+    pub fn output(&self) -> CommandOutput {
+        self.output
     }
 
     /// The probing parameters.
@@ -409,10 +470,9 @@ impl Palpation {
         let p = input.robot.pose.position.na();
         let v = input.robot.twist.linear.na();
         let f_z = -input.force.force.z;
-        let pd = self.probe.pd();
         let mut waypoint = None;
-        let force = match self.phase {
-            Phase::Idle | Phase::Done => Vector3::zeros(),
+        let law = match self.phase {
+            Phase::Idle | Phase::Done => Law::Idle,
             Phase::Approach => {
                 let (p_d, v_d, finished) = self.track_moves(t);
                 let tool_z = input.robot.pose.orientation.na() * Vector3::z();
@@ -423,7 +483,7 @@ impl Palpation {
                     self.enter(Phase::Descend, t);
                     self.set_point = self.above;
                 }
-                pd.force(&p, &v, &p_d, &v_d)
+                Law::Pd { p_d, v_d }
             }
             Phase::Descend => {
                 let axis = -self.normal;
@@ -437,7 +497,10 @@ impl Palpation {
                     // Nothing there: report no contact.
                     self.finish_indent(0.0, 0.0, t, &p);
                 }
-                pd.force(&p, &v, &self.set_point, &v_d)
+                Law::Pd {
+                    p_d: self.set_point,
+                    v_d,
+                }
             }
             Phase::Indent => {
                 let axis = -self.normal;
@@ -457,7 +520,10 @@ impl Palpation {
                         self.next_waypoint = t + 1.0 / self.contour_cfg().waypoint_hz;
                     }
                 }
-                pd.force(&p, &v, &self.set_point, &(axis * v_i))
+                Law::Pd {
+                    p_d: self.set_point,
+                    v_d: axis * v_i,
+                }
             }
             Phase::Contour => {
                 let cfg = self.contour_cfg().clone();
@@ -486,14 +552,13 @@ impl Palpation {
                 } else {
                     None
                 };
-                let law = self.law.unwrap_or_else(|| cfg.law(input.dt));
                 let reaction = input.robot.pose.orientation.na() * input.force.force.na();
-                let f = limit_press(
-                    law.force(&(self.desired - p), &(v_d - v)),
-                    &v,
-                    &reaction,
-                    cfg.max_press_speed_m_s,
-                );
+                let law = Law::Contour {
+                    p_d: self.desired,
+                    v_d,
+                    reaction,
+                    max_press_speed: cfg.max_press_speed_m_s,
+                };
                 if let Some(end) = end {
                     self.contour_end = Some(end);
                     if waypoint.is_none() {
@@ -502,7 +567,7 @@ impl Palpation {
                     }
                     self.start_retract(&p, t);
                 }
-                f
+                law
             }
             Phase::Retract => {
                 let (p_d, v_d, finished) = self.track_moves(t);
@@ -510,11 +575,18 @@ impl Palpation {
                 if finished && (there || t - self.t_phase > self.total_move_time() + 1.0) {
                     self.enter(Phase::Done, t);
                 }
-                pd.force(&p, &v, &p_d, &v_d)
+                Law::Pd { p_d, v_d }
             }
         };
-        let mut command = RobotCommand::wrench(Vec3::from(force), self.orientation.into());
-        command.target.position = Vec3::from(self.set_point);
+        let command = match self.output {
+            CommandOutput::Wrench => {
+                let force = self.wrench(&law, &p, &v, input.dt);
+                let mut command = RobotCommand::wrench(Vec3::from(force), self.orientation.into());
+                command.target.position = Vec3::from(self.set_point);
+                command
+            }
+            CommandOutput::Impedance => self.impedance(&law, &p, &v, input.dt),
+        };
         StrategyStep {
             command,
             status: if self.phase == Phase::Done {
@@ -539,6 +611,80 @@ impl Palpation {
             max_force: self.ind.max_force,
             displacement: self.end_depth,
             duration: self.t_last - self.t_begin,
+        }
+    }
+
+    /// The force (N) a law commands in wrench mode.
+    fn wrench(&self, law: &Law, p: &Vector3<f64>, v: &Vector3<f64>, dt: f64) -> Vector3<f64> {
+        match *law {
+            Law::Idle => Vector3::zeros(),
+            Law::Pd { p_d, v_d } => self.probe.pd().force(p, v, &p_d, &v_d),
+            Law::Contour {
+                p_d,
+                v_d,
+                reaction,
+                max_press_speed,
+            } => {
+                let law = self.law.unwrap_or_else(|| self.contour_cfg().law(dt));
+                limit_press(
+                    law.force(&(p_d - p), &(v_d - v)),
+                    v,
+                    &reaction,
+                    max_press_speed,
+                )
+            }
+        }
+    }
+
+    /// The impedance command (equilibrium, stiffness, damping, feed-forward) that makes the
+    /// robot's own controller apply the same law: `K·e + D·(v_d − v)` with `e` the clamped
+    /// position error and `D·v_d` as feed-forward.
+    fn impedance(&self, law: &Law, p: &Vector3<f64>, v: &Vector3<f64>, dt: f64) -> RobotCommand {
+        let target = |e: Vector3<f64>| Pose {
+            position: Vec3::from(p + e),
+            orientation: self.orientation.into(),
+        };
+        let gains = |kp: f64, kd: f64| Impedance {
+            stiffness_n_per_m: Vec3::new(kp, kp, kp),
+            rotational_stiffness_nm_per_rad: Vec3::new(ROT_K, ROT_K, ROT_K),
+            damping_n_s_per_m: Vec3::new(kd, kd, kd),
+            rotational_damping_nm_s_per_rad: Vec3::new(ROT_D, ROT_D, ROT_D),
+            damping_ratio: 0.0,
+        };
+        match *law {
+            Law::Idle => {
+                RobotCommand::impedance(target(Vector3::zeros()), gains(0.0, 0.0), Vec3::ZERO)
+            }
+            Law::Pd { p_d, v_d } => {
+                let (kp, kd) = (self.probe.kp_n_per_m, self.probe.kd_n_s_per_m);
+                let (e, ff) = (p_d - p, v_d * kd);
+                // The same bound as the PD's: |K·e + D·v_d| ≤ max_force.
+                let f = (e * kp + ff).norm();
+                let s = if f > self.probe.max_force_n {
+                    self.probe.max_force_n / f
+                } else {
+                    1.0
+                };
+                RobotCommand::impedance(target(e * s), gains(kp, kd), Vec3::from(ff * s))
+            }
+            Law::Contour {
+                p_d,
+                v_d,
+                reaction,
+                max_press_speed,
+            } => {
+                let law = self.law.unwrap_or_else(|| self.contour_cfg().law(dt));
+                let mut e = clamp_norm(p_d - p, law.e_thres);
+                let mut ff = clamp_norm(v_d, 2.0 * law.e_thres / law.period) * law.kd;
+                // As `limit_press`: moving into the contact too fast drops the push into it.
+                if let Some(out) = reaction.try_normalize(1e-9)
+                    && -v.dot(&out) > max_press_speed
+                {
+                    e += out * (-e.dot(&out)).max(0.0);
+                    ff += out * (-ff.dot(&out)).max(0.0);
+                }
+                RobotCommand::impedance(target(e), gains(law.kp, law.kd), Vec3::from(ff))
+            }
         }
     }
 

@@ -8,17 +8,19 @@ use actix::prelude::*;
 use crossbeam::channel::Sender;
 use seebelow_sdk::*;
 
+use crate::calibration::Calibration;
 use crate::control::{Job, PalpationReport, PalpationRequest};
 use crate::error::RuntimeError;
 use crate::plugin::{ReconstructorHandle, RegistrationHandle, SamplerHandle, SceneHandle};
 
-/// Captures a point cloud.
+/// Captures a point cloud, in the base frame.
 #[derive(Message)]
 #[rtype(result = "Result<Vec<Vec3>, RuntimeError>")]
 pub struct Capture;
 
-/// The sensing stage: the scene source.
-pub struct SensingActor(pub SceneHandle);
+/// The sensing stage: the scene source, and the calibration that maps its camera frame to the
+/// base frame.
+pub struct SensingActor(pub SceneHandle, pub Calibration);
 
 impl Actor for SensingActor {
     type Context = actix::Context<Self>;
@@ -27,7 +29,9 @@ impl Actor for SensingActor {
 impl Handler<Capture> for SensingActor {
     type Result = Result<Vec<Vec3>, RuntimeError>;
     fn handle(&mut self, _: Capture, _: &mut Self::Context) -> Self::Result {
-        Ok(self.0.capture()?)
+        let points = self.0.capture()?;
+        let frame = self.0.frame()?;
+        Ok(self.1.cloud_to_base(points, frame))
     }
 }
 

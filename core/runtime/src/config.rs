@@ -9,6 +9,7 @@ use seebelow_sdk::Role;
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
+pub use crate::calibration::CalibrationSection;
 pub use crate::control::ControlSection;
 use crate::error::{ConfigError, Location};
 pub use crate::recorder::RecorderSection;
@@ -24,8 +25,11 @@ pub enum ClockMode {
     /// Simulated time, advanced as fast as the CPU allows; deterministic.
     #[default]
     Virtual,
-    /// Paced to the wall clock; tick overruns are recorded.
+    /// Paced to the wall clock by sleeping; tick overruns and lateness are recorded.
     Realtime,
+    /// Paced by the robot: its blocking `step` returns with each new state (a real arm's state
+    /// stream); the runtime measures how late each tick is.
+    Device,
 }
 
 /// `[experiment]`: what to run.
@@ -124,6 +128,7 @@ struct ExperimentSchema {
     control: Option<ControlSection>,
     safety: Option<SafetySection>,
     sensing: Option<SensingSection>,
+    calibration: Option<CalibrationSection>,
     recorder: Option<RecorderSection>,
     evaluation: Option<EvaluationSection>,
     world: Option<RoleTableSchema>,
@@ -183,6 +188,8 @@ pub struct Experiment {
     pub safety: SafetySection,
     /// `[sensing]`.
     pub sensing: SensingSection,
+    /// `[calibration]`.
+    pub calibration: CalibrationSection,
     /// `[recorder]`.
     pub recorder: RecorderSection,
     /// `[evaluation]`.
@@ -193,13 +200,14 @@ pub struct Experiment {
     pub sources: SourceMap,
 }
 
-const CORE_SECTIONS: [&str; 8] = [
+const CORE_SECTIONS: [&str; 9] = [
     "experiment",
     "evaluation",
     "plugins",
     "control",
     "safety",
     "sensing",
+    "calibration",
     "recorder",
     "extends",
 ];
@@ -288,13 +296,15 @@ impl Experiment {
         let control: ControlSection = section(&table, "control", &sources, &err_at)?;
         let safety: SafetySection = section(&table, "safety", &sources, &err_at)?;
         let sensing: SensingSection = section(&table, "sensing", &sources, &err_at)?;
+        let calibration: CalibrationSection = section(&table, "calibration", &sources, &err_at)?;
         let recorder: RecorderSection = section(&table, "recorder", &sources, &err_at)?;
         let evaluation: EvaluationSection = section(&table, "evaluation", &sources, &err_at)?;
-        let checks: [(&str, &dyn Validate); 6] = [
+        let checks: [(&str, &dyn Validate); 7] = [
             ("experiment", &experiment),
             ("control", &control),
             ("safety", &safety),
             ("sensing", &sensing),
+            ("calibration", &calibration),
             ("recorder", &recorder),
             ("evaluation", &evaluation),
         ];
@@ -326,6 +336,7 @@ impl Experiment {
             control,
             safety,
             sensing,
+            calibration,
             recorder,
             evaluation,
             roles,

@@ -11,6 +11,7 @@ use crossbeam::channel::{Receiver, Sender};
 use seebelow_sdk::*;
 use serde::Serialize;
 
+use crate::calibration::Calibration;
 use crate::clock::Clock;
 use crate::error::{CallError, RuntimeError};
 use crate::plugin::{ForceSensorHandle, RobotHandle, StrategyHandle};
@@ -67,6 +68,12 @@ pub struct PalpationReport {
     /// Every control tick's input (robot state, compensated force), retract included, when
     /// [`ControlLoop::record_ticks`] is set; else empty.
     pub samples: Vec<ControlInput>,
+    /// True when hover mode ended the palpation above the surface (the dry run); not an abort.
+    pub hovered: bool,
+    /// Force samples the sensor reported lost during the palpation.
+    pub lost_samples: u64,
+    /// Lateness of every tick on a wall clock (s); empty on the virtual clock.
+    pub lateness: Vec<f32>,
 }
 
 impl PalpationReport {
@@ -108,6 +115,8 @@ pub struct ControlLoop {
     pub safety: SafetyStage,
     /// Load-cell calibration.
     pub sensing: Sensing,
+    /// Tip offset between the robot's end-effector frame and the tip centre.
+    pub calibration: Calibration,
     /// Longest palpation (s).
     pub max_palpation_s: f64,
     /// Longest retract (s).
@@ -116,23 +125,29 @@ pub struct ControlLoop {
     pub record_ticks: bool,
     /// The ticks of the palpation under way (`record_ticks`); start with it empty.
     pub samples: Vec<ControlInput>,
+    /// Force samples lost in the palpation under way; start at 0.
+    pub lost_samples: u64,
 }
 
 impl ControlLoop {
+    /// The tick's input from the robot's own state (end-effector frame).
     fn input(&mut self, robot: RobotState) -> Result<ControlInput, CallError> {
+        let robot = self.calibration.tip_state(robot);
         let t = self.clock.now();
         let raw = self.sensor.read(t)?;
+        self.lost_samples += u64::from(raw.lost);
         Ok(ControlInput {
             t,
             dt: self.clock.dt(),
             robot,
-            force: self.sensing.apply(&raw),
+            force: self.sensing.apply(&raw, &robot.pose.orientation),
         })
     }
 
     /// One tick of the devices: command, step, read.
     fn advance(&mut self, command: &RobotCommand) -> Result<ControlInput, CallError> {
-        self.robot.command(command)?;
+        self.robot
+            .command(&self.calibration.robot_command(command))?;
         let state = self.robot.step(self.clock.dt())?;
         self.clock.tick();
         let input = self.input(state)?;
@@ -185,6 +200,9 @@ impl ControlLoop {
     pub fn palpate(&mut self, req: &PalpationRequest) -> Result<PalpationReport, RuntimeError> {
         let overruns0 = self.clock.overruns();
         self.samples.clear();
+        self.lost_samples = 0;
+        // The idle time since the last palpation is not lateness.
+        self.clock.anchor();
         let state = self.robot.state()?;
         let input = self.input(state)?;
         self.safety.begin_palpation(input.t);
@@ -221,6 +239,9 @@ impl ControlLoop {
             max_commanded_force_n: self.safety.max_commanded_force,
             fatal,
             samples: std::mem::take(&mut self.samples),
+            hovered: run.hovered,
+            lost_samples: self.lost_samples,
+            lateness: self.clock.take_lateness(),
         })
     }
 
@@ -229,8 +250,9 @@ impl ControlLoop {
     fn run_ticks(&mut self, mut input: ControlInput) -> Result<TickRun, RuntimeError> {
         let t0 = input.t;
         let mut run = TickRun::default();
+        let wall = self.clock.is_wall();
         loop {
-            let started = Instant::now();
+            let started = wall.then(Instant::now);
             let step = match self.strategy.step(&input) {
                 Ok(step) => step,
                 Err(e) => {
@@ -242,7 +264,9 @@ impl ControlLoop {
                     return Err(e.into());
                 }
             };
-            let elapsed = started.elapsed().as_secs_f64();
+            // The watchdog counts wall time on a wall clock only: on the virtual clock a loaded
+            // machine must not change what a seeded run does.
+            let elapsed = started.map_or(0.0, |s| s.elapsed().as_secs_f64());
             if step.emit_waypoint != 0 {
                 let (t, p) = (input.t, step.waypoint);
                 run.waypoints.push(Waypoint { t, p });
@@ -256,7 +280,9 @@ impl ControlLoop {
             let cmd = match self.safety.filter_timed(&step.command, &input, elapsed) {
                 Verdict::Pass(cmd) => cmd,
                 Verdict::Retract => {
-                    run.aborted = true;
+                    let hover = self.safety.events.last().map(|e| &e.cause);
+                    run.hovered = matches!(hover, Some(Cause::Hover { .. }));
+                    run.aborted = !run.hovered;
                     run.ticks += self.retract(input)?;
                     return Ok(run);
                 }
@@ -283,6 +309,7 @@ struct TickRun {
     ticks: u64,
     aborted: bool,
     timed_out: bool,
+    hovered: bool,
 }
 
 /// A palpation request with its reply channel.
@@ -302,9 +329,13 @@ pub struct ControlThread {
 /// Starts the control loop on its own thread.
 pub fn spawn(mut control: ControlLoop, name: String) -> Result<ControlThread, RuntimeError> {
     let (tx, rx): (Sender<Job>, Receiver<Job>) = crossbeam::channel::bounded(1);
+    let wall = control.clock.is_wall();
     let handle = std::thread::Builder::new()
         .name(name)
         .spawn(move || {
+            if wall {
+                raise_priority();
+            }
             while let Ok((req, reply)) = rx.recv() {
                 let result = control.palpate(&req);
                 let failed = result.is_err();
@@ -316,6 +347,32 @@ pub fn spawn(mut control: ControlLoop, name: String) -> Result<ControlThread, Ru
         })
         .map_err(|e| RuntimeError::Internal(format!("cannot start the control thread: {e}")))?;
     Ok(ControlThread { jobs: tx, handle })
+}
+
+/// Real-time priority of the control thread on a wall clock (SCHED_FIFO).
+pub const REALTIME_PRIORITY: i32 = 80;
+
+/// Puts the calling thread under SCHED_FIFO at [`REALTIME_PRIORITY`] where the process may
+/// (root, CAP_SYS_NICE or an rtprio limit); logs what it got either way.
+fn raise_priority() {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param {
+            sched_priority: REALTIME_PRIORITY,
+        };
+        // SAFETY: `param` is a valid sched_param; 0 names the calling thread.
+        let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        if rc == 0 {
+            tracing::info!("control thread: real-time priority SCHED_FIFO {REALTIME_PRIORITY}");
+        } else {
+            let e = std::io::Error::last_os_error();
+            tracing::warn!(
+                "control thread: could not get real-time priority (SCHED_FIFO {REALTIME_PRIORITY}: {e}); running at normal priority, expect more tick lateness (grant CAP_SYS_NICE or an rtprio limit, docs/hardware.md)"
+            );
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    tracing::warn!("control thread: real-time priority is only requested on Linux");
 }
 
 // ---------------------------------------------------------------------------------------------

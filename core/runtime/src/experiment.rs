@@ -66,6 +66,8 @@ pub struct TrialSummary {
     pub evaluation: Option<Evaluation>,
     /// The same for the offset-corrected reconstruction, when `[evaluation]` asks for one.
     pub evaluation_corrected: Option<Evaluation>,
+    /// Lateness of every control tick on a wall clock (s), for `timing.json`.
+    pub lateness: Vec<f32>,
 }
 
 impl TrialSummary {
@@ -78,6 +80,7 @@ impl TrialSummary {
             counts: TrialCounts::default(),
             evaluation: None,
             evaluation_corrected: None,
+            lateness: Vec::new(),
         }
     }
 }
@@ -141,9 +144,13 @@ pub fn run(exp: &Experiment, opts: &RunOptions) -> Result<RunSummary, RuntimeErr
         workers,
         trials: results
             .iter()
-            .map(|(trial, _, wall_s)| TrialTiming {
+            .map(|(trial, result, wall_s)| TrialTiming {
                 trial: *trial,
                 wall_s: *wall_s,
+                tick_lateness: result
+                    .as_ref()
+                    .ok()
+                    .and_then(|s| records::Lateness::of(&s.lateness)),
             })
             .collect(),
     };
@@ -231,6 +238,7 @@ fn finished_trial(dir: &Path) -> Result<Option<TrialSummary>, RuntimeError> {
         counts: record.counts.unwrap_or_default(),
         evaluation: record.evaluation,
         evaluation_corrected: record.evaluation_corrected,
+        lateness: Vec::new(),
     }))
 }
 

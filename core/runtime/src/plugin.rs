@@ -271,6 +271,14 @@ impl SceneHandle {
         }
         Ok(points)
     }
+    /// The frame of the captured points.
+    pub fn frame(&mut self) -> Result<CloudFrame, CallError> {
+        let mut code = u32::MAX;
+        // SAFETY: valid instance and out pointers.
+        let st = unsafe { (self.1.frame)(self.0.ptr, &mut code) };
+        self.0.check("frame", st)?;
+        CloudFrame::try_from(code).map_err(|e| self.0.invalid("frame", e.to_string()))
+    }
 }
 
 /// A force-sensor instance.
@@ -288,7 +296,8 @@ impl ForceSensorHandle {
         // SAFETY: valid instance and out pointers.
         let st = unsafe { (self.1.read)(self.0.ptr, t, &mut out) };
         self.0.check("read", st)?;
-        if out.valid != 0 && !(out.force.is_finite() && out.rpy.is_finite() && out.t.is_finite()) {
+        let finite = out.force.is_finite() && out.torque.is_finite() && out.t.is_finite();
+        if out.valid != 0 && !(finite && (out.has_orientation == 0 || out.rpy.is_finite())) {
             return Err(self.0.non_finite("read", &format!("sample {out:?}")));
         }
         Ok(out)
@@ -310,6 +319,23 @@ impl RobotHandle {
         } else {
             Err(self.0.non_finite(call, &format!("robot state {s:?}")))
         }
+    }
+    /// What the robot is and does; a rate that is not finite and positive is refused.
+    pub fn info(&mut self) -> Result<RobotInfo, CallError> {
+        let mut out = RobotInfo::default();
+        // SAFETY: valid instance and out pointers.
+        let st = unsafe { (self.1.info)(self.0.ptr, &mut out) };
+        self.0.check("info", st)?;
+        if !(out.rate_hz.is_finite() && out.rate_hz > 0.0) {
+            return Err(self
+                .0
+                .non_finite("info", &format!("rate_hz {}", out.rate_hz)));
+        }
+        Ok(out)
+    }
+    /// The plugin's name.
+    pub fn name(&self) -> &str {
+        self.0.name()
     }
     /// The current state.
     pub fn state(&mut self) -> Result<RobotState, CallError> {
@@ -482,6 +508,14 @@ impl StrategyHandle {
     /// The plugin's name.
     pub fn name(&self) -> &str {
         self.0.name()
+    }
+    /// The command modes its steps use.
+    pub fn modes(&mut self) -> Result<ModeSet, CallError> {
+        let mut out = ModeSet::default();
+        // SAFETY: valid instance and out pointers.
+        let st = unsafe { (self.1.modes)(self.0.ptr, &mut out) };
+        self.0.check("modes", st)?;
+        Ok(out)
     }
     /// Starts a palpation.
     pub fn begin(&mut self, target: &GridCell, input: &ControlInput) -> Result<(), CallError> {

@@ -210,6 +210,12 @@ pub struct TrialCounts {
     pub overruns: u64,
     /// Safety interventions.
     pub safety_events: usize,
+    /// Force samples the sensor reported lost (sequence gaps).
+    #[serde(default)]
+    pub lost_force_samples: u64,
+    /// Palpations that hover mode (the dry run) stopped above the surface.
+    #[serde(default)]
+    pub hovered: u32,
 }
 
 /// `summary.json`: how the trial ended and what it found.
@@ -264,6 +270,75 @@ pub struct TrialTiming {
     pub trial: u32,
     /// Wall time (s).
     pub wall_s: f64,
+    /// How late the control ticks were, on a wall clock (absent on the virtual clock).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tick_lateness: Option<Lateness>,
+}
+
+/// The distribution of control-tick lateness (how long after its deadline each tick ended).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Lateness {
+    /// Ticks measured.
+    pub ticks: u64,
+    /// Median lateness (s).
+    pub p50_s: f64,
+    /// 99th-percentile lateness (s).
+    pub p99_s: f64,
+    /// Largest lateness (s).
+    pub max_s: f64,
+    /// Histogram: ticks whose lateness is at most `upper_s` (and above the previous bin's).
+    pub histogram: Vec<LatenessBin>,
+}
+
+/// One bin of [`Lateness::histogram`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LatenessBin {
+    /// Upper edge (s); the last bin is unbounded (`null`).
+    pub upper_s: Option<f64>,
+    /// Ticks in the bin.
+    pub count: u64,
+}
+
+/// Upper edges of the lateness histogram's bins (s), 1-2-5 steps from 10 µs to 100 ms.
+const LATENESS_EDGES_S: [f64; 10] = [1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-1];
+
+impl Lateness {
+    /// The distribution of `samples` (s); `None` when there are none.
+    pub fn of(samples: &[f32]) -> Option<Lateness> {
+        if samples.is_empty() {
+            return None;
+        }
+        let mut sorted: Vec<f64> = samples.iter().map(|v| f64::from(*v)).collect();
+        sorted.sort_by(f64::total_cmp);
+        // Nearest-rank percentiles.
+        let rank =
+            |q: f64| sorted[((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1];
+        let mut histogram: Vec<LatenessBin> = LATENESS_EDGES_S
+            .iter()
+            .map(|e| LatenessBin {
+                upper_s: Some(*e),
+                count: 0,
+            })
+            .chain(std::iter::once(LatenessBin {
+                upper_s: None,
+                count: 0,
+            }))
+            .collect();
+        for v in &sorted {
+            let bin = LATENESS_EDGES_S
+                .iter()
+                .position(|e| v <= e)
+                .unwrap_or(LATENESS_EDGES_S.len());
+            histogram[bin].count += 1;
+        }
+        Some(Lateness {
+            ticks: sorted.len() as u64,
+            p50_s: rank(0.5),
+            p99_s: rank(0.99),
+            max_s: sorted[sorted.len() - 1],
+            histogram,
+        })
+    }
 }
 
 /// `timing.json`: wall-clock times, the only file that differs between identical runs.

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use seebelow_sdk::*;
 
-use crate::config::Experiment;
+use crate::config::{ClockMode, Experiment};
 use crate::error::{CallError, Failure, RuntimeError};
 use crate::loader::{self, Library, PluginInfo, Registry};
 use crate::plugin::*;
@@ -158,13 +158,16 @@ pub(crate) fn create_plugins(
         false => None,
     };
     let w = world.as_ref();
+    let mut robot = RobotHandle::new(make(Role::Robot, w)?)?;
+    let mut strategy = StrategyHandle::new(make(Role::PalpationStrategy, w)?)?;
+    check_devices(exp, &mut robot, &mut strategy)?;
     Ok(Plugins {
         scene: SceneHandle::new(make(Role::SceneSource, w)?)?,
         sensor: ForceSensorHandle::new(make(Role::ForceSensor, w)?)?,
-        robot: RobotHandle::new(make(Role::Robot, w)?)?,
+        robot,
         registration: RegistrationHandle::new(make(Role::Registration, w)?)?,
         sampler: SamplerHandle::new(make(Role::Sampler, w)?)?,
-        strategy: StrategyHandle::new(make(Role::PalpationStrategy, w)?)?,
+        strategy,
         reconstructor: ReconstructorHandle::new(make(Role::Reconstructor, w)?)?,
         corrected: match exp.evaluation.offset_correction_m {
             d if d > 0.0 => Some(ReconstructorHandle::new(make_with(
@@ -176,6 +179,88 @@ pub(crate) fn create_plugins(
         },
         world,
     })
+}
+
+/// A config error at the first of `keys` that the config sets (else at the file).
+fn located(exp: &Experiment, keys: &[&str], message: String) -> RuntimeError {
+    let found = keys
+        .iter()
+        .find_map(|k| exp.sources.locate(k).map(|l| (l, *k)));
+    let (location, key) = found.unwrap_or_else(|| {
+        let file = crate::error::Location::file(&exp.path);
+        (file, keys.first().copied().unwrap_or_default())
+    });
+    RuntimeError::Config(crate::error::ConfigError::Invalid {
+        location,
+        key: key.to_string(),
+        message,
+    })
+}
+
+/// The robot must take the strategy's command modes and the runtime's (hold, pose), and run on
+/// a clock that suits it: a located config error otherwise, at `check` as at `run`.
+fn check_devices(
+    exp: &Experiment,
+    robot: &mut RobotHandle,
+    strategy: &mut StrategyHandle,
+) -> Result<RobotInfo, RuntimeError> {
+    let info = robot.info()?;
+    let (r, s) = (robot.name().to_string(), strategy.name().to_string());
+    let runtime = ModeSet::of(&[CommandMode::Hold, CommandMode::Pose]);
+    let lacking = runtime.missing_from(info.modes);
+    if !lacking.is_empty() {
+        let message = format!(
+            "robot `{r}` accepts the command modes {{{}}} but not {{{lacking}}}, which the runtime's retract uses",
+            info.modes
+        );
+        return Err(located(exp, &["robot.plugin", "robot"], message));
+    }
+    let lacking = strategy.modes()?.missing_from(info.modes);
+    if !lacking.is_empty() {
+        let message = format!(
+            "strategy `{s}` commands {{{lacking}}}, which robot `{r}` does not accept (it accepts {{{}}}); choose a mode it has, e.g. `command_mode = \"{}\"`",
+            info.modes,
+            [CommandMode::Wrench, CommandMode::Impedance]
+                .into_iter()
+                .find(|m| info.modes.contains(*m))
+                .map_or("wrench", CommandMode::name)
+        );
+        return Err(located(
+            exp,
+            &["strategy.command_mode", "strategy.plugin"],
+            message,
+        ));
+    }
+    let clock = exp.experiment.clock;
+    let clock_error = match (clock, info.simulated != 0, info.blocking_step != 0) {
+        (ClockMode::Virtual, false, _) => Some(format!(
+            "robot `{r}` is hardware: it cannot run on the virtual clock; use clock = \"{}\"",
+            if info.blocking_step != 0 {
+                "device"
+            } else {
+                "realtime"
+            }
+        )),
+        (ClockMode::Device, _, false) => Some(format!(
+            "clock = \"device\" needs a robot whose step blocks until its next state; robot `{r}` integrates at once: use \"virtual\" or \"realtime\""
+        )),
+        (ClockMode::Realtime, _, true) => Some(format!(
+            "robot `{r}` paces the loop itself (its step blocks until its next state): use clock = \"device\", not \"realtime\""
+        )),
+        _ => None,
+    };
+    if let Some(message) = clock_error {
+        return Err(located(exp, &["experiment.clock", "experiment"], message));
+    }
+    let rate = exp.control.rate_hz;
+    if info.blocking_step != 0 && (rate - info.rate_hz).abs() > 0.01 * info.rate_hz {
+        let message = format!(
+            "robot `{r}` streams its state at {} Hz and paces the loop: set `rate_hz` = {} (it is {rate} Hz)",
+            info.rate_hz, info.rate_hz
+        );
+        return Err(located(exp, &["control.rate_hz", "control"], message));
+    }
+    Ok(info)
 }
 
 /// A plugin's config error becomes a located config error; anything else stays a call error.

@@ -15,7 +15,15 @@
 //!    (the total stays within f_adm);
 //! 5. a pose target outside the workspace is clamped into it; a pose target further than
 //!    `max_speed · 50 ms` ahead of the tip is pulled in so the commanded motion respects the
-//!    speed limit.
+//!    speed limit;
+//! 6. an impedance command's target goes through rule 5, then the force its spring can produce
+//!    at the current tip position, `|K·(target − p) + f_ff|`, is bounded by f_adm (the target
+//!    is pulled toward the tip and the feed-forward scaled), its translational damping by
+//!    `f_adm / max_speed_m_s` and its damping ratio by 1; over the speed limits of rule 4 the
+//!    spring and feed-forward lose their part along the motion (the damping brakes);
+//! 7. in hover mode (`[safety] mode = "hover"`, `seebelow run --dry-run`) a tip closer than
+//!    `hover_height_m` to the registered surface ends the palpation with a retract: the dry
+//!    run for hardware, which never touches the tissue.
 //!
 //! Every intervention is recorded with its cause (the recorder writes them to `safety.jsonl`).
 
@@ -58,6 +66,21 @@ pub enum Cause {
     SensorDropout {
         /// Length of the dropout (s).
         seconds: f64,
+    },
+    /// The force sensor reported a fault (non-zero status bits).
+    SensorFault {
+        /// The sensor's status bits.
+        status: u32,
+    },
+    /// Hover mode: the tip came within `hover_height_m` of the registered surface; the
+    /// palpation ends here, where it would have gone on to touch.
+    Hover {
+        /// Tip position (m).
+        position: [f64; 3],
+        /// Height of the tip above the registered surface (m).
+        height_m: f64,
+        /// Speed of the tip toward the surface (m/s).
+        approach_speed_m_s: f64,
     },
     /// The strategy produced a non-finite command.
     NonFiniteCommand,
@@ -109,6 +132,8 @@ impl Cause {
                 | Cause::ForceLimit { .. }
                 | Cause::Workspace { .. }
                 | Cause::SensorDropout { .. }
+                | Cause::SensorFault { .. }
+                | Cause::Hover { .. }
                 | Cause::NonFiniteCommand
                 | Cause::Interrupted
                 | Cause::Watchdog { .. }
@@ -184,6 +209,7 @@ pub enum Verdict {
 pub struct SafetyStage {
     cfg: SafetySection,
     workspace: Option<Workspace>,
+    surface: Option<Grid>,
     last_valid_force_t: Option<f64>,
     /// Wall-clock budget of one strategy tick (s); a slower answer retracts.
     pub watchdog_s: f64,
@@ -223,6 +249,7 @@ impl SafetyStage {
             watchdog_s: cfg.watchdog_s,
             cfg,
             workspace,
+            surface: None,
             last_valid_force_t: None,
             max_measured_force: 0.0,
             max_commanded_force: 0.0,
@@ -248,6 +275,64 @@ impl SafetyStage {
     /// The workspace box, if any.
     pub fn workspace(&self) -> Option<Workspace> {
         self.workspace
+    }
+
+    /// The same stage knowing the registered surface (needed by hover mode).
+    pub fn with_surface(mut self, grid: Grid) -> Self {
+        self.surface = Some(grid);
+        self
+    }
+
+    /// True in hover mode (the dry run).
+    pub fn hovering(&self) -> bool {
+        self.cfg.mode == SafetyMode::Hover
+    }
+
+    /// The tip's height above the registered surface (m): along the normal of the valid cell
+    /// nearest to the tip in the grid's plane; `None` without a surface.
+    pub fn height_above_surface(&self, p: &Vec3) -> Option<f64> {
+        let grid = self.surface.as_ref()?;
+        let info = &grid.info;
+        let frame = info.frame.orientation.na();
+        let local = frame.inverse() * (p.na() - info.frame.position.na());
+        let (du, dv) = (local.x / info.dx, local.y / info.dy);
+        let fits = |x: f64, n: u32| x.is_finite() && x >= -0.5 && x < n as f64 - 0.5;
+        let direct = (fits(du, info.nu) && fits(dv, info.nv))
+            .then(|| info.index(du.round() as u32, dv.round() as u32))
+            .flatten()
+            .and_then(|i| grid.cells.get(i as usize))
+            .filter(|c| c.valid != 0);
+        let cell = direct.or_else(|| {
+            grid.cells.iter().filter(|c| c.valid != 0).min_by(|a, b| {
+                let d = |c: &GridCell| {
+                    let (x, y) = (c.u as f64 - du, c.v as f64 - dv);
+                    x * x + y * y
+                };
+                d(a).total_cmp(&d(b))
+            })
+        })?;
+        Some((p.na() - cell.point.na()).dot(&cell.normal.na()))
+    }
+
+    /// Hover mode's rule: the cause when the tip is closer to the surface than allowed.
+    fn too_close(&self, input: &ControlInput) -> Option<Cause> {
+        if !self.hovering() {
+            return None;
+        }
+        let p = input.robot.pose.position;
+        let height = self.height_above_surface(&p)?;
+        (height.is_nan() || height < self.cfg.hover_height_m).then(|| Cause::Hover {
+            position: [p.x, p.y, p.z],
+            height_m: height,
+            approach_speed_m_s: -input.robot.twist.linear.na().dot(&self.down_normal(&p)),
+        })
+    }
+
+    /// The surface normal under the tip (base z without a surface).
+    fn down_normal(&self, _p: &Vec3) -> nalgebra::Vector3<f64> {
+        self.surface
+            .as_ref()
+            .map_or(nalgebra::Vector3::z(), |g| g.info.frame.z_axis().na())
     }
 
     /// Clears per-palpation state.
@@ -281,6 +366,11 @@ impl SafetyStage {
                 code: input.robot.fault,
             });
         }
+        if input.force.status != 0 {
+            return Some(Cause::SensorFault {
+                status: input.force.status,
+            });
+        }
         if input.force.valid != 0 {
             self.last_valid_force_t = Some(t);
             let f = input.force.force.norm();
@@ -312,6 +402,7 @@ impl SafetyStage {
     ) -> Verdict {
         let cause = self
             .check_state(input)
+            .or_else(|| self.too_close(input))
             .or_else(|| self.leaving_workspace(command, input))
             .or_else(|| (elapsed_s > self.watchdog_s).then_some(Cause::Watchdog { elapsed_s }))
             .or_else(|| (!command.is_finite()).then_some(Cause::NonFiniteCommand));
@@ -327,6 +418,7 @@ impl SafetyStage {
                 self.max_commanded_force = self.max_commanded_force.max(f.norm());
             }
             CommandMode::Pose => self.limit_pose(&mut cmd, input),
+            CommandMode::Impedance => self.limit_impedance(&mut cmd, input),
             CommandMode::Hold => {}
         }
         Verdict::Pass(cmd)
@@ -341,7 +433,8 @@ impl SafetyStage {
         let moving_out = input.robot.twist.linear.na().dot(&inward) < 0.0;
         let returns = match command.mode {
             CommandMode::Wrench => command.wrench.force.na().dot(&inward) > 0.0,
-            CommandMode::Pose => true,
+            // Targets are clamped into the workspace (rules 5 and 6).
+            CommandMode::Pose | CommandMode::Impedance => true,
             CommandMode::Hold => false,
         };
         (moving_out || !returns).then_some(Cause::Workspace {
@@ -421,6 +514,69 @@ impl SafetyStage {
         }
     }
 
+    /// An impedance command within f_adm, the damping ceilings and the speed limits (rule 6).
+    fn limit_impedance(&mut self, cmd: &mut RobotCommand, input: &ControlInput) {
+        self.limit_pose(cmd, input);
+        let p = input.robot.pose.position.na();
+        let k = cmd.impedance.stiffness_n_per_m.na();
+        let mut e = cmd.target.position.na() - p;
+        let mut ff = cmd.wrench.force.na();
+        // Rule 4's directions: the motion over the speed limit, and into a contact too fast.
+        let v = input.robot.twist.linear.na();
+        let mut against = Vec::new();
+        if v.norm() > self.cfg.max_speed_m_s {
+            against.push((v.normalize(), v.norm(), self.cfg.max_speed_m_s));
+        }
+        let reaction = input.robot.pose.orientation.na() * input.force.force.na();
+        let fr = reaction.norm();
+        if input.force.valid != 0 && fr > CONTACT_FORCE_N && fr.is_finite() {
+            let into = -reaction / fr;
+            let pressing = v.dot(&into);
+            if pressing > PRESS_SPEED_M_S {
+                against.push((into, pressing, PRESS_SPEED_M_S));
+            }
+        }
+        for (dir, speed, limit) in against {
+            // Drop the spring's and the feed-forward's push along `dir` (the damping brakes).
+            let spring = k.component_mul(&e);
+            let push = spring.dot(&dir);
+            if push > 0.0 {
+                let kept = spring - dir * push;
+                e = nalgebra::Vector3::from_fn(|i, _| match k[i] > 0.0 {
+                    true => kept[i] / k[i],
+                    false => e[i],
+                });
+            }
+            ff -= dir * ff.dot(&dir).max(0.0);
+            let cause = Cause::SpeedLimited {
+                speed_m_s: speed,
+                limit_m_s: limit,
+            };
+            self.record_once(input.t, cause);
+        }
+        let limit = self.cfg.max_command_force_n;
+        let commanded = (k.component_mul(&e) + ff).norm();
+        if commanded > limit {
+            let s = limit / commanded;
+            (e, ff) = (e * s, ff * s);
+            self.record(
+                input.t,
+                Cause::ForceClamped {
+                    commanded_n: commanded,
+                },
+            );
+        }
+        cmd.target.position = Vec3::from(p + e);
+        cmd.wrench.force = Vec3::from(ff);
+        cmd.wrench.torque = Vec3::ZERO;
+        let d_max = limit / self.cfg.max_speed_m_s;
+        let d = &mut cmd.impedance.damping_n_s_per_m;
+        (d.x, d.y, d.z) = (d.x.min(d_max), d.y.min(d_max), d.z.min(d_max));
+        cmd.impedance.damping_ratio = cmd.impedance.damping_ratio.min(1.0);
+        let static_force = (k.component_mul(&e) + ff).norm();
+        self.max_commanded_force = self.max_commanded_force.max(static_force);
+    }
+
     /// The command that backs the tip off along the tool axis from `from` by the full
     /// retract distance.
     pub fn retract_command(&self, from: &Pose) -> RobotCommand {
@@ -454,12 +610,7 @@ mod tests {
                 },
                 ..Default::default()
             },
-            force: ForceSample {
-                t: 1.0,
-                force,
-                rpy: Vec3::ZERO,
-                valid: 1,
-            },
+            force: ForceSample::with_imu(1.0, force, Vec3::ZERO),
         }
     }
 
@@ -671,7 +822,24 @@ pub struct SafetySection {
     /// Longest a force-sensor dropout may last before the robot is retracted (s).
     pub sensor_timeout_s: f64,
     /// Wall-clock budget of one strategy tick (s): a slower tick retracts the robot (watchdog).
+    /// Counted on the real-time clock only.
     pub watchdog_s: f64,
+    /// `"contact"` palpates; `"hover"` is the dry run: every approach stops `hover_height_m`
+    /// above the registered surface and nothing touches the tissue.
+    pub mode: SafetyMode,
+    /// Hover mode: the closest the tip may come to the registered surface (m).
+    pub hover_height_m: f64,
+}
+
+/// What the safety stage lets the robot do (`[safety] mode`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum SafetyMode {
+    /// Palpate: contact within the force limits.
+    #[default]
+    Contact,
+    /// Dry run: stop every approach `hover_height_m` above the registered surface.
+    Hover,
 }
 
 impl Default for SafetySection {
@@ -684,6 +852,8 @@ impl Default for SafetySection {
             workspace_margin_m: 0.03,
             sensor_timeout_s: 0.05,
             watchdog_s: crate::safety::DEFAULT_WATCHDOG_S,
+            mode: SafetyMode::Contact,
+            hover_height_m: 0.01,
         }
     }
 }
@@ -735,6 +905,23 @@ impl Validate for SafetySection {
             ceiling::SENSOR_TIMEOUT_S,
             "s",
         )?;
-        positive_up_to("watchdog_s", self.watchdog_s, ceiling::WATCHDOG_S, "s")
+        positive_up_to("watchdog_s", self.watchdog_s, ceiling::WATCHDOG_S, "s")?;
+        // A floor, not a ceiling: no hover height can bring the tip onto the surface.
+        if !(self.hover_height_m.is_finite() && self.hover_height_m >= ceiling::HOVER_MIN_M) {
+            return Err(Invalid {
+                key: "hover_height_m",
+                message: format!(
+                    "`hover_height_m` = {} m must be finite and at least {} m",
+                    self.hover_height_m,
+                    ceiling::HOVER_MIN_M
+                ),
+            });
+        }
+        positive_up_to(
+            "hover_height_m",
+            self.hover_height_m,
+            ceiling::WORKSPACE_MARGIN_M,
+            "m",
+        )
     }
 }

@@ -17,7 +17,8 @@ use seebelow_geometry::eval::{EvalParams, Evaluation, PointSource, Scores, evalu
 use seebelow_sdk::*;
 
 use crate::actors::*;
-use crate::clock::{Clock, RealTimeClock, VirtualClock};
+use crate::calibration::Calibration;
+use crate::clock::{Clock, Pacing, VirtualClock, WallClock};
 use crate::config::{ClockMode, Experiment};
 use crate::control::{self, ControlLoop, PalpationReport, PalpationRequest};
 use crate::error::RuntimeError;
@@ -228,9 +229,15 @@ impl Trial<'_> {
         Ok(truth)
     }
 
+    /// The trial's `[calibration]` (validated when the config was loaded).
+    fn calibration(&self) -> Result<Calibration, RuntimeError> {
+        Calibration::new(&self.exp.calibration)
+            .map_err(|e| RuntimeError::Internal(format!("[calibration] {}: {}", e.key, e.message)))
+    }
+
     /// Capture: one scan of the scene.
     async fn capture(&self, scene: SceneHandle) -> Result<Vec<Vec3>, RuntimeError> {
-        let sensing = SensingActor(scene).start();
+        let sensing = SensingActor(scene, self.calibration()?).start();
         let points = ask(&sensing, Capture).await?;
         let n = points.len();
         self.event(Event::Capture { points: n }).await?;
@@ -279,12 +286,14 @@ impl Trial<'_> {
     ) -> Result<Control, RuntimeError> {
         let exp = self.exp;
         // Validated when the config was loaded.
-        let sensing =
-            Sensing::new(&exp.sensing).map_err(|e| RuntimeError::Internal(e.to_string()))?;
+        let calibration = self.calibration()?;
+        let sensing = Sensing::new(&exp.sensing, calibration)
+            .map_err(|e| RuntimeError::Internal(e.to_string()))?;
         let dt = 1.0 / exp.control.rate_hz;
         let clock: Box<dyn Clock> = match exp.experiment.clock {
             ClockMode::Virtual => Box::new(VirtualClock::new(dt)),
-            ClockMode::Realtime => Box::new(RealTimeClock::new(dt)),
+            ClockMode::Realtime => Box::new(WallClock::with_pacing(dt, Pacing::Sleep)),
+            ClockMode::Device => Box::new(WallClock::with_pacing(dt, Pacing::Device)),
         };
         let workspace = Workspace::around_grid(
             &grid.view(),
@@ -293,7 +302,8 @@ impl Trial<'_> {
         );
         // Validated when the config was loaded; checked again where the limits take effect.
         let safety = SafetyStage::new(exp.safety.clone(), workspace)
-            .map_err(|e| RuntimeError::Internal(format!("[safety] {}: {}", e.key, e.message)))?;
+            .map_err(|e| RuntimeError::Internal(format!("[safety] {}: {}", e.key, e.message)))?
+            .with_surface(grid.clone());
         let control = ControlLoop {
             robot,
             sensor,
@@ -301,10 +311,12 @@ impl Trial<'_> {
             clock,
             safety,
             sensing,
+            calibration,
             max_palpation_s: exp.control.max_palpation_s,
             max_retract_s: 2.0,
             record_ticks: exp.recorder.mcap,
             samples: Vec::new(),
+            lost_samples: 0,
         };
         let name = format!("control-{}", self.summary.trial);
         let control::ControlThread { jobs, handle } = control::spawn(control, name)?;
@@ -402,6 +414,9 @@ impl Trial<'_> {
         c.palpation_time_s += obs.duration;
         c.overruns += report.overruns;
         c.safety_events += report.safety.len();
+        c.lost_force_samples += report.lost_samples;
+        c.hovered += u32::from(report.hovered);
+        self.summary.lateness.extend_from_slice(&report.lateness);
         if obs.hit != 0 {
             if report.waypoints.is_empty() {
                 points.push(obs.deepest);

@@ -26,6 +26,8 @@ pub mod ceiling {
     pub const RETRACT_M: (f64, f64) = (0.002, 0.1);
     /// Largest margin around the ROI box that still bounds the workspace (m).
     pub const WORKSPACE_MARGIN_M: f64 = 0.1;
+    /// Lowest `[safety] hover_height_m` (m): the dry run keeps at least this much air.
+    pub const HOVER_MIN_M: f64 = 0.002;
     /// Longest allowed force-sensor dropout before a retract (s).
     pub const SENSOR_TIMEOUT_S: f64 = 0.2;
     /// Longest allowed strategy-tick budget (s).

@@ -41,7 +41,12 @@ use crate::types::*;
 ///
 /// Version 2: enums as `u32` codes ([`AbiRobotCommand`], [`AbiStrategyStep`]), the trial's
 /// [`SafetyLimits`] in [`CreateContext`], [`PluginDescriptor::default_config_error`].
-pub const ABI_VERSION: u32 = 2;
+///
+/// Version 3 (real devices): [`ForceSample`] with torque, orientation flag, sequence, lost
+/// samples and status; [`CommandMode::Impedance`] with [`Impedance`] in [`AbiRobotCommand`];
+/// [`RobotVtable::info`] ([`RobotInfo`]: rate, modes, simulated, blocking step);
+/// [`StrategyVtable::modes`]; [`SceneSourceVtable::frame`] ([`CloudFrame`]).
+pub const ABI_VERSION: u32 = 3;
 /// Symbol of the version function.
 pub const ABI_VERSION_SYMBOL: &str = "seebelow_abi_version";
 /// Symbol of the library descriptor function.
@@ -206,6 +211,8 @@ pub struct AbiRobotCommand {
     pub wrench: Wrench,
     /// Target pose.
     pub target: Pose,
+    /// Stiffness and damping (impedance mode).
+    pub impedance: Impedance,
 }
 
 impl From<&RobotCommand> for AbiRobotCommand {
@@ -214,6 +221,7 @@ impl From<&RobotCommand> for AbiRobotCommand {
             mode: c.mode as u32,
             wrench: c.wrench,
             target: c.target,
+            impedance: c.impedance,
         }
     }
 }
@@ -225,6 +233,7 @@ impl TryFrom<AbiRobotCommand> for RobotCommand {
             mode: CommandMode::try_from(c.mode)?,
             wrench: c.wrench,
             target: c.target,
+            impedance: c.impedance,
         })
     }
 }
@@ -385,6 +394,8 @@ pub struct WorldVtable {
 pub struct SceneSourceVtable {
     /// Captures a cloud; writes a view of its points to `out`.
     pub capture: unsafe extern "C" fn(*mut c_void, out: *mut AbiSlice<Vec3>) -> Status,
+    /// Writes the [`CloudFrame`] code of the captured points to `out`.
+    pub frame: unsafe extern "C" fn(*mut c_void, out: *mut u32) -> Status,
 }
 
 /// Functions of a force sensor.
@@ -399,6 +410,8 @@ pub struct ForceSensorVtable {
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
 pub struct RobotVtable {
+    /// Writes what the robot is and does.
+    pub info: unsafe extern "C" fn(*mut c_void, out: *mut RobotInfo) -> Status,
     /// Writes the current state.
     pub state: unsafe extern "C" fn(*mut c_void, out: *mut RobotState) -> Status,
     /// Sets the command.
@@ -444,6 +457,8 @@ pub struct SamplerVtable {
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
 pub struct StrategyVtable {
+    /// Writes the [`ModeSet`] of the command modes its steps use.
+    pub modes: unsafe extern "C" fn(*mut c_void, out: *mut ModeSet) -> Status,
     /// Starts a palpation.
     pub begin: unsafe extern "C" fn(
         *mut c_void,
@@ -527,12 +542,16 @@ layout! {
     Twist => 48, 8;
     Wrench => 48, 8;
     RobotState => 168, 8;
-    ForceSample => 64, 8;
+    RobotInfo => 16, 8;
+    ModeSet => 4, 4;
+    Impedance => 104, 8;
+    CloudFrame => 4, 4;
+    ForceSample => 104, 8;
     GridInfo => 80, 8;
     GridCell => 64, 8;
     Observation => 96, 8;
     CellEstimate => 24, 8;
-    ControlInput => 248, 8;
+    ControlInput => 288, 8;
     SafetyLimits => 24, 8;
     // this module
     AbiStr => 16, 8;
@@ -546,20 +565,20 @@ layout! {
     AbiGrid => 96, 8;
     AbiProposal => 8, 4;
     AbiRegistration => 160, 8;
-    AbiRobotCommand => 112, 8;
-    AbiStrategyStep => 144, 8;
+    AbiRobotCommand => 216, 8;
+    AbiStrategyStep => 248, 8;
     ErrorInfo => 40, 8;
     HostApi => 16, 8;
     CreateContext => 64, 8;
     PluginDescriptor => 112, 8;
     LibraryDescriptor => 72, 8;
     WorldVtable => 8, 8;
-    SceneSourceVtable => 8, 8;
+    SceneSourceVtable => 16, 8;
     ForceSensorVtable => 8, 8;
-    RobotVtable => 24, 8;
+    RobotVtable => 32, 8;
     RegistrationVtable => 8, 8;
     SamplerVtable => 24, 8;
-    StrategyVtable => 24, 8;
+    StrategyVtable => 32, 8;
     ReconstructorVtable => 8, 8;
 }
 
@@ -584,12 +603,12 @@ mod tests {
             "unknown strategy status code 99"
         );
         let mut bad_mode = raw;
-        bad_mode.command.mode = 3;
+        bad_mode.command.mode = 4;
         assert_eq!(
             StrategyStep::try_from(bad_mode),
             Err(UnknownCode {
                 what: "command mode",
-                code: 3
+                code: 4
             })
         );
     }

@@ -352,6 +352,11 @@ pub mod scene_source {
         }
     }
 
+    unsafe extern "C" fn frame<T: SceneSource>(inst: *mut c_void, out: *mut u32) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "frame", |p, _| write_out(out, p.frame() as u32)) }
+    }
+
     /// The descriptor of scene source `T`.
     pub fn descriptor<T: SceneSource>(version: &'static str) -> PluginDescriptor {
         super::descriptor::<T>(
@@ -361,6 +366,7 @@ pub mod scene_source {
             destroy::<T>,
             leak(SceneSourceVtable {
                 capture: capture::<T>,
+                frame: frame::<T>,
             }),
         )
     }
@@ -395,6 +401,10 @@ pub mod force_sensor {
 pub mod robot {
     use super::*;
 
+    unsafe extern "C" fn info<T: Robot>(inst: *mut c_void, out: *mut RobotInfo) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "info", |p, _| write_out(out, p.info())) }
+    }
     unsafe extern "C" fn state<T: Robot>(inst: *mut c_void, out: *mut RobotState) -> Status {
         // SAFETY: forwarded from the host.
         unsafe { guard::<T>(inst, "state", |p, _| write_out(out, p.state()?)) }
@@ -429,6 +439,7 @@ pub mod robot {
             create::<T>,
             destroy::<T>,
             leak(RobotVtable {
+                info: info::<T>,
                 state: state::<T>,
                 command: command::<T>,
                 step: step::<T>,
@@ -552,6 +563,13 @@ pub mod sampler {
 pub mod strategy {
     use super::*;
 
+    unsafe extern "C" fn modes<T: PalpationStrategy>(
+        inst: *mut c_void,
+        out: *mut ModeSet,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe { guard::<T>(inst, "modes", |p, _| write_out(out, p.modes())) }
+    }
     unsafe extern "C" fn begin<T: PalpationStrategy>(
         inst: *mut c_void,
         target: *const GridCell,
@@ -593,6 +611,7 @@ pub mod strategy {
             create::<T>,
             destroy::<T>,
             leak(StrategyVtable {
+                modes: modes::<T>,
                 begin: begin::<T>,
                 step: step::<T>,
                 outcome: outcome::<T>,
@@ -822,6 +841,9 @@ mod tests {
         }
     }
     impl Robot for Recorder {
+        fn info(&self) -> RobotInfo {
+            RobotInfo::default()
+        }
         fn state(&mut self) -> PluginResult<RobotState> {
             Ok(RobotState::default())
         }

@@ -171,20 +171,34 @@ pub trait World: Plugin + Sync {
     }
 }
 
-/// A source of surface point clouds (a depth camera).
+/// A source of surface point clouds (a depth camera, a recorded scan).
 pub trait SceneSource: Plugin {
-    /// Captures one point cloud of the scene, base frame (m).
+    /// Captures one point cloud of the scene (m), in the frame [`SceneSource::frame`] names.
     fn capture(&mut self) -> PluginResult<Vec<Vec3>>;
+    /// The frame of the captured points: the base frame (the default, a simulated camera), or
+    /// the camera frame, which the core maps to the base frame with `[calibration]
+    /// camera_to_base`.
+    fn frame(&self) -> CloudFrame {
+        CloudFrame::Base
+    }
 }
 
-/// A tri-axial force sensor with an orientation estimate.
+/// A force (or force/torque) sensor on the tool, with an orientation when it has an IMU.
 pub trait ForceSensor: Plugin {
-    /// Reads the sensor at time `t` (s). A dropout is a sample with `valid = 0`.
+    /// Reads the sensor at time `t` (s). A dropout is a sample with `valid = 0`; a sensor
+    /// fault is a non-zero `status`; samples lost since the last read go in `lost`.
     fn read(&mut self, t: f64) -> PluginResult<ForceSample>;
 }
 
 /// The arm, driven at a fixed step.
+///
+/// It reports the pose of its end-effector frame (the flange, or the tip centre when the tip
+/// offset is built in, as in the simulator); the core adds `[calibration] tip_offset_m` to get
+/// the tip centre, and maps commands back. Every robot accepts [`CommandMode::Hold`] and
+/// [`CommandMode::Pose`] (the runtime's retract uses them).
 pub trait Robot: Plugin {
+    /// What the robot is: simulated or real, its native rate, its command modes, its pacing.
+    fn info(&self) -> RobotInfo;
     /// The current state.
     fn state(&mut self) -> PluginResult<RobotState>;
     /// Sets the command applied during the following steps.
@@ -211,6 +225,9 @@ pub trait Sampler: Plugin {
 
 /// A step-driven palpation controller.
 pub trait PalpationStrategy: Plugin {
+    /// The command modes its steps use; the runtime refuses a robot that lacks one of them
+    /// (a located config error at `check`).
+    fn modes(&self) -> ModeSet;
     /// Starts a palpation of `target` from the current state.
     fn begin(&mut self, target: &GridCell, input: &ControlInput) -> PluginResult<()>;
     /// One control tick: the command to apply and whether the palpation goes on.

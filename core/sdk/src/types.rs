@@ -211,7 +211,8 @@ pub mod fault {
 
 /// How the robot should interpret a [`RobotCommand`].
 #[repr(u32)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum CommandMode {
     /// Hold the current pose (the robot's own controller).
     #[default]
@@ -221,6 +222,133 @@ pub enum CommandMode {
     Wrench = 1,
     /// Track `target` with the robot's own Cartesian controller.
     Pose = 2,
+    /// Cartesian impedance closed by the robot's own controller: it applies
+    /// `K·(target − p) − D·ṗ + wrench` (`K`, `D` from [`RobotCommand::impedance`], `wrench` the
+    /// feed-forward), as deoxys' OSC, libfranka and franka_ros2 do.
+    Impedance = 3,
+}
+
+impl CommandMode {
+    /// Every mode, in code order.
+    pub const ALL: [CommandMode; 4] = [
+        CommandMode::Hold,
+        CommandMode::Wrench,
+        CommandMode::Pose,
+        CommandMode::Impedance,
+    ];
+    /// This mode's bit in a [`ModeSet`].
+    pub const fn bit(self) -> u32 {
+        1 << self as u32
+    }
+    /// The name used in config files (`"wrench"`, `"impedance"` …).
+    pub fn name(self) -> &'static str {
+        match self {
+            CommandMode::Hold => "hold",
+            CommandMode::Wrench => "wrench",
+            CommandMode::Pose => "pose",
+            CommandMode::Impedance => "impedance",
+        }
+    }
+}
+
+/// A set of [`CommandMode`]s as bits (`1 << mode`): what a robot accepts or a strategy sends.
+#[repr(transparent)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct ModeSet(pub u32);
+
+impl ModeSet {
+    /// The modes of the list.
+    pub const fn of(modes: &[CommandMode]) -> ModeSet {
+        let mut bits = 0;
+        let mut i = 0;
+        while i < modes.len() {
+            bits |= modes[i].bit();
+            i += 1;
+        }
+        ModeSet(bits)
+    }
+    /// True when the set holds `mode`.
+    pub const fn contains(self, mode: CommandMode) -> bool {
+        self.0 & mode.bit() != 0
+    }
+    /// The modes of `self` that `other` lacks.
+    pub const fn missing_from(self, other: ModeSet) -> ModeSet {
+        ModeSet(self.0 & !other.0)
+    }
+    /// True when the set is empty.
+    pub const fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+    /// The known modes in the set.
+    pub fn modes(self) -> impl Iterator<Item = CommandMode> {
+        CommandMode::ALL
+            .into_iter()
+            .filter(move |m| self.contains(*m))
+    }
+}
+
+impl std::fmt::Display for ModeSet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let names: Vec<&str> = self.modes().map(CommandMode::name).collect();
+        match names.is_empty() {
+            true => f.write_str("none"),
+            false => f.write_str(&names.join(", ")),
+        }
+    }
+}
+
+/// What a robot is and does, reported once after it is created.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RobotInfo {
+    /// The robot's native control rate (Hz): the rate at which its own controller runs and
+    /// its state arrives (a simulator: the rate it is stepped at).
+    pub rate_hz: f64,
+    /// The command modes it accepts.
+    pub modes: ModeSet,
+    /// 1 for a simulated robot, 0 for hardware.
+    pub simulated: u8,
+    /// 1 when `step` blocks until the robot's next state (the state stream paces the control
+    /// loop), 0 when it integrates at once (simulation).
+    pub blocking_step: u8,
+}
+
+/// Cartesian impedance of an [`CommandMode::Impedance`] command, along the base frame's axes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Impedance {
+    /// Translational stiffness (N/m).
+    pub stiffness_n_per_m: Vec3,
+    /// Rotational stiffness (N·m/rad).
+    pub rotational_stiffness_nm_per_rad: Vec3,
+    /// Translational damping (N·s/m), used when `damping_ratio` is 0.
+    pub damping_n_s_per_m: Vec3,
+    /// Rotational damping (N·m·s/rad), used when `damping_ratio` is 0.
+    pub rotational_damping_nm_s_per_rad: Vec3,
+    /// Damping ratio ζ: when > 0 the robot derives its damping as `2ζ·√(K·m)` with its own
+    /// apparent mass `m`, and the damping fields are ignored.
+    pub damping_ratio: f64,
+}
+
+impl Impedance {
+    /// True when every number is finite and none is negative.
+    pub fn is_valid(&self) -> bool {
+        [
+            self.stiffness_n_per_m,
+            self.rotational_stiffness_nm_per_rad,
+            self.damping_n_s_per_m,
+            self.rotational_damping_nm_s_per_rad,
+        ]
+        .iter()
+        .all(|v| v.is_finite() && v.x >= 0.0 && v.y >= 0.0 && v.z >= 0.0)
+            && self.damping_ratio.is_finite()
+            && self.damping_ratio >= 0.0
+    }
+    /// The largest translational stiffness (N/m).
+    pub fn max_stiffness(&self) -> f64 {
+        let k = self.stiffness_n_per_m;
+        k.x.max(k.y).max(k.z)
+    }
 }
 
 /// An integer code that names no variant of the enum it was read as.
@@ -240,6 +368,7 @@ impl TryFrom<u32> for CommandMode {
             0 => Ok(CommandMode::Hold),
             1 => Ok(CommandMode::Wrench),
             2 => Ok(CommandMode::Pose),
+            3 => Ok(CommandMode::Impedance),
             _ => Err(UnknownCode {
                 what: "command mode",
                 code,
@@ -254,10 +383,14 @@ impl TryFrom<u32> for CommandMode {
 pub struct RobotCommand {
     /// How to read the rest of the command.
     pub mode: CommandMode,
-    /// Commanded tool wrench in the base frame (N, N·m), for [`CommandMode::Wrench`].
+    /// Commanded tool wrench in the base frame (N, N·m): the whole command in
+    /// [`CommandMode::Wrench`], the feed-forward in [`CommandMode::Impedance`].
     pub wrench: Wrench,
-    /// Target pose; its orientation is used in every mode but `Hold`.
+    /// Target pose; its orientation is used in every mode but `Hold`, its position in `Pose`
+    /// and `Impedance` (the impedance's equilibrium).
     pub target: Pose,
+    /// Stiffness and damping, for [`CommandMode::Impedance`].
+    pub impedance: Impedance,
 }
 
 impl RobotCommand {
@@ -269,8 +402,8 @@ impl RobotCommand {
     pub fn pose(target: Pose) -> Self {
         Self {
             mode: CommandMode::Pose,
-            wrench: Wrench::default(),
             target,
+            ..Self::default()
         }
     }
     /// A wrench command keeping `orientation`.
@@ -285,27 +418,109 @@ impl RobotCommand {
                 position: Vec3::ZERO,
                 orientation,
             },
+            ..Self::default()
         }
     }
-    /// True when every number in the command is finite.
+    /// A Cartesian impedance command: equilibrium `target`, `impedance`, feed-forward force
+    /// `feed_forward` (N, base frame).
+    pub fn impedance(target: Pose, impedance: Impedance, feed_forward: Vec3) -> Self {
+        Self {
+            mode: CommandMode::Impedance,
+            wrench: Wrench {
+                force: feed_forward,
+                torque: Vec3::ZERO,
+            },
+            target,
+            impedance,
+        }
+    }
+    /// True when every number in the command is finite (and, in impedance mode, no stiffness
+    /// or damping is negative).
     pub fn is_finite(&self) -> bool {
-        self.wrench.is_finite() && self.target.is_finite()
+        self.wrench.is_finite()
+            && self.target.is_finite()
+            && (self.mode != CommandMode::Impedance || self.impedance.is_valid())
     }
 }
 
-/// One reading of the tri-axial load cell and the IMU on the tool.
+/// One reading of the force(/torque) sensor on the tool, with its orientation when the sensor
+/// has an IMU.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ForceSample {
     /// Time of the reading (s).
     pub t: f64,
-    /// Force in the load-cell (tool) frame (N). Raw from a sensor plugin; gravity
-    /// compensated once it has passed the core sensing stage.
+    /// Force (N): in the sensor frame from a sensor plugin; gravity compensated and in the
+    /// tool frame once it has passed the core sensing stage.
     pub force: Vec3,
-    /// IMU orientation of the tool as roll, pitch, yaw (rad, ZYX Euler).
+    /// Torque (N·m), in the same frame as `force` (0 for a tri-axial load cell).
+    pub torque: Vec3,
+    /// The sensor's orientation in the inertial (base) frame as roll, pitch, yaw (rad, ZYX
+    /// Euler), when `has_orientation` is 1 (an IMU on the sensor).
     pub rpy: Vec3,
+    /// The sensor's own sample counter (0 when it has none).
+    pub sequence: u64,
+    /// Samples the sensor or its link lost since the previous reading (sequence gaps).
+    pub lost: u32,
+    /// Sensor status bits: 0 healthy; anything else is a fault and the safety stage retracts.
+    pub status: u32,
     /// 1 when the reading is fresh and valid, 0 for a dropout.
     pub valid: u8,
+    /// 1 when `rpy` holds an orientation (IMU present); 0 makes the core take the orientation
+    /// from the robot's pose and the `[calibration]` sensor-to-tool transform.
+    pub has_orientation: u8,
+}
+
+impl ForceSample {
+    /// A valid reading of `force` (N) with orientation `rpy` (rad), as a load cell with an IMU
+    /// gives it.
+    pub fn with_imu(t: f64, force: Vec3, rpy: Vec3) -> Self {
+        Self {
+            t,
+            force,
+            rpy,
+            valid: 1,
+            has_orientation: 1,
+            ..Self::default()
+        }
+    }
+    /// A valid reading of force (N) and torque (N·m) without orientation, as an F/T sensor
+    /// without an IMU gives it.
+    pub fn without_imu(t: f64, force: Vec3, torque: Vec3) -> Self {
+        Self {
+            t,
+            force,
+            torque,
+            valid: 1,
+            ..Self::default()
+        }
+    }
+}
+
+/// The frame a scene source's points are in.
+#[repr(u32)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CloudFrame {
+    /// The robot's base frame.
+    #[default]
+    Base = 0,
+    /// The camera's optical frame (z along the viewing direction).
+    Camera = 1,
+}
+
+impl TryFrom<u32> for CloudFrame {
+    type Error = UnknownCode;
+    fn try_from(code: u32) -> Result<Self, UnknownCode> {
+        match code {
+            0 => Ok(CloudFrame::Base),
+            1 => Ok(CloudFrame::Camera),
+            _ => Err(UnknownCode {
+                what: "cloud frame",
+                code,
+            }),
+        }
+    }
 }
 
 /// The surface grid's geometry: a uniform (u, v) lattice in the ROI's plane frame.

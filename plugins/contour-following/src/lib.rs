@@ -14,7 +14,7 @@
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use seebelow_control::ControlError;
-use seebelow_control::palpation::{ContourConfig, Palpation, ProbeConfig};
+use seebelow_control::palpation::{CommandOutput, ContourConfig, Palpation, ProbeConfig};
 use seebelow_sdk::serde::{Deserialize, Serialize};
 use seebelow_sdk::*;
 
@@ -22,6 +22,9 @@ use seebelow_sdk::*;
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 #[serde(crate = "seebelow_sdk::serde", deny_unknown_fields, default)]
 pub struct ContourFollowingConfig {
+    /// How the control laws reach the robot: `"wrench"` (a force computed every tick) or
+    /// `"impedance"` (equilibrium, stiffness and damping for the robot's own controller).
+    pub command_mode: CommandOutput,
     /// Probing parameters.
     pub probe: ProbeConfig,
     /// Contour-following parameters.
@@ -58,12 +61,17 @@ impl Plugin for ContourFollowing {
             .validate_for(&ctx.safety)
             .map_err(plugin_error)?;
         Ok(Self {
-            palpation: Palpation::new(config.probe, Some(config.contour)).map_err(plugin_error)?,
+            palpation: Palpation::new(config.probe, Some(config.contour))
+                .map_err(plugin_error)?
+                .with_output(config.command_mode),
         })
     }
 }
 
 impl PalpationStrategy for ContourFollowing {
+    fn modes(&self) -> ModeSet {
+        self.palpation.output().modes()
+    }
     fn begin(&mut self, target: &GridCell, input: &ControlInput) -> PluginResult<()> {
         self.palpation.begin(target, input).map_err(plugin_error)
     }

@@ -113,6 +113,9 @@ const DOWN: Quat = Quat {
 };
 
 impl PalpationStrategy for BadStrategy {
+    fn modes(&self) -> ModeSet {
+        ModeSet::of(&[CommandMode::Wrench, CommandMode::Pose])
+    }
     fn begin(&mut self, target: &GridCell, input: &ControlInput) -> PluginResult<()> {
         self.target = target.point;
         self.t0 = input.t;

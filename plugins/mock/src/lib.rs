@@ -179,6 +179,10 @@ pub struct MockRobotConfig {
     pub compliance_m_per_s_n: f64,
     /// Report a NaN state after this many steps (0: never).
     pub nan_after_steps: u64,
+    /// The command modes it accepts.
+    pub modes: Vec<CommandMode>,
+    /// Say it is simulated (`false`: it claims to be hardware, for the clock checks).
+    pub simulated: bool,
 }
 
 impl Default for MockRobotConfig {
@@ -187,12 +191,14 @@ impl Default for MockRobotConfig {
             start_m: [0.0, 0.0, 0.05],
             compliance_m_per_s_n: 0.01,
             nan_after_steps: 0,
+            modes: CommandMode::ALL.to_vec(),
+            simulated: true,
         }
     }
 }
 
-/// A robot that copies commands to its state: pose targets are reached at once, wrenches move
-/// the tip at `compliance · force`.
+/// A robot that copies commands to its state: pose and impedance targets are reached at once,
+/// wrenches move the tip at `compliance · force`.
 pub struct MockRobot {
     cfg: MockRobotConfig,
     state: RobotState,
@@ -217,6 +223,14 @@ impl Plugin for MockRobot {
 }
 
 impl Robot for MockRobot {
+    fn info(&self) -> RobotInfo {
+        RobotInfo {
+            rate_hz: 1000.0,
+            modes: ModeSet::of(&self.cfg.modes),
+            simulated: u8::from(self.cfg.simulated),
+            blocking_step: 0,
+        }
+    }
     fn state(&mut self) -> PluginResult<RobotState> {
         Ok(self.state)
     }
@@ -228,7 +242,7 @@ impl Robot for MockRobot {
         let before = self.state.pose.position;
         match self.command.mode {
             CommandMode::Hold => {}
-            CommandMode::Pose => self.state.pose = self.command.target,
+            CommandMode::Pose | CommandMode::Impedance => self.state.pose = self.command.target,
             CommandMode::Wrench => {
                 let f = self.command.wrench.force;
                 let k = self.cfg.compliance_m_per_s_n * dt;
@@ -258,6 +272,10 @@ impl Robot for MockRobot {
 pub struct MockForceSensorConfig {
     /// The constant force it reads (N, tool frame).
     pub force_n: [f64; 3],
+    /// Status bits it reports from `fault_after_s` on (0: healthy).
+    pub fault_status: u32,
+    /// Time from which it reports `fault_status` (s).
+    pub fault_after_s: f64,
 }
 
 /// A force sensor that reads a constant force.
@@ -274,12 +292,11 @@ impl Plugin for MockForceSensor {
 
 impl ForceSensor for MockForceSensor {
     fn read(&mut self, t: f64) -> PluginResult<ForceSample> {
-        Ok(ForceSample {
-            t,
-            force: self.0.force_n.into(),
-            rpy: Vec3::ZERO,
-            valid: 1,
-        })
+        let mut s = ForceSample::with_imu(t, self.0.force_n.into(), Vec3::ZERO);
+        if t >= self.0.fault_after_s {
+            s.status = self.0.fault_status;
+        }
+        Ok(s)
     }
 }
 
@@ -360,6 +377,12 @@ impl MockStrategy {
 }
 
 impl PalpationStrategy for MockStrategy {
+    fn modes(&self) -> ModeSet {
+        match self.cfg.push_force_n > 0.0 {
+            true => ModeSet::of(&[CommandMode::Wrench]),
+            false => ModeSet::of(&[CommandMode::Pose]),
+        }
+    }
     fn begin(&mut self, target: &GridCell, input: &ControlInput) -> PluginResult<()> {
         self.target = *target;
         self.tick = 0;

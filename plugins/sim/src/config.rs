@@ -289,6 +289,9 @@ pub struct RobotConfig {
     pub torque_noise: f64,
     /// Largest number of integration sub-steps per `step` call.
     pub max_substeps: u32,
+    /// Rate of the arm's own impedance controller (Hz), which holds its force between updates,
+    /// as a Franka's 1 kHz loop does.
+    pub controller_hz: f64,
 }
 
 impl Default for RobotConfig {
@@ -307,6 +310,7 @@ impl Default for RobotConfig {
             wrench_noise: 0.2,
             torque_noise: 0.01,
             max_substeps: 64,
+            controller_hz: 1000.0,
         }
     }
 }
@@ -331,6 +335,9 @@ pub struct LoadCellConfig {
     pub imu_noise: [f64; 3],
     /// Probability that a fresh sample is a dropout (`valid = 0`).
     pub dropout: f64,
+    /// Report the IMU's orientation; `false` is a sensor without an IMU (an ATI Net F/T), whose
+    /// orientation the core takes from the robot's pose.
+    pub imu: bool,
 }
 
 impl Default for LoadCellConfig {
@@ -344,6 +351,7 @@ impl Default for LoadCellConfig {
             gravity: 9.80665,
             imu_noise: [0.003, 0.003, 0.01],
             dropout: 0.001,
+            imu: true,
         }
     }
 }

@@ -1,4 +1,5 @@
-//! The simulated tri-axial load cell and IMU on the tool.
+//! The simulated tri-axial load cell and IMU on the tool (or, with `imu = false`, a force
+//! sensor without one).
 
 use std::sync::Arc;
 
@@ -122,12 +123,15 @@ impl ForceSensor for SimLoadCell {
                 ..prev
             }
         } else {
-            ForceSample {
-                t,
-                force: Vec3::from(ideal + noise),
-                rpy,
-                valid: 1,
+            let mut sample = ForceSample::with_imu(t, Vec3::from(ideal + noise), rpy);
+            if !self.cfg.imu {
+                (sample.rpy, sample.has_orientation) = (Vec3::ZERO, 0);
             }
+            sample
+        };
+        let sample = ForceSample {
+            sequence: period.max(0) as u64,
+            ..sample
         };
         self.last = Some((period, sample));
         Ok(sample)

@@ -6,14 +6,17 @@ use nalgebra::{UnitQuaternion, Vector3};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use seebelow_sdk::{
-    CommandMode, Context, Plugin, PluginError, PluginResult, Pose, Robot, RobotCommand, RobotState,
-    Twist, Vec3, Wrench, fault,
+    CommandMode, Context, ModeSet, Plugin, PluginError, PluginResult, Pose, Robot, RobotCommand,
+    RobotInfo, RobotState, Twist, Vec3, Wrench, fault,
 };
 
 use crate::config::RobotConfig;
 use crate::world::{SimState, SimWorld, world_from};
 
-/// The simulated Franka: wrench-, pose- or hold-commanded Cartesian dynamics with faults.
+/// The simulated Franka: wrench-, pose-, impedance- or hold-commanded Cartesian dynamics with
+/// faults. In impedance mode its own controller updates `K·(target − p) − D·v + f_ff` at
+/// `controller_hz` and holds it in between; orientation follows the target kinematically in
+/// every mode (rotational stiffness is not modelled).
 pub struct SimRobot {
     world: Arc<SimWorld>,
     cfg: RobotConfig,
@@ -22,6 +25,8 @@ pub struct SimRobot {
     fault: u32,
     rng: ChaCha8Rng,
     wrench_noise: (Vector3<f64>, Vector3<f64>),
+    /// The impedance controller's force, held until its next update (N).
+    held: Vector3<f64>,
 }
 
 fn check(key: &str, ok: bool, msg: impl Into<String>) -> PluginResult<()> {
@@ -75,6 +80,11 @@ impl SimRobot {
         check("wrench_noise", nonneg(c.wrench_noise), "must be ≥ 0 N")?;
         check("torque_noise", nonneg(c.torque_noise), "must be ≥ 0 N·m")?;
         check("max_substeps", c.max_substeps >= 1, "must be ≥ 1")?;
+        check(
+            "controller_hz",
+            c.controller_hz.is_finite() && (100.0..=100_000.0).contains(&c.controller_hz),
+            "must be a rate in [100, 100 000] Hz",
+        )?;
         Ok(())
     }
 
@@ -119,74 +129,35 @@ impl SimRobot {
         }
         match self.command.mode {
             CommandMode::Wrench => (self.command.wrench.force.na(), 0.0, 0.0),
+            CommandMode::Impedance => (self.held, 0.0, 0.0),
             CommandMode::Pose => target(self.command.target.position.na()),
             CommandMode::Hold => target(self.hold.0),
         }
     }
 }
 
-impl Plugin for SimRobot {
-    type Config = RobotConfig;
-    const NAME: &'static str = "sim-robot";
-    const DESCRIPTION: &'static str =
-        "Simulated Cartesian arm (Franka-like) with wrench, pose and hold modes, in the sim world";
-
-    fn new(cfg: RobotConfig, ctx: &Context) -> PluginResult<Self> {
-        Self::validate(&cfg)?;
-        let world = world_from(ctx, Self::NAME)?;
-        let position = Vector3::from(cfg.initial_position);
-        let [r, p, y] = cfg.initial_rpy;
-        let orientation = UnitQuaternion::from_euler_angles(r, p, y);
-        world.set_tip(position, orientation)?;
-        {
-            let mut s = world.lock()?;
-            s.t = 0.0;
-        }
-        Ok(Self {
-            world,
-            command: RobotCommand::hold(),
-            hold: (position, orientation),
-            fault: fault::NONE,
-            rng: crate::rng(ctx.seed, crate::STREAM_ROBOT),
-            wrench_noise: (Vector3::zeros(), Vector3::zeros()),
-            cfg,
-        })
-    }
-}
-
-impl Robot for SimRobot {
-    fn state(&mut self) -> PluginResult<RobotState> {
-        let s = self.world.snapshot()?;
-        Ok(self.report(&s))
+impl SimRobot {
+    /// The impedance law at the state: `K·(target − p) − D·v + f_ff`, with `D = 2ζ·√(K·m)`
+    /// when the command gives a damping ratio ζ (N).
+    fn impedance_force(&self, s: &SimState) -> Vector3<f64> {
+        let c = &self.command;
+        let k = c.impedance.stiffness_n_per_m.na();
+        let d = match c.impedance.damping_ratio {
+            z if z > 0.0 => k.map(|k| 2.0 * z * (k * self.cfg.mass).sqrt()),
+            _ => c.impedance.damping_n_s_per_m.na(),
+        };
+        k.component_mul(&(c.target.position.na() - s.position)) - d.component_mul(&s.velocity)
+            + c.wrench.force.na()
     }
 
-    fn command(&mut self, command: &RobotCommand) -> PluginResult<()> {
-        let s = self.world.snapshot()?;
-        let q = command.target.orientation;
-        let qn = (q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z).sqrt();
-        if !command.is_finite() || (command.mode != CommandMode::Hold && qn < 1e-9) {
-            self.trip(fault::BAD_COMMAND, &s);
-            return Ok(());
-        }
-        if self.fault != fault::NONE {
-            return Ok(());
-        }
-        if command.mode == CommandMode::Hold && self.command.mode != CommandMode::Hold {
-            self.hold = (s.position, s.orientation);
-        }
-        self.command = *command;
-        Ok(())
-    }
-
-    fn step(&mut self, dt: f64) -> PluginResult<RobotState> {
-        if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
-            return Err(PluginError::input(format!(
-                "step: dt must lie in (0, 1] s, got {dt}"
-            )));
-        }
+    /// Advances by `dt` (s): contact dynamics, orientation, faults, the next noise draw.
+    fn advance(&mut self, dt: f64) -> PluginResult<RobotState> {
         let phantom = self.world.phantom();
         let mut guard = self.world.lock()?;
         let mut s = *guard;
+        if self.command.mode == CommandMode::Impedance {
+            self.held = self.impedance_force(&s);
+        }
         let m = self.cfg.mass;
         let b = self.cfg.damping;
         let h_min = dt / self.cfg.max_substeps as f64;
@@ -273,6 +244,88 @@ impl Robot for SimRobot {
             Vector3::new(n(), n(), n()) * st,
         );
         Ok(self.report(&s))
+    }
+}
+
+impl Plugin for SimRobot {
+    type Config = RobotConfig;
+    const NAME: &'static str = "sim-robot";
+    const DESCRIPTION: &'static str = "Simulated Cartesian arm (Franka-like) with wrench, pose, impedance and hold modes, in the sim world";
+
+    fn new(cfg: RobotConfig, ctx: &Context) -> PluginResult<Self> {
+        Self::validate(&cfg)?;
+        let world = world_from(ctx, Self::NAME)?;
+        let position = Vector3::from(cfg.initial_position);
+        let [r, p, y] = cfg.initial_rpy;
+        let orientation = UnitQuaternion::from_euler_angles(r, p, y);
+        world.set_tip(position, orientation)?;
+        {
+            let mut s = world.lock()?;
+            s.t = 0.0;
+        }
+        Ok(Self {
+            world,
+            command: RobotCommand::hold(),
+            hold: (position, orientation),
+            fault: fault::NONE,
+            rng: crate::rng(ctx.seed, crate::STREAM_ROBOT),
+            wrench_noise: (Vector3::zeros(), Vector3::zeros()),
+            held: Vector3::zeros(),
+            cfg,
+        })
+    }
+}
+
+impl Robot for SimRobot {
+    fn info(&self) -> RobotInfo {
+        RobotInfo {
+            rate_hz: self.cfg.controller_hz,
+            modes: ModeSet::of(&CommandMode::ALL),
+            simulated: 1,
+            blocking_step: 0,
+        }
+    }
+
+    fn state(&mut self) -> PluginResult<RobotState> {
+        let s = self.world.snapshot()?;
+        Ok(self.report(&s))
+    }
+
+    fn command(&mut self, command: &RobotCommand) -> PluginResult<()> {
+        let s = self.world.snapshot()?;
+        let q = command.target.orientation;
+        let qn = (q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z).sqrt();
+        if !command.is_finite() || (command.mode != CommandMode::Hold && qn < 1e-9) {
+            self.trip(fault::BAD_COMMAND, &s);
+            return Ok(());
+        }
+        if self.fault != fault::NONE {
+            return Ok(());
+        }
+        if command.mode == CommandMode::Hold && self.command.mode != CommandMode::Hold {
+            self.hold = (s.position, s.orientation);
+        }
+        self.command = *command;
+        Ok(())
+    }
+
+    fn step(&mut self, dt: f64) -> PluginResult<RobotState> {
+        if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
+            return Err(PluginError::input(format!(
+                "step: dt must lie in (0, 1] s, got {dt}"
+            )));
+        }
+        // The impedance controller updates at its own rate; the other modes are integrated
+        // over the whole step.
+        let updates = match self.command.mode {
+            CommandMode::Impedance => ((dt * self.cfg.controller_hz).round() as u32).max(1),
+            _ => 1,
+        };
+        let mut state = self.advance(dt / updates as f64)?;
+        for _ in 1..updates {
+            state = self.advance(dt / updates as f64)?;
+        }
+        Ok(state)
     }
 }
 

@@ -147,10 +147,15 @@ fn a_nan_command_retracts_then_stops_the_run_with_the_palpation_recorded() {
 
 #[test]
 fn a_stalling_strategy_trips_the_watchdog() {
-    // One tick sleeps 0.4 s of wall time; the budget is 0.25 s.
+    // One tick sleeps 0.4 s of wall time; the budget is 0.25 s. Wall time counts on the
+    // real-time clock only (below: not on the virtual clock).
     let (out, events) = run_bad(
         "stall",
-        &["strategy.stall_s=0.4", "experiment.palpations=1"],
+        &[
+            "strategy.stall_s=0.4",
+            "experiment.palpations=1",
+            "experiment.clock=\"realtime\"",
+        ],
     );
     let w = events
         .iter()
@@ -159,6 +164,21 @@ fn a_stalling_strategy_trips_the_watchdog() {
     assert!(w["elapsed_s"].as_f64().unwrap() >= 0.4);
     assert_retracted(&events, 0);
     assert!(palpations(out.path())[0].aborted);
+}
+
+#[test]
+fn on_the_virtual_clock_a_slow_tick_is_not_a_watchdog_trip() {
+    // The same stall on the virtual clock: a loaded machine must not change a seeded run.
+    let (out, events) = run_bad(
+        "stall",
+        &["strategy.stall_s=0.4", "experiment.palpations=1"],
+    );
+    assert!(
+        events.iter().all(|e| e["cause"] != "watchdog"),
+        "{:?}",
+        causes(&events)
+    );
+    assert!(!palpations(out.path())[0].aborted);
 }
 
 #[test]
