@@ -82,6 +82,10 @@ enum Command {
         /// give each its share of the cores.
         #[arg(long, value_name = "N")]
         jobs: Option<std::num::NonZeroUsize>,
+        /// The dry run for hardware: `[safety] mode = "hover"`, every approach stops
+        /// `hover_height_m` above the registered surface and nothing touches the tissue.
+        #[arg(long, conflicts_with = "resume")]
+        dry_run: bool,
     },
     /// Validate an experiment and load its plugins without running it.
     Check {
@@ -93,6 +97,30 @@ enum Command {
         /// Extra plugin directory (repeatable).
         #[arg(long = "plugin-path", value_name = "DIR")]
         plugin_path: Vec<PathBuf>,
+        /// Check it as `run --dry-run` would run it.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Calibrate the force sensor's offset and the tip's mass from a few static poses in free
+    /// air, and print (or write) the `[sensing]` table.
+    CalibrateSensor {
+        /// The experiment file (its robot, force sensor, `[calibration]` and `[safety]`).
+        config: PathBuf,
+        /// Override a config key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Extra plugin directory (repeatable).
+        #[arg(long = "plugin-path", value_name = "DIR")]
+        plugin_path: Vec<PathBuf>,
+        /// Also write the `[sensing]` snippet to this file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Height above the start position at which the tool is turned (m).
+        #[arg(long, default_value_t = 0.03)]
+        lift_m: f64,
+        /// Tilt of the tool at the tilted poses (rad).
+        #[arg(long, default_value_t = 0.6)]
+        tilt_rad: f64,
     },
     /// List every plugin found.
     Plugins {
@@ -201,6 +229,7 @@ fn real_main() -> Result<()> {
             force,
             resume,
             jobs,
+            dry_run,
         } => match (resume, config) {
             (Some(dir), _) => {
                 let config = dir.join("config.resolved.toml");
@@ -217,7 +246,14 @@ fn real_main() -> Result<()> {
                 } else {
                     Existing::Refuse
                 };
-                run(&config, out, &set, plugin_path, existing, jobs)
+                run(
+                    &config,
+                    out,
+                    &dry(set, dry_run),
+                    plugin_path,
+                    existing,
+                    jobs,
+                )
             }
             (None, None) => anyhow::bail!("give an experiment file, or --resume DIR"),
         },
@@ -225,8 +261,9 @@ fn real_main() -> Result<()> {
             config,
             set,
             plugin_path,
+            dry_run,
         } => {
-            let exp = Experiment::load(&config, &set)?;
+            let exp = Experiment::load(&config, &dry(set, dry_run))?;
             let resolved = experiment::check(&exp, &plugin_path)?;
             println!("{}: ok", config.display());
             for (role, (info, lib)) in &resolved.plugins {
@@ -237,6 +274,29 @@ fn real_main() -> Result<()> {
                     info.version,
                     lib.path.display()
                 );
+            }
+            Ok(())
+        }
+        Command::CalibrateSensor {
+            config,
+            set,
+            plugin_path,
+            out,
+            lift_m,
+            tilt_rad,
+        } => {
+            let exp = Experiment::load(&config, &set)?;
+            let plan = seebelow_runtime::calibrate::CalibrationPlan {
+                lift_m,
+                tilt_rad,
+                ..Default::default()
+            };
+            let found = seebelow_runtime::calibrate::calibrate_sensor(&exp, &plugin_path, &plan)?;
+            let snippet = found.toml_snippet(&config.display().to_string());
+            print!("{snippet}");
+            if let Some(out) = out {
+                std::fs::write(&out, &snippet)
+                    .with_context(|| format!("cannot write {}", out.display()))?;
             }
             Ok(())
         }
@@ -543,6 +603,14 @@ fn safe_name(name: &str) -> String {
     } else {
         s.chars().take(100).collect()
     }
+}
+
+/// The overrides with hover mode added for `--dry-run`.
+fn dry(mut set: Vec<String>, dry_run: bool) -> Vec<String> {
+    if dry_run {
+        set.push("safety.mode=\"hover\"".into());
+    }
+    set
 }
 
 fn run(

@@ -52,7 +52,7 @@ impl TransformSpec {
             self.quaternion_wxyz.is_some(),
         ];
         match (&self.matrix, quats) {
-            (Some(_), [false, false]) if self.position_m.is_none() => self.from_matrix(),
+            (Some(_), [false, false]) if self.position_m.is_none() => self.matrix_isometry(),
             (Some(_), _) => Err((
                 "matrix",
                 "give either `matrix` or `position_m` with one quaternion, not both".into(),
@@ -61,11 +61,11 @@ impl TransformSpec {
                 "quaternion_xyzw",
                 "give one of `quaternion_xyzw` and `quaternion_wxyz`, not both".into(),
             )),
-            (None, _) => self.from_parts(),
+            (None, _) => self.parts_isometry(),
         }
     }
 
-    fn from_matrix(&self) -> Result<Isometry3<f64>, (&'static str, String)> {
+    fn matrix_isometry(&self) -> Result<Isometry3<f64>, (&'static str, String)> {
         let m = self.matrix.unwrap_or_default();
         let bad = |msg: String| Err(("matrix", msg));
         if !m.iter().flatten().all(|v| v.is_finite()) {
@@ -87,7 +87,7 @@ impl TransformSpec {
         Ok(Isometry3::from_parts(t, rotation))
     }
 
-    fn from_parts(&self) -> Result<Isometry3<f64>, (&'static str, String)> {
+    fn parts_isometry(&self) -> Result<Isometry3<f64>, (&'static str, String)> {
         let p = self.position_m.unwrap_or_default();
         if !p.iter().all(|v| v.is_finite()) {
             return Err(("position_m", "every component must be finite".into()));
@@ -323,13 +323,18 @@ mod tests {
         .unwrap();
         // Tool pointing down (180° about x): the tip is 0.1 m below the flange.
         let down: Quat = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0).into();
-        let mut s = RobotState::default();
-        s.pose = Pose {
-            position: Vec3::new(0.5, 0.0, 0.3),
-            orientation: down,
-        };
         // Turning about base x at 1 rad/s: the tip (0.1 m below) moves along +y at 0.1 m/s.
-        s.twist.angular = Vec3::new(1.0, 0.0, 0.0);
+        let s = RobotState {
+            pose: Pose {
+                position: Vec3::new(0.5, 0.0, 0.3),
+                orientation: down,
+            },
+            twist: Twist {
+                linear: Vec3::ZERO,
+                angular: Vec3::new(1.0, 0.0, 0.0),
+            },
+            ..RobotState::default()
+        };
         let tip = cal.tip_state(s);
         assert!((tip.pose.position.na() - Vector3::new(0.5, 0.0, 0.2)).norm() < 1e-12);
         assert!((tip.twist.linear.na() - Vector3::new(0.0, 0.1, 0.0)).norm() < 1e-12);

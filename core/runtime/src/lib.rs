@@ -6,6 +6,7 @@
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub mod actors;
+pub mod calibrate;
 pub mod calibration;
 pub mod clock;
 pub mod config;

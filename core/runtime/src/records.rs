@@ -308,7 +308,9 @@ impl Lateness {
         if samples.is_empty() {
             return None;
         }
-        let mut sorted: Vec<f64> = samples.iter().map(|v| f64::from(*v)).collect();
+        // To the nanosecond: the f32 samples hold no more.
+        let ns = |v: &f32| (f64::from(*v) * 1e9).round() / 1e9;
+        let mut sorted: Vec<f64> = samples.iter().map(ns).collect();
         sorted.sort_by(f64::total_cmp);
         // Nearest-rank percentiles.
         let rank =

@@ -198,6 +198,8 @@ impl Workspace {
 
 /// What the stage decided for one tick.
 #[derive(Clone, Debug, PartialEq)]
+// Returned by value every control tick: boxing the command would allocate at 1 kHz.
+#[allow(clippy::large_enum_variant)]
 pub enum Verdict {
     /// Send this (possibly limited) command.
     Pass(RobotCommand),

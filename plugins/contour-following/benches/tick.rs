@@ -10,6 +10,7 @@ use seebelow_control::palpation::{ContourConfig, Palpation, ProbeConfig};
 use seebelow_plugin_sim::{
     LoadCellConfig, RobotConfig, SimLoadCell, SimRobot, SimWorld, WorldConfig,
 };
+use seebelow_runtime::calibration::Calibration;
 use seebelow_runtime::config::{SafetySection, SensingSection};
 use seebelow_runtime::safety::{SafetyStage, Verdict, Workspace};
 use seebelow_runtime::sensing::Sensing;
@@ -42,12 +43,15 @@ impl Bench {
         };
         let mut robot = SimRobot::new(rc, &ctx).unwrap();
         let cell = SimLoadCell::new(LoadCellConfig::default(), &ctx).unwrap();
-        let sensing = Sensing::new(&SensingSection {
-            gravity_compensation: true,
-            offset_n: [0.03, -0.02, 0.8],
-            tip_mass_kg: 0.05,
-            gravity_m_s2: 9.80665,
-        })
+        let sensing = Sensing::new(
+            &SensingSection {
+                gravity_compensation: true,
+                offset_n: [0.03, -0.02, 0.8],
+                tip_mass_kg: 0.05,
+                gravity_m_s2: 9.80665,
+            },
+            Calibration::default(),
+        )
         .unwrap();
         let safety = SafetyStage::new(
             SafetySection {
@@ -125,7 +129,7 @@ impl Bench {
             t: state.t,
             dt: 1e-3,
             robot: state,
-            force: self.sensing.apply(&raw),
+            force: self.sensing.apply(&raw, &state.pose.orientation),
         };
         self.ticks += 1;
     }

@@ -4,10 +4,12 @@ use crate::common;
 
 use common::*;
 use nalgebra::{UnitQuaternion, Vector3};
-use seebelow_control::gravity::{GravityCompensator, calibrate};
+use seebelow_control::gravity::{GravityCompensator, GravityConfig, calibrate};
 use seebelow_plugin_sim::config::SurfaceKind;
 use seebelow_plugin_sim::{CameraConfig, LoadCellConfig, SimCamera, SimLoadCell, WorldConfig};
-use seebelow_sdk::{ForceSensor, Plugin, SceneSource};
+use seebelow_runtime::calibration::Calibration;
+use seebelow_runtime::sensing::Sensing;
+use seebelow_sdk::{ForceSensor, Plugin, Quat, SceneSource};
 
 fn flat_world(seed: u64) -> std::sync::Arc<seebelow_plugin_sim::SimWorld> {
     let mut c = WorldConfig::default();
@@ -144,17 +146,26 @@ fn imu_reports_the_tool_attitude() {
     );
 }
 
-#[test]
-fn gravity_compensation_holds_through_many_orientations() {
+/// The runtime's sensing stage on the sim load cell: calibrate from readings at rest in six
+/// orientations, then compensate 400 others (roll, pitch over a wide range, any yaw). With
+/// `imu = false` the cell reports no orientation and the core takes it from the robot's pose
+/// (here, the tip's orientation in the world), as for an ATI Net F/T; returns the largest
+/// compensated force (N).
+fn compensated_sweep(imu: bool) -> f64 {
     let w = flat_world(9);
-    let cfg = LoadCellConfig::default();
-    let mut cell = SimLoadCell::new(cfg.clone(), &ctx(&w, 9)).unwrap();
-    let mut t = 0.0;
-    let mut read = |cell: &mut SimLoadCell| {
-        t += 1e-3;
-        cell.read(t).unwrap()
+    let cfg = LoadCellConfig {
+        imu,
+        ..LoadCellConfig::default()
     };
-    // Calibrate from 200 readings in each of six resting orientations.
+    let mut cell = SimLoadCell::new(cfg.clone(), &ctx(&w, 9)).unwrap();
+    let core = Sensing::new(&GravityConfig::default(), Calibration::default()).unwrap();
+    let mut t = 0.0;
+    let mut read = |cell: &mut SimLoadCell, q: &UnitQuaternion<f64>| {
+        t += 1e-3;
+        let s = cell.read(t).unwrap();
+        assert_eq!(s.has_orientation, u8::from(imu));
+        core.oriented(&s, &Quat::from(*q))
+    };
     let mut calib = Vec::new();
     for (r, p) in [
         (3.1, 0.0),
@@ -164,8 +175,9 @@ fn gravity_compensation_holds_through_many_orientations() {
         (2.0, 0.8),
         (1.57, 0.0),
     ] {
-        rest(&w, UnitQuaternion::from_euler_angles(r, p, 0.4));
-        calib.extend((0..200).map(|_| read(&mut cell)));
+        let q = UnitQuaternion::from_euler_angles(r, p, 0.4);
+        rest(&w, q);
+        calib.extend((0..200).map(|_| read(&mut cell, &q)));
     }
     let est = calibrate(&calib, cfg.gravity).unwrap();
     assert!((est.tip_mass_kg - cfg.tip_mass).abs() < 1e-3, "{est:?}");
@@ -174,26 +186,40 @@ fn gravity_compensation_holds_through_many_orientations() {
         (Vector3::from(est.offset_n) - offset).norm() < 5e-3,
         "{est:?}"
     );
-    let comp = GravityCompensator::new(est).unwrap();
-    // Then sweep 400 other orientations (roll, pitch over a wide range, any yaw).
+    let core = Sensing::new(&est, Calibration::default()).unwrap();
     let mut worst: f64 = 0.0;
     let mut raw_worst: f64 = 0.0;
     for i in 0..400 {
         let r = std::f64::consts::PI + 1.2 * ((i as f64) * 0.37).sin();
         let p = 1.0 * ((i as f64) * 0.23).cos();
         let y = (i as f64) * 0.7;
-        rest(&w, UnitQuaternion::from_euler_angles(r, p, y));
-        let s = read(&mut cell);
+        let q = UnitQuaternion::from_euler_angles(r, p, y);
+        rest(&w, q);
+        t += 1e-3;
+        let s = cell.read(t).unwrap();
         if s.valid == 0 {
             continue;
         }
         raw_worst = raw_worst.max(s.force.norm());
-        worst = worst.max(comp.compensate(&s).force.norm());
+        worst = worst.max(core.apply(&s, &Quat::from(q)).force.norm());
     }
     assert!(
         raw_worst > 0.5,
         "raw readings carry the weight and offset: {raw_worst}"
     );
+    eprintln!("imu = {imu}: largest compensated force {worst:.4} N (raw {raw_worst:.3} N)");
+    worst
+}
+
+#[test]
+fn gravity_compensation_holds_through_many_orientations() {
+    let worst = compensated_sweep(true);
+    assert!(worst < 0.05, "compensated force norm reached {worst} N");
+}
+
+#[test]
+fn without_an_imu_the_robot_pose_gives_the_orientation() {
+    let worst = compensated_sweep(false);
     assert!(worst < 0.05, "compensated force norm reached {worst} N");
 }
 
