@@ -22,6 +22,19 @@ struct Cli {
 }
 
 /// `seebelow sweep`'s arguments.
+/// An experiment file with its overrides and extra plugin directories.
+#[derive(Args)]
+struct ExperimentArgs {
+    /// The experiment file.
+    config: PathBuf,
+    /// Override a config key (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Extra plugin directory (repeatable).
+    #[arg(long = "plugin-path", value_name = "DIR")]
+    plugin_path: Vec<PathBuf>,
+}
+
 #[derive(Args)]
 struct SweepArgs {
     /// Experiment files, or directories of them (files starting with `_` are skipped).
@@ -89,29 +102,18 @@ enum Command {
     },
     /// Validate an experiment and load its plugins without running it.
     Check {
-        /// The experiment file.
-        config: PathBuf,
-        /// Override a config key (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Extra plugin directory (repeatable).
-        #[arg(long = "plugin-path", value_name = "DIR")]
-        plugin_path: Vec<PathBuf>,
+        #[command(flatten)]
+        exp: ExperimentArgs,
         /// Check it as `run --dry-run` would run it.
         #[arg(long)]
         dry_run: bool,
     },
     /// Calibrate the force sensor's offset and the tip's mass from a few static poses in free
-    /// air, and print (or write) the `[sensing]` table.
+    /// air, and print (or write) the `[sensing]` table (uses the experiment's robot, force
+    /// sensor, `[calibration]` and `[safety]`).
     CalibrateSensor {
-        /// The experiment file (its robot, force sensor, `[calibration]` and `[safety]`).
-        config: PathBuf,
-        /// Override a config key (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Extra plugin directory (repeatable).
-        #[arg(long = "plugin-path", value_name = "DIR")]
-        plugin_path: Vec<PathBuf>,
+        #[command(flatten)]
+        exp: ExperimentArgs,
         /// Also write the `[sensing]` snippet to this file.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -258,9 +260,12 @@ fn real_main() -> Result<()> {
             (None, None) => anyhow::bail!("give an experiment file, or --resume DIR"),
         },
         Command::Check {
-            config,
-            set,
-            plugin_path,
+            exp:
+                ExperimentArgs {
+                    config,
+                    set,
+                    plugin_path,
+                },
             dry_run,
         } => {
             let exp = Experiment::load(&config, &dry(set, dry_run))?;
@@ -278,9 +283,12 @@ fn real_main() -> Result<()> {
             Ok(())
         }
         Command::CalibrateSensor {
-            config,
-            set,
-            plugin_path,
+            exp:
+                ExperimentArgs {
+                    config,
+                    set,
+                    plugin_path,
+                },
             out,
             lift_m,
             tilt_rad,

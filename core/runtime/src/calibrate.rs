@@ -21,6 +21,7 @@ use crate::calibration::Calibration;
 use crate::clock::{Clock, Pacing, VirtualClock, WallClock};
 use crate::config::{ClockMode, Experiment};
 use crate::error::RuntimeError;
+use crate::plugin::{ForceSensorHandle, RobotHandle};
 use crate::resolve::{create_plugins, resolve};
 use crate::safety::{SafetyStage, Verdict};
 use crate::sensing::Sensing;
@@ -101,55 +102,46 @@ impl SensorCalibration {
     }
 }
 
-/// Runs the calibration with the experiment's robot and force sensor.
-pub fn calibrate_sensor(
-    exp: &Experiment,
-    plugin_dirs: &[PathBuf],
-    plan: &CalibrationPlan,
-) -> Result<SensorCalibration, RuntimeError> {
-    let resolved = resolve(exp, plugin_dirs)?;
-    let dir = std::env::temp_dir();
-    let plugins = create_plugins(exp, &resolved, 0, exp.experiment.seed, &dir)?;
-    let (mut robot, mut sensor) = (plugins.robot, plugins.sensor);
-    let calibration = Calibration::new(&exp.calibration)
-        .map_err(|e| RuntimeError::Internal(format!("[calibration] {}: {}", e.key, e.message)))?;
-    // Raw readings are averaged; only the orientation is filled in by the sensing stage.
-    let sensing = Sensing::new(&GravityConfig::default(), calibration)
-        .map_err(|e| RuntimeError::Internal(e.to_string()))?;
-    let dt = 1.0 / exp.control.rate_hz;
-    let mut clock: Box<dyn Clock> = match exp.experiment.clock {
-        ClockMode::Virtual => Box::new(VirtualClock::new(dt)),
-        ClockMode::Realtime => Box::new(WallClock::with_pacing(dt, Pacing::Sleep)),
-        ClockMode::Device => Box::new(WallClock::with_pacing(dt, Pacing::Device)),
-    };
-    let mut safety = SafetyStage::new(exp.safety.clone(), None)
-        .map_err(|e| RuntimeError::Internal(format!("[safety] {}: {}", e.key, e.message)))?;
-    let start = calibration.tip_state(robot.state()?);
-    safety.begin_palpation(0.0);
-    let mut samples = Vec::new();
-    let mut run = |target: Pose, average: bool| -> Result<Vec<ForceSample>, RuntimeError> {
-        let mut rest = Vec::new();
-        let t0 = clock.now();
-        let mut reached_at = None;
+/// The devices the calibration drives, on the experiment's clock, through the safety stage.
+struct Rig {
+    robot: RobotHandle,
+    sensor: ForceSensorHandle,
+    clock: Box<dyn Clock>,
+    safety: SafetyStage,
+    sensing: Sensing,
+    calibration: Calibration,
+}
+
+impl Rig {
+    /// Moves to `target` and holds it; with `average`, returns the valid readings taken after
+    /// it has settled (raw, with their orientation filled in).
+    fn hold_at(
+        &mut self,
+        target: Pose,
+        plan: &CalibrationPlan,
+        average: bool,
+    ) -> Result<Vec<ForceSample>, RuntimeError> {
+        let dt = self.clock.dt();
+        let (t0, mut reached_at, mut rest) = (self.clock.now(), None, Vec::new());
+        let hold_s = plan.settle_s + if average { plan.average_s } else { 0.0 };
         loop {
-            let state = calibration.tip_state(robot.state()?);
-            let raw = sensor.read(clock.now())?;
+            let state = self.calibration.tip_state(self.robot.state()?);
+            let now = self.clock.now();
+            let raw = self.sensor.read(now)?;
+            let force = self.sensing.oriented(&raw, &state.pose.orientation);
             let input = ControlInput {
-                t: clock.now(),
+                t: now,
                 dt,
                 robot: state,
-                force: sensing.oriented(&raw, &state.pose.orientation),
+                force,
             };
-            let cmd = match safety.filter(&RobotCommand::pose(target), &input) {
-                Verdict::Pass(cmd) => cmd,
-                Verdict::Retract => {
-                    let why = safety.events.last().map(|e| format!("{:?}", e.cause));
-                    robot.command(&RobotCommand::hold())?;
-                    return Err(RuntimeError::Internal(format!(
-                        "calibration stopped by the safety stage: {}",
-                        why.unwrap_or_default()
-                    )));
-                }
+            let Verdict::Pass(cmd) = self.safety.filter(&RobotCommand::pose(target), &input) else {
+                let why = self.safety.events.last().map(|e| format!("{:?}", e.cause));
+                self.robot.command(&RobotCommand::hold())?;
+                return Err(RuntimeError::Internal(format!(
+                    "calibration stopped by the safety stage: {}",
+                    why.unwrap_or_default()
+                )));
             };
             let there = (state.pose.position.na() - target.position.na()).norm() < 1e-3
                 && state
@@ -159,18 +151,13 @@ pub fn calibrate_sensor(
                     .angle_to(&target.orientation.na())
                     < 0.01
                 && state.twist.linear.norm() < 1e-3;
-            let now = clock.now();
             if there && reached_at.is_none() {
                 reached_at = Some(now);
             }
             match reached_at {
-                Some(r)
-                    if now - r >= plan.settle_s + if average { plan.average_s } else { 0.0 } =>
-                {
-                    return Ok(rest);
-                }
-                Some(r) if average && now - r >= plan.settle_s && input.force.valid != 0 => {
-                    rest.push(input.force);
+                Some(r) if now - r >= hold_s => return Ok(rest),
+                Some(r) if average && now - r >= plan.settle_s && force.valid != 0 => {
+                    rest.push(force);
                 }
                 None if now - t0 > plan.reach_timeout_s => {
                     return Err(RuntimeError::Internal(format!(
@@ -180,34 +167,68 @@ pub fn calibrate_sensor(
                 }
                 _ => {}
             }
-            robot.command(&calibration.robot_command(&cmd))?;
-            robot.step(dt)?;
-            clock.tick();
+            self.robot.command(&self.calibration.robot_command(&cmd))?;
+            self.robot.step(dt)?;
+            self.clock.tick();
         }
+    }
+}
+
+/// Runs the calibration with the experiment's robot and force sensor.
+pub fn calibrate_sensor(
+    exp: &Experiment,
+    plugin_dirs: &[PathBuf],
+    plan: &CalibrationPlan,
+) -> Result<SensorCalibration, RuntimeError> {
+    let resolved = resolve(exp, plugin_dirs)?;
+    let dir = std::env::temp_dir();
+    let plugins = create_plugins(exp, &resolved, 0, exp.experiment.seed, &dir)?;
+    let internal = |e: String| RuntimeError::Internal(e);
+    let calibration = Calibration::new(&exp.calibration)
+        .map_err(|e| internal(format!("[calibration] {}: {}", e.key, e.message)))?;
+    let dt = 1.0 / exp.control.rate_hz;
+    let mut rig = Rig {
+        robot: plugins.robot,
+        sensor: plugins.sensor,
+        clock: match exp.experiment.clock {
+            ClockMode::Virtual => Box::new(VirtualClock::new(dt)),
+            ClockMode::Realtime => Box::new(WallClock::with_pacing(dt, Pacing::Sleep)),
+            ClockMode::Device => Box::new(WallClock::with_pacing(dt, Pacing::Device)),
+        },
+        safety: SafetyStage::new(exp.safety.clone(), None)
+            .map_err(|e| internal(format!("[safety] {}: {}", e.key, e.message)))?,
+        // Raw readings are fitted; the sensing stage only fills in their orientation.
+        sensing: Sensing::new(&GravityConfig::default(), calibration)
+            .map_err(|e| internal(e.to_string()))?,
+        calibration,
     };
-    let lifted = start.pose.position.na() + Vector3::z() * plan.lift_m;
+    let start = calibration.tip_state(rig.robot.state()?);
+    rig.safety.begin_palpation(0.0);
+    let lifted = Vec3::from(start.pose.position.na() + Vector3::z() * plan.lift_m);
     let tilts = plan.tilts();
+    let mut samples = Vec::new();
     for tilt in &tilts {
-        let q = start.pose.orientation.na() * tilt;
-        let target = Pose {
-            position: Vec3::from(lifted),
-            orientation: q.into(),
-        };
-        let rest = run(target, true)?;
+        let orientation = (start.pose.orientation.na() * tilt).into();
+        let rest = rig.hold_at(
+            Pose {
+                position: lifted,
+                orientation,
+            },
+            plan,
+            true,
+        )?;
         if rest.is_empty() {
-            return Err(RuntimeError::Internal(
+            return Err(internal(
                 "calibration: the sensor gave no valid reading at a pose".into(),
             ));
         }
         samples.extend(rest);
     }
-    run(start.pose, false)?;
-    robot.command(&RobotCommand::hold())?;
-    let g = exp.sensing.gravity_m_s2;
-    let sensing = gravity::calibrate(&samples, g)
-        .map_err(|e| RuntimeError::Internal(format!("calibration: {e}")))?;
-    let comp =
-        GravityCompensator::new(sensing).map_err(|e| RuntimeError::Internal(e.to_string()))?;
+    rig.hold_at(start.pose, plan, false)?;
+    rig.robot.command(&RobotCommand::hold())?;
+    let sensing = gravity::calibrate(&samples, exp.sensing.gravity_m_s2)
+        .map_err(|e| internal(format!("calibration: {e}")))?;
+    let comp = GravityCompensator::new(sensing).map_err(|e| internal(e.to_string()))?;
     let sq: f64 = samples
         .iter()
         .map(|s| comp.compensate(s).force.na().norm_squared())

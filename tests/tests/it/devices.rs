@@ -302,6 +302,10 @@ fn a_recorded_scan_registers_to_the_live_grid() {
     let out = dir.path().join("file-base");
     run_into(file.to_str().unwrap(), &once, &out).unwrap();
     assert_same_grid(&live, &out);
+    // The shipped "register a scan, palpate the sim" config checks with this scan.
+    let p = format!("scene.path={:?}", scan.display().to_string());
+    let exp = load("configs/scan-sim.toml", &[&p]).unwrap();
+    experiment::check(&exp, &[artifacts()]).unwrap();
     // The same scan as the camera saw it (its optical frame: 0.5 m above the phantom, z down,
     // i.e. 180° about x), written as XYZ text, mapped back by `[calibration] camera_to_base`.
     let xyz = dir.path().join("camera.xyz");
