@@ -183,6 +183,9 @@ pub struct MockRobotConfig {
     pub modes: Vec<CommandMode>,
     /// Say it is simulated (`false`: it claims to be hardware, for the clock checks).
     pub simulated: bool,
+    /// Stream its state at this rate (Hz) like a real arm: `step` blocks until the next state
+    /// is due (`blocking_step = 1`); 0 integrates at once.
+    pub stream_hz: f64,
 }
 
 impl Default for MockRobotConfig {
@@ -193,6 +196,7 @@ impl Default for MockRobotConfig {
             nan_after_steps: 0,
             modes: CommandMode::ALL.to_vec(),
             simulated: true,
+            stream_hz: 0.0,
         }
     }
 }
@@ -204,6 +208,8 @@ pub struct MockRobot {
     state: RobotState,
     command: RobotCommand,
     steps: u64,
+    /// When the next streamed state is due (`stream_hz` > 0).
+    next_state: Option<std::time::Instant>,
 }
 
 impl Plugin for MockRobot {
@@ -218,17 +224,19 @@ impl Plugin for MockRobot {
             state,
             command: RobotCommand::hold(),
             steps: 0,
+            next_state: None,
         })
     }
 }
 
 impl Robot for MockRobot {
     fn info(&self) -> RobotInfo {
+        let streams = self.cfg.stream_hz > 0.0;
         RobotInfo {
-            rate_hz: 1000.0,
+            rate_hz: if streams { self.cfg.stream_hz } else { 1000.0 },
             modes: ModeSet::of(&self.cfg.modes),
             simulated: u8::from(self.cfg.simulated),
-            blocking_step: 0,
+            blocking_step: u8::from(streams),
         }
     }
     fn state(&mut self) -> PluginResult<RobotState> {
@@ -239,6 +247,14 @@ impl Robot for MockRobot {
         Ok(())
     }
     fn step(&mut self, dt: f64) -> PluginResult<RobotState> {
+        if self.cfg.stream_hz > 0.0 {
+            // Wait for the next state of the stream, as a real arm's interface does.
+            let period = std::time::Duration::from_secs_f64(1.0 / self.cfg.stream_hz);
+            let now = std::time::Instant::now();
+            let due = self.next_state.map_or(now + period, |d| d.max(now));
+            std::thread::sleep(due.saturating_duration_since(now));
+            self.next_state = Some(due + period);
+        }
         let before = self.state.pose.position;
         match self.command.mode {
             CommandMode::Hold => {}

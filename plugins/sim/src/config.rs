@@ -292,6 +292,9 @@ pub struct RobotConfig {
     /// Rate of the arm's own impedance controller (Hz), which holds its force between updates,
     /// as a Franka's 1 kHz loop does.
     pub controller_hz: f64,
+    /// The tip centre in the reported end-effector frame (m): 0 reports the tip itself; a real
+    /// arm reports its flange, and `[calibration] tip_offset_m` must then say the same.
+    pub flange_offset_m: [f64; 3],
 }
 
 impl Default for RobotConfig {
@@ -311,6 +314,7 @@ impl Default for RobotConfig {
             torque_noise: 0.01,
             max_substeps: 64,
             controller_hz: 1000.0,
+            flange_offset_m: [0.0; 3],
         }
     }
 }

@@ -81,6 +81,11 @@ impl SimRobot {
         check("torque_noise", nonneg(c.torque_noise), "must be ≥ 0 N·m")?;
         check("max_substeps", c.max_substeps >= 1, "must be ≥ 1")?;
         check(
+            "flange_offset_m",
+            c.flange_offset_m.iter().all(|v| v.is_finite()),
+            "must be finite",
+        )?;
+        check(
             "controller_hz",
             c.controller_hz.is_finite() && (100.0..=100_000.0).contains(&c.controller_hz),
             "must be a rate in [100, 100 000] Hz",
@@ -100,15 +105,21 @@ impl SimRobot {
         self.fault |= bits;
     }
 
+    /// The tip's offset from the reported end-effector frame, in the base frame (m).
+    fn flange_to_tip(&self, q: &UnitQuaternion<f64>) -> Vector3<f64> {
+        q * Vector3::from(self.cfg.flange_offset_m)
+    }
+
     fn report(&self, s: &SimState) -> RobotState {
+        let r = self.flange_to_tip(&s.orientation);
         RobotState {
             t: s.t,
             pose: Pose {
-                position: Vec3::from(s.position),
+                position: Vec3::from(s.position - r),
                 orientation: s.orientation.into(),
             },
             twist: Twist {
-                linear: Vec3::from(s.velocity),
+                linear: Vec3::from(s.velocity - s.angular_velocity.cross(&r)),
                 angular: Vec3::from(s.angular_velocity),
             },
             wrench_ext: Wrench {
@@ -306,6 +317,9 @@ impl Robot for SimRobot {
             self.hold = (s.position, s.orientation);
         }
         self.command = *command;
+        // Targets name the end-effector frame; the simulation integrates the tip.
+        let r = self.flange_to_tip(&command.target.orientation.na());
+        self.command.target.position = Vec3::from(command.target.position.na() + r);
         Ok(())
     }
 

@@ -383,3 +383,73 @@ fn calibrate_sensor_recovers_the_sim_load_cell_with_and_without_an_imu() {
         );
     }
 }
+
+#[test]
+fn a_robot_that_reports_its_flange_palpates_the_same_with_the_tip_offset() {
+    // The sim arm reporting a flange 0.1 m behind the tip along the tool axis, and the core
+    // told so by `[calibration] tip_offset_m`: the same palpations as an arm reporting the tip.
+    let run = |set: &[&str]| {
+        let out = tempfile::tempdir().unwrap();
+        let mut all = vec![
+            "sampler.plugin=\"mock-sampler\"",
+            "sampler.cells=[220, 0]",
+            "experiment.palpations=2",
+        ];
+        all.extend_from_slice(set);
+        run_into("tests/configs/control-hemisphere.toml", &all, out.path()).unwrap();
+        palpations(out.path())
+    };
+    let tip = run(&[]);
+    let flange = run(&[
+        "robot.flange_offset_m=[0.0, 0.0, 0.1]",
+        "calibration.tip_offset_m=[0.0, 0.0, 0.1]",
+    ]);
+    assert_eq!(tip.len(), 2);
+    for (a, b) in tip.iter().zip(&flange) {
+        assert_eq!(a.hit, b.hit, "{a:?} vs {b:?}");
+        for k in 0..3 {
+            assert!((a.contact[k] - b.contact[k]).abs() < 1e-4, "{a:?} vs {b:?}");
+        }
+        assert!(
+            (a.stiffness - b.stiffness).abs() <= 0.01 * a.stiffness.abs().max(1.0),
+            "{a:?} vs {b:?}"
+        );
+    }
+}
+
+#[test]
+fn a_streaming_robot_paces_the_loop_on_the_device_clock() {
+    // A mock arm streaming its state at 500 Hz (its step blocks until the next state).
+    let out = tempfile::tempdir().unwrap();
+    let start = std::time::Instant::now();
+    run_into(
+        "configs/mock.toml",
+        &[
+            "experiment.clock=\"device\"",
+            "control.rate_hz=500",
+            "robot.stream_hz=500",
+            "experiment.palpations=2",
+            "strategy.ticks=100",
+        ],
+        out.path(),
+    )
+    .unwrap();
+    // 2 × 99 ticks at 2 ms: paced by the robot, not run as fast as the CPU allows.
+    assert!(start.elapsed() >= std::time::Duration::from_millis(390));
+    let timing: serde_json::Value = serde_json::from_str(&read(out.path(), "timing.json")).unwrap();
+    assert_eq!(timing["trials"][0]["tick_lateness"]["ticks"], 198);
+    // A rate other than the robot's is refused.
+    let exp = load(
+        "configs/mock.toml",
+        &["experiment.clock=\"device\"", "robot.stream_hz=500"],
+    )
+    .unwrap();
+    let err = experiment::check(&exp, &[artifacts()])
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        err.contains("key `control.rate_hz`") && err.contains("set `rate_hz` = 500"),
+        "{err}"
+    );
+}
