@@ -294,12 +294,17 @@ enum Law {
         v_d: Vector3<f64>,
     },
     /// The clamped impedance law toward `p_d`, with the press-speed limit.
-    Contour {
-        p_d: Vector3<f64>,
-        v_d: Vector3<f64>,
-        reaction: Vector3<f64>,
-        max_press_speed: f64,
-    },
+    Contour(ContourLaw),
+}
+
+/// One tick of the contact-safe law: desired position and velocity, the measured reaction
+/// force (base frame) and the press-speed limit.
+#[derive(Clone, Copy, Debug)]
+struct ContourLaw {
+    p_d: Vector3<f64>,
+    v_d: Vector3<f64>,
+    reaction: Vector3<f64>,
+    max_press_speed: f64,
 }
 
 /// One palpation: call [`Palpation::begin`], then [`Palpation::step`] every control tick until
@@ -553,12 +558,12 @@ impl Palpation {
                     None
                 };
                 let reaction = input.robot.pose.orientation.na() * input.force.force.na();
-                let law = Law::Contour {
+                let law = Law::Contour(ContourLaw {
                     p_d: self.desired,
                     v_d,
                     reaction,
                     max_press_speed: cfg.max_press_speed_m_s,
-                };
+                });
                 if let Some(end) = end {
                     self.contour_end = Some(end);
                     if waypoint.is_none() {
@@ -619,18 +624,13 @@ impl Palpation {
         match *law {
             Law::Idle => Vector3::zeros(),
             Law::Pd { p_d, v_d } => self.probe.pd().force(p, v, &p_d, &v_d),
-            Law::Contour {
-                p_d,
-                v_d,
-                reaction,
-                max_press_speed,
-            } => {
+            Law::Contour(c) => {
                 let law = self.law.unwrap_or_else(|| self.contour_cfg().law(dt));
                 limit_press(
-                    law.force(&(p_d - p), &(v_d - v)),
+                    law.force(&(c.p_d - p), &(c.v_d - v)),
                     v,
-                    &reaction,
-                    max_press_speed,
+                    &c.reaction,
+                    c.max_press_speed,
                 )
             }
         }
@@ -667,18 +667,13 @@ impl Palpation {
                 };
                 RobotCommand::impedance(target(e * s), gains(kp, kd), Vec3::from(ff * s))
             }
-            Law::Contour {
-                p_d,
-                v_d,
-                reaction,
-                max_press_speed,
-            } => {
+            Law::Contour(c) => {
                 let law = self.law.unwrap_or_else(|| self.contour_cfg().law(dt));
-                let mut e = clamp_norm(p_d - p, law.e_thres);
-                let mut ff = clamp_norm(v_d, 2.0 * law.e_thres / law.period) * law.kd;
+                let mut e = clamp_norm(c.p_d - p, law.e_thres);
+                let mut ff = clamp_norm(c.v_d, 2.0 * law.e_thres / law.period) * law.kd;
                 // As `limit_press`: moving into the contact too fast drops the push into it.
-                if let Some(out) = reaction.try_normalize(1e-9)
-                    && -v.dot(&out) > max_press_speed
+                if let Some(out) = c.reaction.try_normalize(1e-9)
+                    && -v.dot(&out) > c.max_press_speed
                 {
                     e += out * (-e.dot(&out)).max(0.0);
                     ff += out * (-ff.dot(&out)).max(0.0);

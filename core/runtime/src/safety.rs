@@ -771,6 +771,129 @@ mod tests {
     }
 
     #[test]
+    fn an_impedance_spring_is_bounded_by_the_admissible_force() {
+        let mut s = stage();
+        let k = 10_000.0;
+        let imp = Impedance {
+            stiffness_n_per_m: Vec3::new(k, k, k),
+            damping_n_s_per_m: Vec3::new(500.0, 50.0, 500.0),
+            damping_ratio: 3.0,
+            ..Impedance::default()
+        };
+        // Equilibrium 4 mm below the tip (inside the 5 mm reach), 2 N of feed-forward along −z:
+        // the spring alone would press with 40 N + 2 N.
+        let target = Pose {
+            position: Vec3::new(0.0, 0.0, -0.004),
+            orientation: Quat::IDENTITY,
+        };
+        let cmd = RobotCommand::impedance(target, imp, Vec3::new(0.0, 0.0, -2.0));
+        let Verdict::Pass(out) = s.filter(&cmd, &input(Vec3::ZERO, Vec3::ZERO)) else {
+            panic!()
+        };
+        // Scaled together to 10 N: 10/42 of each.
+        let scale = 10.0 / 42.0;
+        assert!(
+            (out.target.position.z + 0.004 * scale).abs() < 1e-12,
+            "{out:?}"
+        );
+        assert!((out.wrench.force.z + 2.0 * scale).abs() < 1e-12, "{out:?}");
+        let spring = k * out.target.position.z + out.wrench.force.z;
+        assert!((spring.abs() - 10.0).abs() < 1e-9);
+        // Damping capped at f_adm / v_max = 10 N / 0.1 m/s; the damping ratio at 1.
+        assert_eq!(
+            out.impedance.damping_n_s_per_m,
+            Vec3::new(100.0, 50.0, 100.0)
+        );
+        assert_eq!(out.impedance.damping_ratio, 1.0);
+        assert!(
+            matches!(s.events[0].cause, Cause::ForceClamped { commanded_n } if (commanded_n - 42.0).abs() < 1e-9)
+        );
+        // Negative stiffness is not a command.
+        let mut bad = cmd;
+        bad.impedance.stiffness_n_per_m.x = -1.0;
+        assert_eq!(
+            s.filter(&bad, &input(Vec3::ZERO, Vec3::ZERO)),
+            Verdict::Retract
+        );
+    }
+
+    #[test]
+    fn over_the_speed_limit_an_impedance_spring_loses_its_push_along_the_motion() {
+        let mut s = stage();
+        let k = 1000.0;
+        let imp = Impedance {
+            stiffness_n_per_m: Vec3::new(k, k, k),
+            ..Impedance::default()
+        };
+        // Moving along −z at 0.15 m/s, the equilibrium 2 mm further down and 2 mm along x.
+        let mut i = input(Vec3::ZERO, Vec3::ZERO);
+        i.robot.twist.linear = Vec3::new(0.0, 0.0, -0.15);
+        let target = Pose {
+            position: Vec3::new(0.002, 0.0, -0.002),
+            orientation: Quat::IDENTITY,
+        };
+        let cmd = RobotCommand::impedance(target, imp, Vec3::ZERO);
+        let Verdict::Pass(out) = s.filter(&cmd, &i) else {
+            panic!()
+        };
+        assert!((out.target.position.x - 0.002).abs() < 1e-12);
+        assert!(out.target.position.z.abs() < 1e-12, "{out:?}");
+        assert!(matches!(s.events[0].cause, Cause::SpeedLimited { .. }));
+    }
+
+    #[test]
+    fn a_sensor_fault_retracts() {
+        let mut s = stage();
+        let mut i = input(Vec3::ZERO, Vec3::ZERO);
+        i.force.status = 0x8;
+        assert_eq!(s.filter(&RobotCommand::hold(), &i), Verdict::Retract);
+        assert_eq!(s.events[0].cause, Cause::SensorFault { status: 8 });
+    }
+
+    #[test]
+    fn hover_mode_stops_above_the_registered_surface() {
+        let cfg = SafetySection {
+            mode: SafetyMode::Hover,
+            hover_height_m: 0.01,
+            ..SafetySection::default()
+        };
+        // A flat grid at z = 0 with 2 mm cells: heights are plain z.
+        let grid = Grid::flat(10, 10, 0.002, |_, _| true);
+        let mut s = SafetyStage::new(cfg, None).unwrap().with_surface(grid);
+        assert_eq!(
+            s.height_above_surface(&Vec3::new(0.01, 0.01, 0.03)),
+            Some(0.03)
+        );
+        // Off the grid, the nearest valid cell's plane.
+        assert_eq!(
+            s.height_above_surface(&Vec3::new(0.5, -0.5, 0.02)),
+            Some(0.02)
+        );
+        let hold = RobotCommand::hold();
+        assert!(matches!(
+            s.filter(&hold, &input(Vec3::ZERO, Vec3::new(0.01, 0.01, 0.011))),
+            Verdict::Pass(_)
+        ));
+        let mut i = input(Vec3::ZERO, Vec3::new(0.01, 0.01, 0.0095));
+        i.robot.twist.linear = Vec3::new(0.0, 0.0, -0.01);
+        assert_eq!(s.filter(&hold, &i), Verdict::Retract);
+        match &s.events[0].cause {
+            Cause::Hover {
+                height_m,
+                approach_speed_m_s,
+                ..
+            } => {
+                assert!((height_m - 0.0095).abs() < 1e-12);
+                assert!((approach_speed_m_s - 0.01).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+        // In contact mode the same tip passes.
+        let mut s = stage().with_surface(Grid::flat(10, 10, 0.002, |_, _| true));
+        assert!(matches!(s.filter(&hold, &i), Verdict::Pass(_)));
+    }
+
+    #[test]
     fn a_nan_force_retracts() {
         let mut s = stage();
         let i = input(Vec3::new(f64::NAN, 0.0, 0.0), Vec3::ZERO);
