@@ -283,7 +283,13 @@ fn assert_same_grid(live: &Path, from_file: &Path) {
 #[test]
 fn a_recorded_scan_registers_to_the_live_grid() {
     let dir = tempfile::tempdir().unwrap();
-    let once = ["experiment.palpations=1", "recorder.plots=false"];
+    // One palpation, no plots, the lightest evaluation: only the grids are compared.
+    let once = [
+        "experiment.palpations=1",
+        "recorder.plots=false",
+        "evaluation.offset_correction_m=0",
+        "evaluation.samples=1000",
+    ];
     let live = dir.path().join("live");
     run_into("configs/sim-hemisphere.toml", &once, &live).unwrap();
     let scan = live.join("scan.ply");
