@@ -74,6 +74,8 @@ pub struct PalpationReport {
     pub lost_samples: u64,
     /// Lateness of every tick on a wall clock (s); empty on the virtual clock.
     pub lateness: Vec<f32>,
+    /// The robot's and the force sensor's plugin names, for messages.
+    pub devices: (String, String),
 }
 
 impl PalpationReport {
@@ -88,16 +90,23 @@ impl PalpationReport {
                 "it timed out after control.max_palpation_s = {max_palpation_s} s"
             ));
         }
-        Some(
-            self.safety
-                .iter()
-                .rev()
-                .find(|e| e.cause.retracts())
-                .map_or_else(
-                    || "the safety stage retracted the robot".to_string(),
-                    |e| format!("the safety stage retracted the robot: {:?}", e.cause),
-                ),
-        )
+        let last = self.safety.iter().rev().find(|e| e.cause.retracts());
+        Some(match last {
+            None => "the safety stage retracted the robot".to_string(),
+            Some(e) => {
+                let device = match e.cause {
+                    Cause::SensorDropout { .. } | Cause::SensorFault { .. } => {
+                        format!("force sensor `{}`: ", self.devices.1)
+                    }
+                    Cause::RobotFault { .. } => format!("robot `{}`: ", self.devices.0),
+                    _ => String::new(),
+                };
+                format!(
+                    "the safety stage retracted the robot: {device}{:?}",
+                    e.cause
+                )
+            }
+        })
     }
 }
 
@@ -242,6 +251,10 @@ impl ControlLoop {
             hovered: run.hovered,
             lost_samples: self.lost_samples,
             lateness: self.clock.take_lateness(),
+            devices: (
+                self.robot.name().to_string(),
+                self.sensor.name().to_string(),
+            ),
         })
     }
 

@@ -283,13 +283,15 @@ pub enum RuntimeError {
     },
     /// Too many palpations in a row were aborted: the trial is not measuring anything.
     #[error(
-        "{count} palpations in a row were aborted (the last: {last}); the ROI may not lie on the scanned surface, or the strategy cannot reach its cells (limit: control.max_consecutive_aborts)"
+        "{count} palpations in a row were aborted (the last: {last}); {hint} (limit: control.max_consecutive_aborts)"
     )]
     Aborting {
         /// Aborted palpations in a row.
         count: u32,
         /// Why the last one was aborted.
         last: String,
+        /// What to look at.
+        hint: String,
     },
     /// The run was interrupted (SIGINT/SIGTERM) before palpation `palpation`.
     #[error("interrupted before palpation {palpation}; the robot was retracted")]

@@ -290,6 +290,10 @@ impl ForceSensorHandle {
         let vt = inst.vtable()?;
         Ok(Self(inst, vt))
     }
+    /// The plugin's name.
+    pub fn name(&self) -> &str {
+        self.0.name()
+    }
     /// Reads a sample at `t` (s); a valid sample must be finite.
     pub fn read(&mut self, t: f64) -> Result<ForceSample, CallError> {
         let mut out = ForceSample::default();

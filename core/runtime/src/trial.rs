@@ -454,7 +454,14 @@ impl Trial<'_> {
         if let Some(last) = abort.filter(|_| aborts_in_a_row >= limit) {
             answer(recorded.await)?;
             let count = aborts_in_a_row;
-            return Err(RuntimeError::Aborting { count, last });
+            let hint = match last.contains("force sensor `") || last.contains("robot `") {
+                true => "a device stopped answering or reports a fault: check it and its link",
+                false => {
+                    "the ROI may not lie on the scanned surface, or the strategy cannot reach its cells"
+                }
+            };
+            let hint = hint.to_string();
+            return Err(RuntimeError::Aborting { count, last, hint });
         }
         let observed = search.send(Observe(obs));
         let (observed, recorded) = (answer(observed.await), answer(recorded.await));

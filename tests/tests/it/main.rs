@@ -10,6 +10,7 @@ mod failures;
 mod graph;
 mod hostile;
 mod interrupt;
+mod netft;
 mod records;
 mod registration_sim;
 mod rerun;
