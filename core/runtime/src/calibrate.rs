@@ -18,8 +18,8 @@ use seebelow_control::gravity::{self, GravityCompensator, GravityConfig};
 use seebelow_sdk::*;
 
 use crate::calibration::Calibration;
-use crate::clock::{Clock, Pacing, VirtualClock, WallClock};
-use crate::config::{ClockMode, Experiment};
+use crate::clock::Clock;
+use crate::config::Experiment;
 use crate::error::RuntimeError;
 use crate::plugin::{ForceSensorHandle, RobotHandle};
 use crate::resolve::{create_plugins, resolve};
@@ -190,11 +190,7 @@ pub fn calibrate_sensor(
     let mut rig = Rig {
         robot: plugins.robot,
         sensor: plugins.sensor,
-        clock: match exp.experiment.clock {
-            ClockMode::Virtual => Box::new(VirtualClock::new(dt)),
-            ClockMode::Realtime => Box::new(WallClock::with_pacing(dt, Pacing::Sleep)),
-            ClockMode::Device => Box::new(WallClock::with_pacing(dt, Pacing::Device)),
-        },
+        clock: crate::clock::for_mode(exp.experiment.clock, dt),
         safety: SafetyStage::new(exp.safety.clone(), None)
             .map_err(|e| internal(format!("[safety] {}: {}", e.key, e.message)))?,
         // Raw readings are fitted; the sensing stage only fills in their orientation.

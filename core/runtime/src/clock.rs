@@ -37,6 +37,16 @@ pub trait Clock: Send {
     }
 }
 
+/// The clock of `[experiment] clock` with period `dt` (s).
+pub fn for_mode(mode: crate::config::ClockMode, dt: f64) -> Box<dyn Clock> {
+    use crate::config::ClockMode;
+    match mode {
+        ClockMode::Virtual => Box::new(VirtualClock::new(dt)),
+        ClockMode::Realtime => Box::new(WallClock::with_pacing(dt, Pacing::Sleep)),
+        ClockMode::Device => Box::new(WallClock::with_pacing(dt, Pacing::Device)),
+    }
+}
+
 /// Simulated time: `now = ticks · dt`, exact and deterministic.
 #[derive(Clone, Debug)]
 pub struct VirtualClock {

@@ -90,8 +90,7 @@ impl PalpationReport {
                 "it timed out after control.max_palpation_s = {max_palpation_s} s"
             ));
         }
-        let last = self.safety.iter().rev().find(|e| e.cause.retracts());
-        Some(match last {
+        Some(match self.last_retract() {
             None => "the safety stage retracted the robot".to_string(),
             Some(e) => {
                 let device = match e.cause {
@@ -107,6 +106,26 @@ impl PalpationReport {
                 )
             }
         })
+    }
+
+    /// True when the runtime ended this palpation because a device failed (a sensor dropout or
+    /// fault, a robot fault), not the strategy or the clock.
+    pub fn device_abort(&self) -> bool {
+        self.aborted
+            && !self.timed_out
+            && self.last_retract().is_some_and(|e| {
+                matches!(
+                    e.cause,
+                    Cause::SensorDropout { .. }
+                        | Cause::SensorFault { .. }
+                        | Cause::RobotFault { .. }
+                )
+            })
+    }
+
+    /// The last intervention that retracted the robot.
+    fn last_retract(&self) -> Option<&SafetyEvent> {
+        self.safety.iter().rev().find(|e| e.cause.retracts())
     }
 }
 

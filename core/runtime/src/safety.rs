@@ -326,12 +326,12 @@ impl SafetyStage {
         (height.is_nan() || height < self.cfg.hover_height_m).then(|| Cause::Hover {
             position: [p.x, p.y, p.z],
             height_m: height,
-            approach_speed_m_s: -input.robot.twist.linear.na().dot(&self.down_normal(&p)),
+            approach_speed_m_s: -input.robot.twist.linear.na().dot(&self.surface_normal()),
         })
     }
 
-    /// The surface normal under the tip (base z without a surface).
-    fn down_normal(&self, _p: &Vec3) -> nalgebra::Vector3<f64> {
+    /// The registered grid's plane normal (base z without a surface).
+    fn surface_normal(&self) -> nalgebra::Vector3<f64> {
         self.surface
             .as_ref()
             .map_or(nalgebra::Vector3::z(), |g| g.info.frame.z_axis().na())

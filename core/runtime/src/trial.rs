@@ -18,8 +18,7 @@ use seebelow_sdk::*;
 
 use crate::actors::*;
 use crate::calibration::Calibration;
-use crate::clock::{Clock, Pacing, VirtualClock, WallClock};
-use crate::config::{ClockMode, Experiment};
+use crate::config::Experiment;
 use crate::control::{self, ControlLoop, PalpationReport, PalpationRequest};
 use crate::error::RuntimeError;
 use crate::experiment::{Progress, ProgressFn, TrialSummary};
@@ -290,11 +289,7 @@ impl Trial<'_> {
         let sensing = Sensing::new(&exp.sensing, calibration)
             .map_err(|e| RuntimeError::Internal(e.to_string()))?;
         let dt = 1.0 / exp.control.rate_hz;
-        let clock: Box<dyn Clock> = match exp.experiment.clock {
-            ClockMode::Virtual => Box::new(VirtualClock::new(dt)),
-            ClockMode::Realtime => Box::new(WallClock::with_pacing(dt, Pacing::Sleep)),
-            ClockMode::Device => Box::new(WallClock::with_pacing(dt, Pacing::Device)),
-        };
+        let clock = crate::clock::for_mode(exp.experiment.clock, dt);
         let workspace = Workspace::around_grid(
             &grid.view(),
             exp.safety.workspace_margin_m,
@@ -437,6 +432,7 @@ impl Trial<'_> {
         (abort, aborts_in_a_row): (Option<String>, u32),
     ) -> Result<(), RuntimeError> {
         let obs = report.observation;
+        let device_abort = report.device_abort();
         let fatal = report.fatal.clone();
         let cell = report.observation.cell;
         // Queued at once (actix enqueues on `send`): the recorder writes the palpation while
@@ -454,7 +450,7 @@ impl Trial<'_> {
         if let Some(last) = abort.filter(|_| aborts_in_a_row >= limit) {
             answer(recorded.await)?;
             let count = aborts_in_a_row;
-            let hint = match last.contains("force sensor `") || last.contains("robot `") {
+            let hint = match device_abort {
                 true => "a device stopped answering or reports a fault: check it and its link",
                 false => {
                     "the ROI may not lie on the scanned surface, or the strategy cannot reach its cells"
