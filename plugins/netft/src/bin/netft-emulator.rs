@@ -4,11 +4,17 @@
 //! netft-emulator [--port P] [--rate-hz HZ] [--drop-every N] [--wrench FX,FY,FZ,TX,TY,TZ]
 //!                [--offset FX,FY,FZ,TX,TY,TZ] [--status BITS --status-after-s S]
 //!                [--silent-after-s S] [--counts-per-force C] [--counts-per-torque C]
+//!                [--feed-port P]
 //! ```
+//!
+//! With `--feed-port P` it also listens on 127.0.0.1:P for the reading to stream: datagrams of
+//! six big-endian f64 (Fx, Fy, Fz in N, Tx, Ty, Tz in N·m, sensor frame), as `sim-rig --feed`
+//! sends the simulated phantom's contact force.
 //!
 //! Prints `listening on ADDR` once the socket is bound, then serves until killed (or, with
 //! `--exit-after-s S`, for S seconds). Forces in N, torques in N·m, times in s.
 
+use std::net::UdpSocket;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -23,6 +29,7 @@ struct Args {
     status_after_s: Option<f64>,
     silent_after_s: Option<f64>,
     exit_after_s: Option<f64>,
+    feed_port: Option<u16>,
 }
 
 fn six(v: &str) -> Result<[f64; 6], String> {
@@ -44,6 +51,7 @@ fn parse() -> Result<Args, String> {
         status_after_s: None,
         silent_after_s: None,
         exit_after_s: None,
+        feed_port: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -66,6 +74,13 @@ fn parse() -> Result<Args, String> {
             "--status-after-s" => a.status_after_s = Some(num(&value)?),
             "--silent-after-s" => a.silent_after_s = Some(num(&value)?),
             "--exit-after-s" => a.exit_after_s = Some(num(&value)?),
+            "--feed-port" => {
+                a.feed_port = Some(
+                    value
+                        .parse()
+                        .map_err(|e| format!("--feed-port {value}: {e}"))?,
+                )
+            }
             other => return Err(format!("unknown option {other}")),
         }
     }
@@ -88,6 +103,18 @@ fn main() -> ExitCode {
         }
     };
     emu.set_wrench(args.wrench);
+    let emu = std::sync::Arc::new(emu);
+    if let Some(port) = args.feed_port {
+        let feed = match UdpSocket::bind(("127.0.0.1", port)) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("netft-emulator: cannot bind the feed port 127.0.0.1:{port}: {e}");
+                return ExitCode::FAILURE;
+            }
+        };
+        let emu = emu.clone();
+        std::thread::spawn(move || feed_wrenches(&feed, &emu));
+    }
     println!("listening on {}", emu.addr());
     let start = Instant::now();
     loop {
@@ -102,5 +129,24 @@ fn main() -> ExitCode {
             return ExitCode::SUCCESS;
         }
         std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Streams the wrench of every feed datagram (six big-endian f64) until the socket fails.
+fn feed_wrenches(feed: &UdpSocket, emu: &Emulator) {
+    let mut buf = [0u8; 64];
+    while let Ok(n) = feed.recv(&mut buf) {
+        if n != 48 {
+            continue;
+        }
+        let mut w = [0.0; 6];
+        for (i, c) in buf[..48].chunks_exact(8).enumerate() {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(c);
+            w[i] = f64::from_be_bytes(b);
+        }
+        if w.iter().all(|v| v.is_finite()) {
+            emu.set_wrench(w);
+        }
     }
 }
