@@ -185,6 +185,25 @@ impl ControlLoop {
         Ok(input)
     }
 
+    /// A device failed mid-palpation (a robot whose state stream stopped or that reports an
+    /// error, a sensor that failed): the loop cannot go on, so it commands one retract pose
+    /// goal from the last known pose, which a robot still listening executes with its own
+    /// controller, and returns the failure with what was commanded.
+    fn device_failed(&mut self, last: &ControlInput, mut e: CallError) -> CallError {
+        let distance = self.safety.retract_distance();
+        let goal = self.safety.retract_command_by(&last.robot.pose, distance);
+        let sent = self.robot.command(&self.calibration.robot_command(&goal));
+        let what = match sent {
+            Ok(()) => format!(
+                "a retract of {:.0} mm along the tool axis was commanded",
+                distance * 1e3
+            ),
+            Err(r) => format!("commanding a retract failed too: {}", r.message),
+        };
+        e.message = format!("{}; {what}", e.message);
+        e
+    }
+
     /// Backs the tip off along the tool axis by the retract distance, moving the pose target
     /// at half the speed limit, while watching the measured force; records a
     /// [`Cause::Retracted`] event.
@@ -202,7 +221,9 @@ impl ControlLoop {
         while backed(&input.robot.pose.position.na()) < distance * 0.95 && input.t < end {
             let s = (speed * (input.t - t0 + self.clock.dt())).min(distance);
             let cmd = self.safety.retract_command_by(&from, s);
-            input = self.advance(&cmd)?;
+            input = self
+                .advance(&cmd)
+                .map_err(|e| self.device_failed(&input, e))?;
             // Faults and limits are recorded by the retract's own event; keep watching forces.
             let _ = self.safety.check_state(&input);
             if input.force.valid != 0 {
@@ -322,7 +343,9 @@ impl ControlLoop {
             if step.status == StrategyStatus::Done {
                 return Ok(run);
             }
-            input = self.advance(&cmd)?;
+            input = self
+                .advance(&cmd)
+                .map_err(|e| self.device_failed(&input, e))?;
             run.ticks += 1;
             if input.t - t0 >= self.max_palpation_s {
                 run.timed_out = true;

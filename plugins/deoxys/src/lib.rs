@@ -9,9 +9,10 @@
 //! `NO_CONTROL` messages `handshake_interval_s` apart).
 //!
 //! Commands become OSC pose goals (absolute, base frame, axis-angle), sent at `goal_rate_hz`
-//! with the latest command: an impedance command's stiffness goes with its goal (its
-//! feed-forward force is folded into the goal as `f/K`, since the OSC message carries no
-//! force; its damping is the interface's own, critical); pose and hold commands use
+//! with the latest command: an impedance command's stiffness goes with its goal, its
+//! feed-forward force folded into the goal (the OSC message carries no force), and, with
+//! `apparent_mass_kg`, its damping matched by a softer stiffness with the same force at the
+//! current pose (the interface damps critically); pose and hold commands use
 //! `stiffness_n_per_m`. Wrench commands are refused (deoxys's OSC takes none): a strategy must
 //! use `command_mode = "impedance"`, which `seebelow check` enforces.
 //!
@@ -99,12 +100,18 @@ pub struct DeoxysConfig {
     pub stiffness_n_per_m: [f64; 3],
     /// Rotational stiffness of every goal (N·m/rad) unless an impedance command sets it.
     pub rotational_stiffness_nm_per_rad: [f64; 3],
-    /// Largest translational stiffness a command may ask for (N/m); more is an error.
+    /// Largest translational stiffness a command may ask for (N/m); more is an error. The
+    /// contact-safe contour law pairs 10⁵ N/m with a pose-error bound of 50 µm (≤ 5 N), and the
+    /// safety stage bounds |K·e + f_ff| by the admissible force whatever K is.
     pub max_stiffness_n_per_m: f64,
     /// Largest rotational stiffness (N·m/rad).
     pub max_rotational_stiffness_nm_per_rad: f64,
     /// Added to the arm's mass matrix diagonal (7, deoxys's `residual_mass_vec`).
     pub residual_mass_vec: Vec<f64>,
+    /// The arm's apparent Cartesian mass at the tool (kg), for matching a commanded damping
+    /// with the interface's critical damping (see `impedance_goal`); 0 sends the commanded
+    /// stiffness as is. A calibration value: a step response of the arm gives it.
+    pub apparent_mass_kg: f64,
     /// The libzmq shared library to open.
     pub libzmq: String,
 }
@@ -127,9 +134,10 @@ impl Default for DeoxysConfig {
             interpolator_time_fraction: 0.3,
             stiffness_n_per_m: [150.0; 3],
             rotational_stiffness_nm_per_rad: [250.0; 3],
-            max_stiffness_n_per_m: 3000.0,
+            max_stiffness_n_per_m: 100_000.0,
             max_rotational_stiffness_nm_per_rad: 300.0,
             residual_mass_vec: vec![0.0, 0.0, 0.0, 0.0, 0.1, 0.5, 0.5],
+            apparent_mass_kg: 0.0,
             libzmq: "libzmq.so.5".into(),
         }
     }
@@ -156,6 +164,7 @@ fn validate(c: &DeoxysConfig) -> PluginResult<()> {
         1.0,
     )?;
     range("max_stiffness_n_per_m", c.max_stiffness_n_per_m, 0.0, 1e5)?;
+    range("apparent_mass_kg", c.apparent_mass_kg, 0.0, 100.0)?;
     range(
         "max_rotational_stiffness_nm_per_rad",
         c.max_rotational_stiffness_nm_per_rad,
@@ -491,8 +500,13 @@ impl Deoxys {
         }
     }
 
-    /// An impedance command as a goal: stiffness as given, the feed-forward force folded into
-    /// the equilibrium (`p + f/K` per axis; an axis without stiffness gets no feed-forward).
+    /// An impedance command as a goal. The OSC message carries stiffness but no damping and
+    /// no force: the interface damps critically for its stiffness (`D = 2√(K·m)`). So, per
+    /// axis, with `apparent_mass_kg` = m > 0 and a commanded damping D, the goal's stiffness is
+    /// `K' = min(K, D²/4m)` (whose critical damping is at most D), and the goal is placed where
+    /// `K'` pulls with the command's force at the current pose, `K·(x_eq − p) + f_ff`. With
+    /// m = 0 (or a damping ratio instead of a damping) K is sent as given and the feed-forward
+    /// is folded into the goal as `x_eq + f_ff/K`. An axis without stiffness gets no force.
     fn impedance_goal(
         &self,
         command: &RobotCommand,
@@ -509,12 +523,33 @@ impl Deoxys {
                 "deoxys: impedance stiffness {k:?} N/m, {kr:?} N·m/rad is not within [0, {kmax}] N/m and [0, {krmax}] N·m/rad (max_stiffness_n_per_m, max_rotational_stiffness_nm_per_rad)"
             )));
         }
-        let f = command.wrench.force;
-        let shift = |f: f64, k: f64| if k > 1e-9 { f / k } else { 0.0 };
+        let m = self.cfg.apparent_mass_kg;
+        let here = self.latest.map(|l| l.state.pose.position.na());
+        let (k, d, f) = (
+            k.na(),
+            imp.damping_n_s_per_m.na(),
+            command.wrench.force.na(),
+        );
+        let matched = m > 0.0 && imp.damping_ratio == 0.0 && here.is_some();
+        let p = here.unwrap_or(position);
+        let mut goal = position;
+        let mut stiffness = [0.0; 3];
+        for i in 0..3 {
+            let ki = if matched {
+                k[i].min(d[i] * d[i] / (4.0 * m))
+            } else {
+                k[i]
+            };
+            stiffness[i] = ki;
+            if ki > 1e-9 {
+                // K'·(goal − p) = K·(x_eq − p) + f_ff.
+                goal[i] = p[i] + (k[i] * (position[i] - p[i]) + f[i]) / ki;
+            }
+        }
         Ok(OscGoal {
-            position: position + Vector3::new(shift(f.x, k.x), shift(f.y, k.y), shift(f.z, k.z)),
+            position: goal,
             orientation,
-            stiffness: [k.x, k.y, k.z],
+            stiffness,
             rotational_stiffness: [kr.x, kr.y, kr.z],
         })
     }

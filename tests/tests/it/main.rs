@@ -8,6 +8,7 @@ mod control_safety;
 mod devices;
 mod failures;
 mod graph;
+mod hardware;
 mod hostile;
 mod interrupt;
 mod netft;
