@@ -184,8 +184,7 @@ pub fn calibrate_sensor(
     let dir = std::env::temp_dir();
     let plugins = create_plugins(exp, &resolved, 0, exp.experiment.seed, &dir)?;
     let internal = |e: String| RuntimeError::Internal(e);
-    let calibration = Calibration::new(&exp.calibration)
-        .map_err(|e| internal(format!("[calibration] {}: {}", e.key, e.message)))?;
+    let calibration = Calibration::of(exp)?;
     let dt = 1.0 / exp.control.rate_hz;
     let mut rig = Rig {
         robot: plugins.robot,

@@ -197,6 +197,14 @@ impl Calibration {
         })
     }
 
+    /// The experiment's calibration (its section was validated when the config was loaded, so
+    /// a failure here is internal).
+    pub fn of(exp: &crate::config::Experiment) -> Result<Self, crate::error::RuntimeError> {
+        Self::new(&exp.calibration).map_err(|e| {
+            crate::error::RuntimeError::Internal(format!("[calibration] {}: {}", e.key, e.message))
+        })
+    }
+
     /// True when the tip offset is zero (states and commands pass unchanged).
     fn no_tip_offset(&self) -> bool {
         self.tip_offset == Vector3::zeros()

@@ -61,7 +61,10 @@ pub fn check(exp: &Experiment, extra_dirs: &[PathBuf]) -> Result<Resolved, Runti
     let mut plugins = create_plugins(exp, &resolved, 0, exp.experiment.seed, &dir)?;
     // Everything up to the first motion: one scan, registered (no robot command is sent), so
     // that an ROI off the scanned surface or a grid the registration refuses fails here too.
-    let cloud = plugins.scene.capture()?;
+    // In the base frame, as the trial's sensing stage maps it (`[calibration] camera_to_base`).
+    let frame = plugins.scene.frame()?;
+    let cloud =
+        crate::calibration::Calibration::of(exp)?.cloud_to_base(plugins.scene.capture()?, frame);
     let registered = plugins
         .registration
         .register(&cloud)

@@ -228,10 +228,9 @@ impl Trial<'_> {
         Ok(truth)
     }
 
-    /// The trial's `[calibration]` (validated when the config was loaded).
+    /// The trial's `[calibration]`.
     fn calibration(&self) -> Result<Calibration, RuntimeError> {
-        Calibration::new(&self.exp.calibration)
-            .map_err(|e| RuntimeError::Internal(format!("[calibration] {}: {}", e.key, e.message)))
+        Calibration::of(self.exp)
     }
 
     /// Capture: one scan of the scene.

@@ -399,14 +399,11 @@ impl Deoxys {
     }
 
     fn drain(&mut self) -> PluginResult<RobotState> {
-        loop {
-            let Some(bytes) = self
-                .subscriber
-                .recv(&mut self.buf)
-                .map_err(wire("receiving a state"))?
-            else {
-                break;
-            };
+        while let Some(bytes) = self
+            .subscriber
+            .recv(&mut self.buf)
+            .map_err(wire("receiving a state"))?
+        {
             let (state, frame) = decode_state(bytes)
                 .map_err(|e| PluginError::new(format!("deoxys at {}: {e}", self.endpoint)))?;
             if self.latest.is_some_and(|l| l.frame == frame) {
@@ -714,9 +711,11 @@ mod tests {
 
     #[test]
     fn reflexes_and_error_flags_are_named() {
-        let mut e = proto::Errors::default();
-        e.cartesian_reflex = true;
-        e.force_control_safety_violation = true;
+        let e = proto::Errors {
+            cartesian_reflex: true,
+            force_control_safety_violation: true,
+            ..Default::default()
+        };
         assert_eq!(
             e.names(),
             ["force_control_safety_violation", "cartesian_reflex"]

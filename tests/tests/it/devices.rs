@@ -236,7 +236,7 @@ fn replace_table(text: &str, name: &str, table: &str) -> String {
 }
 
 /// The points of a binary little-endian PLY of doubles, as the recorder writes `scan.ply`.
-fn read_ply_doubles(file: &Path) -> Vec<[f64; 3]> {
+pub(crate) fn read_ply_doubles(file: &Path) -> Vec<[f64; 3]> {
     let bytes = std::fs::read(file).unwrap();
     let end = b"end_header\n";
     let at = bytes.windows(end.len()).position(|w| w == end).unwrap() + end.len();

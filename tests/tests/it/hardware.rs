@@ -16,6 +16,7 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use seebelow_integration::*;
+use seebelow_runtime::experiment;
 
 fn python() -> Option<PathBuf> {
     let candidates = [
@@ -168,10 +169,17 @@ fn the_lab_config_checks_with_the_emulators_up_and_names_the_arm_when_it_is_down
     let Some(mut rig) = Rig::start(false) else {
         return;
     };
-    // Only addresses, ports, the scan's path and its frame differ from the shipped file.
+    // Only addresses, ports and the scan's path differ from the shipped file: the scan as the
+    // camera saw it (0.5 m above the phantom, z down: the file's camera_to_base), as XYZ text.
+    let dir = tempfile::tempdir().unwrap();
+    let xyz = dir.path().join("phantom.xyz");
+    let mut text = String::new();
+    for [x, y, z] in crate::devices::read_ply_doubles(scan()) {
+        text.push_str(&format!("{:e} {:e} {:e}\n", x - 0.5, -y, -(z - 0.5)));
+    }
+    std::fs::write(&xyz, text).unwrap();
     let mut set = rig.set.clone();
-    set.push(format!("scene.path={:?}", scan().display().to_string()));
-    set.push("scene.frame=\"base\"".into());
+    set.push(format!("scene.path={:?}", xyz.display().to_string()));
     let s: Vec<&str> = set.iter().map(String::as_str).collect();
     let exp = load("configs/hw-franka-netft.toml", &s).unwrap();
     experiment::check(&exp, &[artifacts()]).unwrap();
@@ -181,9 +189,10 @@ fn the_lab_config_checks_with_the_emulators_up_and_names_the_arm_when_it_is_down
     set.push("robot.connect_timeout_s=0.3".into());
     let s: Vec<&str> = set.iter().map(String::as_str).collect();
     let exp = load("configs/hw-franka-netft.toml", &s).unwrap();
-    let err = experiment::check(&exp, &[artifacts()])
-        .unwrap_err()
-        .to_string();
+    let err = match experiment::check(&exp, &[artifacts()]) {
+        Ok(_) => panic!("check passed with the interface down"),
+        Err(e) => e.to_string(),
+    };
     assert!(
         err.contains("interface_address") && err.contains("no robot state"),
         "{err}"
@@ -196,14 +205,25 @@ fn the_emulated_hemisphere_palpates_and_reconstructs_over_the_wire() {
         return;
     };
     let out = tempfile::tempdir().unwrap();
-    let set = emulated(&rig, &["experiment.palpations=2"]);
+    // Timeouts for a loaded 2-core CI machine running four real-time processes (the kill tests
+    // below keep the shipped ones).
+    let tolerant = [
+        "experiment.palpations=2",
+        "robot.state_timeout_s=0.5",
+        "force_sensor.receive_timeout_s=0.05",
+        "safety.sensor_timeout_s=0.2",
+    ];
+    let set = emulated(&rig, &tolerant);
     let s: Vec<&str> = set.iter().map(String::as_str).collect();
     run_into("configs/hw-emulated.toml", &s, out.path()).unwrap();
     let summary: serde_json::Value =
         serde_json::from_str(&read(out.path(), "summary.json")).unwrap();
     assert_eq!(summary["status"], "ok", "{summary}");
     assert_eq!(summary["counts"]["palpations"], 2);
-    assert!(summary["evaluation"]["f_score"].is_number(), "{summary}");
+    assert!(
+        summary["evaluation"]["world"]["fscore"].is_number(),
+        "{summary}"
+    );
     let safety = read(out.path(), "safety.jsonl");
     assert!(
         !safety.contains("force-limit") && !safety.contains("robot-fault"),
@@ -229,15 +249,25 @@ fn the_emulated_hemisphere_palpates_and_reconstructs_over_the_wire() {
     assert!(goals.len() > 100);
     assert!(goals.iter().all(|g| g["accepted"] == true));
     let k = |g: &&serde_json::Value| g["k"][2].as_f64().unwrap();
+    // The stiffness whose critical damping with apparent_mass_kg = 2 is the law's damping:
+    // D²/(4m) for the probing PD (K 10⁴ N/m, its D 270 N·s/m capped by the safety stage at
+    // f_adm / v_max = 10 N / 0.1 m/s) and the contour law (10⁵ N/m, 40 N·s/m).
+    let matched = |d: f64| d * d / (4.0 * 2.0);
     assert!(
-        goals.iter().any(|g| k(g) == 10_000.0),
-        "the probing law's stiffness"
+        goals.iter().any(|g| (k(g) - matched(100.0)).abs() < 1e-6),
+        "probing"
+    );
+    assert!(
+        goals.iter().any(|g| (k(g) - matched(40.0)).abs() < 1e-6),
+        "contour"
     );
 }
 
 /// Starts `seebelow run` on the emulated config; returns it and its run directory.
-fn cli_run(rig: &Rig, out: &Path) -> Child {
-    let set = emulated(rig, &["experiment.palpations=20"]);
+fn cli_run(rig: &Rig, out: &Path, extra: &[&str]) -> Child {
+    let mut all = vec!["experiment.palpations=20"];
+    all.extend_from_slice(extra);
+    let set = emulated(rig, &all);
     let mut cmd = Command::new(artifacts().join("seebelow"));
     cmd.current_dir(root())
         .args(["run", "configs/hw-emulated.toml", "--out"])
@@ -278,7 +308,7 @@ fn killing_the_arms_interface_mid_palpation_stops_the_run_naming_deoxys() {
         return;
     };
     let out = tempfile::tempdir().unwrap();
-    let run = cli_run(&rig, out.path());
+    let run = cli_run(&rig, out.path(), &[]);
     wait_for_palpation(out.path());
     rig.deoxys.0.kill().unwrap();
     let killed = Instant::now();
@@ -304,7 +334,8 @@ fn killing_the_net_ft_mid_palpation_retracts_through_the_arm_and_stops_naming_ne
         return;
     };
     let out = tempfile::tempdir().unwrap();
-    let run = cli_run(&rig, out.path());
+    // A stalled emulator must not end the run before the sensor does.
+    let run = cli_run(&rig, out.path(), &["robot.state_timeout_s=1.0"]);
     wait_for_palpation(out.path());
     rig.netft.0.kill().unwrap();
     let killed = Instant::now();
