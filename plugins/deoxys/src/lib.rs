@@ -747,7 +747,7 @@ mod tests {
             Some("control_timeout_s")
         );
         assert_eq!(
-            bad(|c| c.stiffness_n_per_m = [5000.0, 0.0, 0.0]).as_deref(),
+            bad(|c| c.stiffness_n_per_m = [2e5, 0.0, 0.0]).as_deref(),
             Some("stiffness_n_per_m")
         );
         assert_eq!(
