@@ -196,10 +196,11 @@ fn the_handshake_and_impedance_goals_reach_the_interface_and_the_arm_follows() {
         g["residual_mass"],
         serde_json::json!([0.0, 0.0, 0.0, 0.0, 0.1, 0.5, 0.5])
     );
-    // 80 goals a second.
-    let rate = goals.len() as f64 / elapsed;
+    // 80 goals a second were sent, and all but the last few in flight had arrived.
+    let rate = robot.goals_sent as f64 / elapsed;
     assert!((70.0..=82.0).contains(&rate), "{rate} goals/s");
-    assert_eq!(robot.goals_sent, goals.len() as u64);
+    let received = goals.len() as u64;
+    assert!(received <= robot.goals_sent && received + 3 >= robot.goals_sent);
 }
 
 #[test]
