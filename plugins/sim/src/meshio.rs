@@ -170,42 +170,6 @@ pub fn check_closed(mesh: &TriMesh) -> Result<(), String> {
     Ok(())
 }
 
-/// Clips triangles to the half-space z ≥ `z0`, returning the kept part as a new mesh.
-pub fn clip_above(mesh: &TriMesh, z0: f64) -> TriMesh {
-    let mut out = TriMesh::default();
-    let push = |p: Point3<f64>, out: &mut TriMesh| {
-        out.vertices.push(p);
-        (out.vertices.len() - 1) as u32
-    };
-    for t in &mesh.triangles {
-        let p = t.map(|i| mesh.vertices[i as usize]);
-        let inside = p.map(|q| q.z >= z0);
-        let n_in = inside.iter().filter(|b| **b).count();
-        if n_in == 0 {
-            continue;
-        }
-        // Walk the polygon edges, keeping inside points and crossings (Sutherland–Hodgman).
-        let mut poly: Vec<Point3<f64>> = Vec::with_capacity(4);
-        for k in 0..3 {
-            let a = p[k];
-            let b = p[(k + 1) % 3];
-            let (ia, ib) = (inside[k], inside[(k + 1) % 3]);
-            if ia {
-                poly.push(a);
-            }
-            if ia != ib {
-                let s = (z0 - a.z) / (b.z - a.z);
-                poly.push(a + (b - a) * s);
-            }
-        }
-        let ids: Vec<u32> = poly.into_iter().map(|q| push(q, &mut out)).collect();
-        for k in 1..ids.len().saturating_sub(1) {
-            out.triangles.push([ids[0], ids[k], ids[k + 1]]);
-        }
-    }
-    out
-}
-
 /// Total area of a mesh (m²).
 pub fn area(mesh: &TriMesh) -> f64 {
     mesh.triangles

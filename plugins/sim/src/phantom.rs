@@ -206,9 +206,47 @@ impl Shape {
                 height_field_mesh(self, [-r, *r, -r, *r], step)
             }
             Shape::Blob { .. } => height_field_mesh(self, self.bbox(), 0.25e-3),
-            Shape::Mesh(m) => meshio::clip_above(m, 0.0),
+            Shape::Mesh(m) => upper_envelope(m, self.bbox(), 0.1e-3),
         }
     }
+}
+
+/// The height of triangle `abc` over (x, y), when (x, y) lies in its plan (edges included).
+#[inline]
+fn lift(a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>, x: f64, y: f64) -> Option<f64> {
+    let det = (b.x - a.x) * (c.y - a.y) - (c.x - a.x) * (b.y - a.y);
+    if det.abs() < 1e-18 {
+        return None;
+    }
+    let l1 = ((b.x - x) * (c.y - y) - (c.x - x) * (b.y - y)) / det;
+    let l2 = ((c.x - x) * (a.y - y) - (a.x - x) * (c.y - y)) / det;
+    let l3 = 1.0 - l1 - l2;
+    (l1 >= -1e-9 && l2 >= -1e-9 && l3 >= -1e-9).then(|| l1 * a.z + l2 * b.z + l3 * c.z)
+}
+
+/// The surface of a closed mesh visible from above, clipped at the base plane: on a lattice of
+/// `step` over `bb` (0.1 mm: the cells cut by the silhouette are left out, a strip of under one
+/// step along the rim), the highest point of the mesh over each node (faces under an overhang and
+/// walls seen edge-on are not part of it), meshed where all four corners of a cell are covered.
+/// One connected height field with shared vertices, every triangle facing up.
+fn upper_envelope(mesh: &TriMesh, bb: [f64; 4], step: f64) -> TriMesh {
+    let g = Lattice::new(bb, step);
+    let mut top = vec![f64::NEG_INFINITY; g.nx * g.ny];
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| mesh.vertices[i as usize]);
+        let xs = g.range(a.x.min(b.x).min(c.x), a.x.max(b.x).max(c.x), 0);
+        for j in g.range(a.y.min(b.y).min(c.y), a.y.max(b.y).max(c.y), 1) {
+            for i in xs.clone() {
+                let (x, y) = g.node(i, j);
+                if let Some(z) = lift(&a, &b, &c, x, y) {
+                    let k = j * g.nx + i;
+                    top[k] = top[k].max(z);
+                }
+            }
+        }
+    }
+    let h: Vec<Option<f64>> = top.into_iter().map(|z| (z > 0.0).then_some(z)).collect();
+    g.mesh(&h, true)
 }
 
 /// Signed distance (positive inside) to a crescent: a disk of radius `r` minus a disk of
@@ -255,39 +293,88 @@ fn dome(a: f64, b: f64, c: f64, n_lat: usize, n_lon: usize) -> TriMesh {
 /// Cells with at least one corner inside the footprint are kept; outside corners sit on the
 /// base plane (z = 0), so the mesh meets the muscle within one cell of the true edge.
 fn height_field_mesh(shape: &Shape, bb: [f64; 4], step: f64) -> TriMesh {
-    let nx = ((bb[1] - bb[0]) / step).ceil() as usize + 1;
-    let ny = ((bb[3] - bb[2]) / step).ceil() as usize + 1;
-    let h: Vec<Option<f64>> = (0..ny)
-        .flat_map(|j| (0..nx).map(move |i| (bb[0] + i as f64 * step, bb[2] + j as f64 * step)))
-        .map(|(x, y)| shape.height(x, y))
+    let lattice = Lattice::new(bb, step);
+    let h: Vec<Option<f64>> = (0..lattice.ny)
+        .flat_map(|j| (0..lattice.nx).map(move |i| (i, j)))
+        .map(|(i, j)| {
+            let (x, y) = lattice.node(i, j);
+            shape.height(x, y)
+        })
         .collect();
-    let mut m = TriMesh::default();
-    let mut index = vec![u32::MAX; nx * ny];
-    let mut vid = |i: usize, j: usize, m: &mut TriMesh| {
-        let k = j * nx + i;
-        if index[k] == u32::MAX {
-            let z = h[k].unwrap_or(0.0);
-            m.vertices.push(Point3::new(
-                bb[0] + i as f64 * step,
-                bb[2] + j as f64 * step,
-                z,
-            ));
-            index[k] = (m.vertices.len() - 1) as u32;
-        }
-        index[k]
-    };
-    for j in 0..ny - 1 {
-        for i in 0..nx - 1 {
-            let corners = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
-            if corners.iter().all(|&(a, b)| h[b * nx + a].is_none()) {
-                continue;
-            }
-            let [c0, c1, c2, c3] = corners.map(|(a, b)| vid(a, b, &mut m));
-            m.triangles.push([c0, c1, c2]);
-            m.triangles.push([c0, c2, c3]);
-        }
+    lattice.mesh(&h, false)
+}
+
+/// A uniform lattice of nodes over a local bounding box.
+struct Lattice {
+    bb: [f64; 4],
+    /// Node spacing along x and y: at most the requested step, the last node on the box's edge.
+    step: [f64; 2],
+    nx: usize,
+    ny: usize,
+}
+
+impl Lattice {
+    fn new(bb: [f64; 4], step: f64) -> Lattice {
+        let n = |lo: f64, hi: f64| ((hi - lo) / step).ceil().max(1.0) as usize + 1;
+        let (nx, ny) = (n(bb[0], bb[1]), n(bb[2], bb[3]));
+        let step = [
+            (bb[1] - bb[0]) / (nx - 1) as f64,
+            (bb[3] - bb[2]) / (ny - 1) as f64,
+        ];
+        Lattice { bb, step, nx, ny }
     }
-    m
+
+    fn node(&self, i: usize, j: usize) -> (f64, f64) {
+        (
+            self.bb[0] + i as f64 * self.step[0],
+            self.bb[2] + j as f64 * self.step[1],
+        )
+    }
+
+    /// The node indices whose coordinate along `axis` (0: x, 1: y) lies in [lo, hi].
+    fn range(&self, lo: f64, hi: f64, axis: usize) -> std::ops::RangeInclusive<usize> {
+        let (origin, step, n) = match axis {
+            0 => (self.bb[0], self.step[0], self.nx),
+            _ => (self.bb[2], self.step[1], self.ny),
+        };
+        let a = ((lo - origin) / step - 1e-9).ceil().max(0.0) as usize;
+        let b = (((hi - origin) / step + 1e-9).floor().max(0.0) as usize).min(n - 1);
+        a..=b
+    }
+
+    /// The height field `h` (one per node, `None` outside) as triangles with shared vertices,
+    /// facing up: cells with every corner inside when `all`, else with any (the outside
+    /// corners at z = 0, a one-cell skirt).
+    fn mesh(&self, h: &[Option<f64>], all: bool) -> TriMesh {
+        let nx = self.nx;
+        let mut m = TriMesh::default();
+        let mut index = vec![u32::MAX; h.len()];
+        for j in 0..self.ny.saturating_sub(1) {
+            for i in 0..nx.saturating_sub(1) {
+                let corners = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+                let inside = |&(a, b): &(usize, usize)| h[b * nx + a].is_some();
+                let keep = match all {
+                    true => corners.iter().all(inside),
+                    false => corners.iter().any(inside),
+                };
+                if !keep {
+                    continue;
+                }
+                let ids = corners.map(|(a, b)| {
+                    let k = b * nx + a;
+                    if index[k] == u32::MAX {
+                        let (x, y) = self.node(a, b);
+                        m.vertices.push(Point3::new(x, y, h[k].unwrap_or(0.0)));
+                        index[k] = (m.vertices.len() - 1) as u32;
+                    }
+                    index[k]
+                });
+                m.triangles.push([ids[0], ids[1], ids[2]]);
+                m.triangles.push([ids[0], ids[2], ids[3]]);
+            }
+        }
+        m
+    }
 }
 
 /// One rigid tumor placed in the phantom.
@@ -349,10 +436,6 @@ impl Tumor {
                 let pts: Vec<Point3<f64>> = m.vertices.iter().map(|v| self.to_phantom(v)).collect();
                 for t in &m.triangles {
                     let [a, b, c] = t.map(|i| pts[i as usize]);
-                    let det = (b.x - a.x) * (c.y - a.y) - (c.x - a.x) * (b.y - a.y);
-                    if det.abs() < 1e-18 {
-                        continue;
-                    }
                     let (i0, i1, j0, j1) = g.node_range([
                         a.x.min(b.x).min(c.x),
                         a.x.max(b.x).max(c.x),
@@ -362,12 +445,7 @@ impl Tumor {
                     for j in j0..=j1 {
                         for i in i0..=i1 {
                             let (x, y) = g.node(i, j);
-                            let l1 = ((b.x - x) * (c.y - y) - (c.x - x) * (b.y - y)) / det;
-                            let l2 = ((c.x - x) * (a.y - y) - (a.x - x) * (c.y - y)) / det;
-                            let l3 = 1.0 - l1 - l2;
-                            let eps = -1e-9;
-                            if l1 >= eps && l2 >= eps && l3 >= eps {
-                                let z = l1 * a.z + l2 * b.z + l3 * c.z;
+                            if let Some(z) = lift(&a, &b, &c, x, y) {
                                 let k = j * g.nx + i;
                                 top[k] = top[k].max(z);
                             }

@@ -114,10 +114,9 @@ fn open_mesh_is_rejected_and_closed_mesh_accepted() {
 
     c.tumors[0].path = box_stl(dir.path(), [0.010, 0.008], [-0.002, 0.008], 0);
     let w = try_world(c).unwrap();
-    // Exposed surface of the box above the muscle (z ≥ 0 of its frame): the 10 × 8 mm top
-    // plus four walls 8 mm high.
+    // The surface visible from above: the box's 20 × 16 mm top (its walls are seen edge-on).
     let gt = w.ground_truth().unwrap().unwrap();
-    let expect = 0.020 * 0.016 + 2.0 * (0.020 + 0.016) * 0.008;
+    let expect = 0.020 * 0.016;
     assert!(
         (area(&gt) - expect).abs() < 1e-3 * expect,
         "{} vs {expect}",
@@ -154,12 +153,106 @@ fn ply_mesh_loads_like_stl() {
     let top = w.phantom().tumor_top(0).unwrap();
     let base = w.phantom().tumor_base_z(0).unwrap();
     assert!((top.z - base - 0.005).abs() < 1e-6);
+    // The three upper faces, clipped at the muscle: a tetrahedron similar to the whole one
+    // above it, scaled by 5/6 about the apex.
     let gt = w.ground_truth().unwrap().unwrap();
-    assert_eq!(
-        gt.triangles.len(),
-        3,
-        "only the three upper faces are exposed, clipped at the muscle"
+    let v = [
+        Vector3::new(-0.006, -0.005, -0.001),
+        Vector3::new(0.006, -0.005, -0.001),
+        Vector3::new(0.0, 0.007, -0.001),
+        Vector3::new(0.0, 0.0, 0.005),
+    ];
+    let tri = |a: usize, b: usize| 0.5 * (v[b] - v[a]).cross(&(v[3] - v[a])).norm();
+    let expect = (tri(0, 1) + tri(1, 2) + tri(2, 0)) * (5.0f64 / 6.0).powi(2);
+    let a = area(&gt);
+    // The lattice (0.1 mm) keeps the cells wholly inside the rim: a strip of under a step.
+    assert!(a < expect && a > 0.95 * expect, "{a} vs {expect}");
+    assert_height_field(&gt);
+}
+
+/// A triangle mesh that is one height field: shared vertices, every triangle facing up, every
+/// edge in at most two triangles and, when in two, once in each direction.
+fn assert_height_field(m: &Mesh) {
+    let mut edges = std::collections::HashMap::new();
+    for t in &m.triangles {
+        let [p, q, r] = t.map(|i| m.vertices[i as usize].na());
+        assert!(
+            (q - p).cross(&(r - p)).z > 0.0,
+            "a face turned down or edge-on"
+        );
+        for k in 0..3 {
+            *edges.entry((t[k], t[(k + 1) % 3])).or_insert(0) += 1;
+        }
+    }
+    for (&(a, b), &n) in &edges {
+        assert_eq!(n, 1, "edge {a}-{b} used twice the same way");
+    }
+    let mut seen = std::collections::HashSet::new();
+    for v in &m.vertices {
+        assert!(
+            seen.insert([v.x.to_bits(), v.y.to_bits()]),
+            "duplicate vertex: a soup"
+        );
+    }
+}
+
+#[test]
+fn a_mesh_tumors_ground_truth_is_what_is_visible_from_above() {
+    // An octahedron floating 2 mm above the muscle (half-diagonal 8 mm, half-height 6 mm):
+    // its four lower faces lie under the overhang of the upper four.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("oct.ply");
+    let (a, c, z): (f64, f64, f64) = (0.008, 0.006, 0.008);
+    let vs = [
+        [a, 0.0, z],
+        [0.0, a, z],
+        [-a, 0.0, z],
+        [0.0, -a, z],
+        [0.0, 0.0, z + c],
+        [0.0, 0.0, z - c],
+    ];
+    let faces = [
+        [0, 1, 4],
+        [1, 2, 4],
+        [2, 3, 4],
+        [3, 0, 4],
+        [1, 0, 5],
+        [2, 1, 5],
+        [3, 2, 5],
+        [0, 3, 5],
+    ];
+    let mut text = String::from(
+        "ply\nformat ascii 1.0\nelement vertex 6\nproperty double x\nproperty double y\nproperty double z\nelement face 8\nproperty list uchar int vertex_indices\nend_header\n",
     );
+    for v in vs {
+        text.push_str(&format!("{} {} {}\n", v[0], v[1], v[2]));
+    }
+    for f in faces {
+        text.push_str(&format!("3 {} {} {}\n", f[0], f[1], f[2]));
+    }
+    std::fs::write(&path, text).unwrap();
+    let c_ = WorldConfig {
+        tumors: vec![TumorConfig {
+            shape: TumorShape::Mesh,
+            path: path.to_string_lossy().into_owned(),
+            ..TumorConfig::default()
+        }],
+        ..WorldConfig::default()
+    };
+    let w = try_world(c_).unwrap();
+    let gt = w.ground_truth().unwrap().unwrap();
+    // Four faces of 0.5·a·√(a² + 2c²) each: half the closed mesh's area.
+    let upper = 4.0 * 0.5 * a * (a * a + 2.0 * c * c).sqrt();
+    let got = area(&gt);
+    assert!(
+        got < upper && got > 0.97 * upper,
+        "{got} vs {upper} (closed: {})",
+        2.0 * upper
+    );
+    assert_height_field(&gt);
+    let base = w.phantom().tumor_base_z(0).unwrap();
+    // Nothing below the equator is visible.
+    assert!(gt.vertices.iter().all(|v| v.z >= base + z - 1e-9));
 }
 
 #[test]
