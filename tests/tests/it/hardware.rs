@@ -313,6 +313,7 @@ fn killing_the_arms_interface_mid_palpation_stops_the_run_naming_deoxys() {
     rig.deoxys.0.kill().unwrap();
     let killed = Instant::now();
     let (status, err, took) = finish(run, killed);
+    eprintln!("deoxys emulator killed: the run exited {status} {took:.2} s later");
     assert!(!status.success(), "{err}");
     assert!(
         err.contains("deoxys") && err.contains("no robot state"),
@@ -340,6 +341,7 @@ fn killing_the_net_ft_mid_palpation_retracts_through_the_arm_and_stops_naming_ne
     rig.netft.0.kill().unwrap();
     let killed = Instant::now();
     let (status, err, took) = finish(run, killed);
+    eprintln!("netft emulator killed: the run exited {status} {took:.2} s later");
     assert!(!status.success(), "{err}");
     assert!(err.contains("netft"), "{err}");
     // Dropout (0.01 s + sensor_timeout_s), a 20 mm retract at half the speed limit, shutdown.
