@@ -684,6 +684,15 @@ fn run(
                 e.world.chamfer_m * 1e3,
                 e.world.centroid_error_m * 1e3
             );
+            if let Some(x) = &e.exact {
+                println!(
+                    "  exact (point to surface): world {:.3} (P {:.3}, R {:.3}); Chamfer {:.2} mm",
+                    x.fscore,
+                    x.precision,
+                    x.recall,
+                    x.chamfer_m * 1e3
+                );
+            }
         }
         if let Some(e) = &t.evaluation_corrected {
             println!(

@@ -18,6 +18,12 @@
 //! * **centred**: each set moved to its own centroid first (the protocol of the SeeBelow
 //!   paper's evaluation): shape only; its centroid error is 0 by construction.
 //!
+//! Beside these sampled point-to-point scores, [`Evaluation::exact`] scores each sampled point
+//! by its exact distance to the other side's *mesh* (`d(a, M_B)`, parry's `TriMesh`
+//! projection), when both sides are meshes with triangles: the same formulas with `B`, `A`
+//! replaced by the surfaces, free of the sampling density's bias on the nearest-neighbour
+//! distance.
+//!
 //! All lengths are in metres.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -153,6 +159,73 @@ pub struct Evaluation {
     pub world: Scores,
     /// Scores after moving each point set to its own centroid (the paper's protocol).
     pub centred: Scores,
+    /// World-frame scores by exact point-to-mesh distances; `null` unless both sides are
+    /// meshes with triangles.
+    pub exact: Option<ExactScores>,
+}
+
+/// World-frame scores by exact point-to-surface distances (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct ExactScores {
+    /// Share of reconstructed points within `r` of the ground-truth surface, in [0, 1].
+    pub precision: f64,
+    /// Share of ground-truth points within `r` of the reconstructed surface, in [0, 1].
+    pub recall: f64,
+    /// Harmonic mean of precision and recall (0 when both are 0).
+    pub fscore: f64,
+    /// Mean of the two directed mean point-to-surface distances (m).
+    pub chamfer_m: f64,
+}
+
+/// A mesh as parry's `TriMesh` (`None` without triangles, or when parry refuses it).
+fn parry_mesh(m: &Mesh) -> Option<parry3d_f64::shape::TriMesh> {
+    if m.triangles.is_empty() {
+        return None;
+    }
+    let vertices = m
+        .vertices
+        .iter()
+        .map(|v| nalgebra::Point3::new(v.x, v.y, v.z))
+        .collect();
+    parry3d_f64::shape::TriMesh::new(vertices, m.triangles.clone()).ok()
+}
+
+/// Distances from `points` to the surface `mesh` (unsigned: to the nearest point of a face).
+fn distances_to_mesh(points: &[Vec3], mesh: &parry3d_f64::shape::TriMesh) -> Vec<f64> {
+    use parry3d_f64::query::PointQuery;
+    points
+        .iter()
+        .map(|p| mesh.distance_to_local_point(&nalgebra::Point3::new(p.x, p.y, p.z), false))
+        .collect()
+}
+
+/// The exact scores of sampled points `a` (on `recon`) and `b` (on `truth`) at radius `r`.
+pub fn exact_scores(
+    a: &[Vec3],
+    recon: &Mesh,
+    b: &[Vec3],
+    truth: &Mesh,
+    radius_m: f64,
+) -> Option<ExactScores> {
+    let (mr, mt) = (parry_mesh(recon)?, parry_mesh(truth)?);
+    if a.is_empty() || b.is_empty() {
+        return None;
+    }
+    let a_to_truth = distances_to_mesh(a, &mt);
+    let b_to_recon = distances_to_mesh(b, &mr);
+    let share = |d: &[f64]| d.iter().filter(|&&x| x <= radius_m).count() as f64 / d.len() as f64;
+    let mean = |d: &[f64]| d.iter().sum::<f64>() / d.len() as f64;
+    let (precision, recall) = (share(&a_to_truth), share(&b_to_recon));
+    Some(ExactScores {
+        precision,
+        recall,
+        fscore: if precision + recall > 0.0 {
+            2.0 * precision * recall / (precision + recall)
+        } else {
+            0.0
+        },
+        chamfer_m: 0.5 * (mean(&a_to_truth) + mean(&b_to_recon)),
+    })
 }
 
 /// The points a surface is scored by (see the module docs), and where they came from.
@@ -286,6 +359,12 @@ pub fn evaluate_surfaces(
     )?;
     let world = score_points(&a, &b, params.radius_m)?;
     let centred = score_points(&centred(&a)?, &centred(&b)?, params.radius_m)?;
+    let exact = match (reconstruction, ground_truth) {
+        (SurfaceInput::Mesh(r), SurfaceInput::Mesh(t)) => {
+            exact_scores(&a, r, &b, t, params.radius_m)
+        }
+        _ => None,
+    };
     Ok(Evaluation {
         radius_m: params.radius_m,
         samples: params.samples,
@@ -299,6 +378,7 @@ pub fn evaluate_surfaces(
             centroid_error_m: 0.0,
             ..centred
         },
+        exact,
     })
 }
 

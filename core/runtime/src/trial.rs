@@ -595,6 +595,7 @@ fn score(exp: &Experiment, mesh: &Mesh, gt: &Mesh) -> Result<Evaluation, Runtime
             ground_truth_source: PointSource::SampledMesh,
             world: nothing,
             centred: nothing,
+            exact: None,
         });
     }
     evaluate(mesh, gt, &params).map_err(|e| RuntimeError::Internal(format!("evaluation: {e}")))

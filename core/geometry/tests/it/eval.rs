@@ -335,3 +335,99 @@ fn bad_inputs_are_typed_errors() {
         })
     ));
 }
+
+/// A hemispherical cap of radius `r` about the origin (z ≥ 0), a latitude–longitude mesh
+/// facing outward.
+fn dome(r: f64) -> Mesh {
+    let (n_lat, n_lon) = (48, 144);
+    let mut m = Mesh::default();
+    for i in 0..n_lat {
+        let phi = std::f64::consts::FRAC_PI_2 * i as f64 / n_lat as f64;
+        for j in 0..n_lon {
+            let th = std::f64::consts::TAU * j as f64 / n_lon as f64;
+            m.vertices.push(Vec3::new(
+                r * phi.cos() * th.cos(),
+                r * phi.cos() * th.sin(),
+                r * phi.sin(),
+            ));
+        }
+    }
+    m.vertices.push(Vec3::new(0.0, 0.0, r));
+    let apex = (m.vertices.len() - 1) as u32;
+    let id = |i: usize, j: usize| (i * n_lon + j % n_lon) as u32;
+    for i in 0..n_lat {
+        for j in 0..n_lon {
+            if i + 1 < n_lat {
+                m.triangles.push([id(i, j), id(i, j + 1), id(i + 1, j + 1)]);
+                m.triangles.push([id(i, j), id(i + 1, j + 1), id(i + 1, j)]);
+            } else {
+                m.triangles.push([id(i, j), id(i, j + 1), apex]);
+            }
+        }
+    }
+    m
+}
+
+#[test]
+fn exact_scores_are_point_to_surface_distances() {
+    // Two parallel squares d apart: every point of either lies exactly d from the other
+    // surface, so the exact Chamfer distance is d and P = R = [d ≤ r].
+    for (d, inside) in [
+        (0.002, true),
+        (0.0029, true),
+        (0.0031, false),
+        (0.0035, false),
+    ] {
+        let e = evaluate(
+            &rect(0.0, L, 0.0, L, d),
+            &rect(0.0, L, 0.0, L, 0.0),
+            &params(),
+        )
+        .unwrap();
+        let x = e.exact.expect("both sides are meshes");
+        assert!((x.chamfer_m - d).abs() < 1e-12, "{d}: {}", x.chamfer_m);
+        let want = if inside { 1.0 } else { 0.0 };
+        assert_eq!((x.precision, x.recall, x.fscore), (want, want, want), "{d}");
+        // The sampled scores agree within sampling error away from the radius, and their
+        // Chamfer distance can only be longer (a nearest sample is never nearer than the
+        // surface).
+        assert!(
+            e.world.chamfer_m >= d && e.world.chamfer_m < d + 3e-4,
+            "{}",
+            e.world.chamfer_m
+        );
+        if (d - R).abs() > 5e-4 {
+            assert!(
+                (e.world.fscore - x.fscore).abs() < 0.01,
+                "{d}: {:?}",
+                e.world
+            );
+        }
+    }
+}
+
+#[test]
+fn exact_scores_of_concentric_domes_are_their_radial_gap() {
+    // Concentric caps 10 and 12 mm: the nearest point of one to a point of the other is
+    // radial (same polar angles), 2 mm away, up to the facets' chord error.
+    let (inner, outer) = (dome(0.010), dome(0.012));
+    let e = evaluate(&outer, &inner, &params()).unwrap();
+    let x = e.exact.unwrap();
+    let chord = 0.012 * (1.0 - (std::f64::consts::PI / 144.0).cos());
+    assert!(
+        (x.chamfer_m - 0.002).abs() < chord + 1e-9,
+        "{}",
+        x.chamfer_m
+    );
+    assert_eq!((x.precision, x.recall), (1.0, 1.0));
+    assert!(e.world.chamfer_m > x.chamfer_m, "sampled ≥ exact");
+    // A point set on either side has no surface: no exact scores.
+    let pts = lattice(10, 0.001, 0.0);
+    let e = evaluate_surfaces(
+        SurfaceInput::Points(&pts),
+        SurfaceInput::Mesh(&inner),
+        &params(),
+    )
+    .unwrap();
+    assert!(e.exact.is_none());
+}
