@@ -169,226 +169,73 @@ pub struct FrankaControlMessage {
     pub timeout: f64,
 }
 
-/// `FrankaRobotStateMessage.Errors`: libfranka's error flags (its names), by field number.
-#[allow(missing_docs)]
-#[derive(Clone, Copy, PartialEq, Message)]
-pub struct Errors {
-    #[prost(bool, tag = "1")]
-    pub joint_position_limits_violation: bool,
-    #[prost(bool, tag = "2")]
-    pub cartesian_position_limits_violation: bool,
-    #[prost(bool, tag = "3")]
-    pub self_collision_avoidance_violation: bool,
-    #[prost(bool, tag = "4")]
-    pub joint_velocity_violation: bool,
-    #[prost(bool, tag = "5")]
-    pub cartesian_velocity_violation: bool,
-    #[prost(bool, tag = "6")]
-    pub force_control_safety_violation: bool,
-    #[prost(bool, tag = "7")]
-    pub joint_reflex: bool,
-    #[prost(bool, tag = "8")]
-    pub cartesian_reflex: bool,
-    #[prost(bool, tag = "9")]
-    pub max_goal_pose_deviation_violation: bool,
-    #[prost(bool, tag = "10")]
-    pub max_path_pose_deviation_violation: bool,
-    #[prost(bool, tag = "11")]
-    pub cartesian_velocity_profile_safety_violation: bool,
-    #[prost(bool, tag = "12")]
-    pub joint_position_motion_generator_start_pose_invalid: bool,
-    #[prost(bool, tag = "13")]
-    pub joint_motion_generator_position_limits_violation: bool,
-    #[prost(bool, tag = "14")]
-    pub joint_motion_generator_velocity_limits_violation: bool,
-    #[prost(bool, tag = "15")]
-    pub joint_motion_generator_velocity_discontinuity: bool,
-    #[prost(bool, tag = "16")]
-    pub joint_motion_generator_acceleration_discontinuity: bool,
-    #[prost(bool, tag = "17")]
-    pub cartesian_position_motion_generator_start_pose_invalid: bool,
-    #[prost(bool, tag = "18")]
-    pub cartesian_motion_generator_elbow_limit_violation: bool,
-    #[prost(bool, tag = "19")]
-    pub cartesian_motion_generator_velocity_limits_violation: bool,
-    #[prost(bool, tag = "20")]
-    pub cartesian_motion_generator_velocity_discontinuity: bool,
-    #[prost(bool, tag = "21")]
-    pub cartesian_motion_generator_acceleration_discontinuity: bool,
-    #[prost(bool, tag = "22")]
-    pub cartesian_motion_generator_elbow_sign_inconsistent: bool,
-    #[prost(bool, tag = "23")]
-    pub cartesian_motion_generator_start_elbow_invalid: bool,
-    #[prost(bool, tag = "24")]
-    pub cartesian_motion_generator_joint_position_limits_violation: bool,
-    #[prost(bool, tag = "25")]
-    pub cartesian_motion_generator_joint_velocity_limits_violation: bool,
-    #[prost(bool, tag = "26")]
-    pub cartesian_motion_generator_joint_velocity_discontinuity: bool,
-    #[prost(bool, tag = "27")]
-    pub cartesian_motion_generator_joint_acceleration_discontinuity: bool,
-    #[prost(bool, tag = "28")]
-    pub cartesian_position_motion_generator_invalid_frame: bool,
-    #[prost(bool, tag = "29")]
-    pub force_controller_desired_force_tolerance_violation: bool,
-    #[prost(bool, tag = "30")]
-    pub controller_torque_discontinuity: bool,
-    #[prost(bool, tag = "31")]
-    pub start_elbow_sign_inconsistent: bool,
-    #[prost(bool, tag = "32")]
-    pub communication_constraints_violation: bool,
-    #[prost(bool, tag = "33")]
-    pub power_limit_violation: bool,
-    #[prost(bool, tag = "34")]
-    pub joint_p2p_insufficient_torque_for_planning: bool,
-    #[prost(bool, tag = "35")]
-    pub tau_j_range_violation: bool,
-    #[prost(bool, tag = "36")]
-    pub instability_detected: bool,
-    #[prost(bool, tag = "37")]
-    pub joint_move_in_wrong_direction: bool,
+/// Declares [`Errors`] from (field number, libfranka name) pairs, with its [`Errors::names`].
+macro_rules! errors {
+    ($($tag:literal $name:ident),* $(,)?) => {
+        /// `FrankaRobotStateMessage.Errors`: libfranka's error flags (its names), by field
+        /// number.
+        #[allow(missing_docs)]
+        #[derive(Clone, Copy, PartialEq, Message)]
+        pub struct Errors {
+            $(
+                #[prost(bool, tag = $tag)]
+                pub $name: bool,
+            )*
+        }
+
+        impl Errors {
+            /// The names of the flags that are set, in field order (libfranka's names).
+            pub fn names(&self) -> Vec<&'static str> {
+                let mut set = Vec::new();
+                $(
+                    if self.$name {
+                        set.push(stringify!($name));
+                    }
+                )*
+                set
+            }
+        }
+    };
 }
 
-impl Errors {
-    /// The names of the flags that are set, in field order (libfranka's names).
-    pub fn names(&self) -> Vec<&'static str> {
-        let flags = [
-            (
-                self.joint_position_limits_violation,
-                "joint_position_limits_violation",
-            ),
-            (
-                self.cartesian_position_limits_violation,
-                "cartesian_position_limits_violation",
-            ),
-            (
-                self.self_collision_avoidance_violation,
-                "self_collision_avoidance_violation",
-            ),
-            (self.joint_velocity_violation, "joint_velocity_violation"),
-            (
-                self.cartesian_velocity_violation,
-                "cartesian_velocity_violation",
-            ),
-            (
-                self.force_control_safety_violation,
-                "force_control_safety_violation",
-            ),
-            (self.joint_reflex, "joint_reflex"),
-            (self.cartesian_reflex, "cartesian_reflex"),
-            (
-                self.max_goal_pose_deviation_violation,
-                "max_goal_pose_deviation_violation",
-            ),
-            (
-                self.max_path_pose_deviation_violation,
-                "max_path_pose_deviation_violation",
-            ),
-            (
-                self.cartesian_velocity_profile_safety_violation,
-                "cartesian_velocity_profile_safety_violation",
-            ),
-            (
-                self.joint_position_motion_generator_start_pose_invalid,
-                "joint_position_motion_generator_start_pose_invalid",
-            ),
-            (
-                self.joint_motion_generator_position_limits_violation,
-                "joint_motion_generator_position_limits_violation",
-            ),
-            (
-                self.joint_motion_generator_velocity_limits_violation,
-                "joint_motion_generator_velocity_limits_violation",
-            ),
-            (
-                self.joint_motion_generator_velocity_discontinuity,
-                "joint_motion_generator_velocity_discontinuity",
-            ),
-            (
-                self.joint_motion_generator_acceleration_discontinuity,
-                "joint_motion_generator_acceleration_discontinuity",
-            ),
-            (
-                self.cartesian_position_motion_generator_start_pose_invalid,
-                "cartesian_position_motion_generator_start_pose_invalid",
-            ),
-            (
-                self.cartesian_motion_generator_elbow_limit_violation,
-                "cartesian_motion_generator_elbow_limit_violation",
-            ),
-            (
-                self.cartesian_motion_generator_velocity_limits_violation,
-                "cartesian_motion_generator_velocity_limits_violation",
-            ),
-            (
-                self.cartesian_motion_generator_velocity_discontinuity,
-                "cartesian_motion_generator_velocity_discontinuity",
-            ),
-            (
-                self.cartesian_motion_generator_acceleration_discontinuity,
-                "cartesian_motion_generator_acceleration_discontinuity",
-            ),
-            (
-                self.cartesian_motion_generator_elbow_sign_inconsistent,
-                "cartesian_motion_generator_elbow_sign_inconsistent",
-            ),
-            (
-                self.cartesian_motion_generator_start_elbow_invalid,
-                "cartesian_motion_generator_start_elbow_invalid",
-            ),
-            (
-                self.cartesian_motion_generator_joint_position_limits_violation,
-                "cartesian_motion_generator_joint_position_limits_violation",
-            ),
-            (
-                self.cartesian_motion_generator_joint_velocity_limits_violation,
-                "cartesian_motion_generator_joint_velocity_limits_violation",
-            ),
-            (
-                self.cartesian_motion_generator_joint_velocity_discontinuity,
-                "cartesian_motion_generator_joint_velocity_discontinuity",
-            ),
-            (
-                self.cartesian_motion_generator_joint_acceleration_discontinuity,
-                "cartesian_motion_generator_joint_acceleration_discontinuity",
-            ),
-            (
-                self.cartesian_position_motion_generator_invalid_frame,
-                "cartesian_position_motion_generator_invalid_frame",
-            ),
-            (
-                self.force_controller_desired_force_tolerance_violation,
-                "force_controller_desired_force_tolerance_violation",
-            ),
-            (
-                self.controller_torque_discontinuity,
-                "controller_torque_discontinuity",
-            ),
-            (
-                self.start_elbow_sign_inconsistent,
-                "start_elbow_sign_inconsistent",
-            ),
-            (
-                self.communication_constraints_violation,
-                "communication_constraints_violation",
-            ),
-            (self.power_limit_violation, "power_limit_violation"),
-            (
-                self.joint_p2p_insufficient_torque_for_planning,
-                "joint_p2p_insufficient_torque_for_planning",
-            ),
-            (self.tau_j_range_violation, "tau_j_range_violation"),
-            (self.instability_detected, "instability_detected"),
-            (
-                self.joint_move_in_wrong_direction,
-                "joint_move_in_wrong_direction",
-            ),
-        ];
-        flags
-            .into_iter()
-            .filter_map(|(set, name)| set.then_some(name))
-            .collect()
-    }
+errors! {
+    "1" joint_position_limits_violation,
+    "2" cartesian_position_limits_violation,
+    "3" self_collision_avoidance_violation,
+    "4" joint_velocity_violation,
+    "5" cartesian_velocity_violation,
+    "6" force_control_safety_violation,
+    "7" joint_reflex,
+    "8" cartesian_reflex,
+    "9" max_goal_pose_deviation_violation,
+    "10" max_path_pose_deviation_violation,
+    "11" cartesian_velocity_profile_safety_violation,
+    "12" joint_position_motion_generator_start_pose_invalid,
+    "13" joint_motion_generator_position_limits_violation,
+    "14" joint_motion_generator_velocity_limits_violation,
+    "15" joint_motion_generator_velocity_discontinuity,
+    "16" joint_motion_generator_acceleration_discontinuity,
+    "17" cartesian_position_motion_generator_start_pose_invalid,
+    "18" cartesian_motion_generator_elbow_limit_violation,
+    "19" cartesian_motion_generator_velocity_limits_violation,
+    "20" cartesian_motion_generator_velocity_discontinuity,
+    "21" cartesian_motion_generator_acceleration_discontinuity,
+    "22" cartesian_motion_generator_elbow_sign_inconsistent,
+    "23" cartesian_motion_generator_start_elbow_invalid,
+    "24" cartesian_motion_generator_joint_position_limits_violation,
+    "25" cartesian_motion_generator_joint_velocity_limits_violation,
+    "26" cartesian_motion_generator_joint_velocity_discontinuity,
+    "27" cartesian_motion_generator_joint_acceleration_discontinuity,
+    "28" cartesian_position_motion_generator_invalid_frame,
+    "29" force_controller_desired_force_tolerance_violation,
+    "30" controller_torque_discontinuity,
+    "31" start_elbow_sign_inconsistent,
+    "32" communication_constraints_violation,
+    "33" power_limit_violation,
+    "34" joint_p2p_insufficient_torque_for_planning,
+    "35" tau_j_range_violation,
+    "36" instability_detected,
+    "37" joint_move_in_wrong_direction,
 }
 
 /// `FrankaRobotStateMessage.RobotMode`.

@@ -164,6 +164,44 @@ fn stdin_lines() -> Receiver<String> {
     rx
 }
 
+/// The newest valid command queued on `lines` (`Some(None)`: none new; `None`: stdin closed).
+fn newest(lines: &Receiver<String>) -> Option<Option<RobotCommand>> {
+    let mut cmd = None;
+    loop {
+        match lines.try_recv() {
+            Ok(line) => match command(&line) {
+                Ok(c) => cmd = Some(c),
+                Err(e) => eprintln!("sim-rig: {e}"),
+            },
+            Err(TryRecvError::Empty) => return Some(cmd),
+            Err(TryRecvError::Disconnected) => return None,
+        }
+    }
+}
+
+/// The load cell's reading as netft-emulator's feed takes it: six big-endian f64.
+fn feed_datagram(f: &seebelow_sdk::ForceSample) -> [u8; 48] {
+    let mut buf = [0u8; 48];
+    let w = [
+        f.force.x, f.force.y, f.force.z, f.torque.x, f.torque.y, f.torque.z,
+    ];
+    for (c, v) in buf.chunks_exact_mut(8).zip(w) {
+        c.copy_from_slice(&v.to_be_bytes());
+    }
+    buf
+}
+
+/// The state as a stdout line.
+fn state_line(s: &seebelow_sdk::RobotState) -> String {
+    let (p, q, w) = (s.pose.position, s.pose.orientation, s.wrench_ext);
+    let v = [
+        s.t, p.x, p.y, p.z, q.w, q.x, q.y, q.z, w.force.x, w.force.y, w.force.z, w.torque.x,
+        w.torque.y, w.torque.z,
+    ];
+    let numbers: Vec<String> = v.iter().map(f64::to_string).collect();
+    format!("S {} {}\n", numbers.join(" "), s.fault)
+}
+
 fn run(a: &Args, mut rig: Rig) -> Result<(), String> {
     let feed = match &a.feed {
         Some(addr) => {
@@ -180,49 +218,19 @@ fn run(a: &Args, mut rig: Rig) -> Result<(), String> {
     let mut out = std::io::stdout().lock();
     let mut next = Instant::now();
     for tick in 0u64.. {
-        loop {
-            match lines.try_recv() {
-                Ok(line) => match command(&line) {
-                    Ok(c) => cmd = c,
-                    Err(e) => eprintln!("sim-rig: {e}"),
-                },
-                Err(TryRecvError::Empty) => break,
-                Err(TryRecvError::Disconnected) => return Ok(()),
-            }
+        match newest(&lines) {
+            Some(Some(c)) => cmd = c,
+            Some(None) => {}
+            None => return Ok(()),
         }
         rig.robot.command(&cmd).map_err(|e| e.to_string())?;
         let s = rig.robot.step(dt).map_err(|e| e.to_string())?;
         let f = rig.cell.read(s.t).map_err(|e| e.to_string())?;
         if let Some(feed) = &feed {
-            let mut buf = [0u8; 48];
-            let w = [
-                f.force.x, f.force.y, f.force.z, f.torque.x, f.torque.y, f.torque.z,
-            ];
-            for (c, v) in buf.chunks_exact_mut(8).zip(w) {
-                c.copy_from_slice(&v.to_be_bytes());
-            }
-            let _ = feed.send(&buf);
+            let _ = feed.send(&feed_datagram(&f));
         }
         if tick % every == 0 {
-            let (p, q, w) = (s.pose.position, s.pose.orientation, s.wrench_ext);
-            let line = format!(
-                "S {} {} {} {} {} {} {} {} {} {} {} {} {} {} {}\n",
-                s.t,
-                p.x,
-                p.y,
-                p.z,
-                q.w,
-                q.x,
-                q.y,
-                q.z,
-                w.force.x,
-                w.force.y,
-                w.force.z,
-                w.torque.x,
-                w.torque.y,
-                w.torque.z,
-                s.fault
-            );
+            let line = state_line(&s);
             if out
                 .write_all(line.as_bytes())
                 .and_then(|()| out.flush())
