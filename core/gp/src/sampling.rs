@@ -561,11 +561,32 @@ impl Surrogate {
         }
     }
 
-    /// Per-cell estimate: posterior mean and std (N/m) and `P(k > threshold)`.
+    /// Per-cell estimate: posterior mean and std (N/m) and `P(k > threshold)`, from the model
+    /// refitted on every observation so far ([`Self::refitted`]) when observations arrived
+    /// since the last fit.
     pub fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
         self.sync(grid, &[])?;
-        let post = self.posterior();
+        let post = match self.refitted() {
+            Some(gp) => gp.posterior(),
+            None => self.posterior(),
+        };
         Ok(estimates_from(&post, self.threshold, grid.cells.len()))
+    }
+
+    /// A copy of the GP with its hyper-parameters refitted on every observation, when fits are
+    /// on (`refit_every > 0`), the data are [informative](Self::informative) and some arrived
+    /// since the last fit; `None` otherwise or when the fit fails. The search keeps its own
+    /// model and refit schedule: estimating never changes what the sampler proposes next.
+    pub fn refitted(&self) -> Option<Gp> {
+        let gp = self.gp.as_ref()?;
+        let n = self.tracker.obs.len();
+        let stale = n >= 3 && n != self.last_fit_n;
+        if self.cfg.refit_every == 0 || !stale || !self.informative() {
+            return None;
+        }
+        let mut fitted = gp.clone();
+        fitted.fit(&self.cfg.fit_options()).ok()?;
+        Some(fitted)
     }
 }
 

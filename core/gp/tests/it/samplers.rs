@@ -238,3 +238,56 @@ fn coverage_covers_the_disc_then_spends_the_rest_elsewhere() {
         "disc cells farther than ρ from every palpation"
     );
 }
+
+#[test]
+fn the_estimate_is_refitted_on_every_observation_without_changing_the_search() {
+    let g = grid(N, N);
+    let view = g.view();
+    let mut field = Field::new(3);
+    // Refits every 1000 observations: the search never refits in this test.
+    let cfg = GpConfig {
+        refit_every: 1000,
+        ..GpConfig::default()
+    };
+    let mut s = Surrogate::new(cfg, 325.0).unwrap();
+    let mut history = Vec::new();
+    for i in 0..40u32 {
+        history.push(field.palpate(&view, (i * 37) % (N * N)));
+    }
+    s.sync(&view, &history).unwrap();
+    assert!(s.informative(), "the history spans both classes");
+    let stale = s.hyper();
+    let generation = s.generation();
+    let est = s.estimate(&view).unwrap();
+    // The estimate's model is the optimum on all data: the same as an explicit refit …
+    assert_eq!(
+        (s.hyper(), s.generation()),
+        (stale, generation),
+        "search untouched"
+    );
+    let fitted = s.refitted().unwrap();
+    let hyper = fitted.kernel().hyper;
+    assert_ne!(hyper, stale);
+    let post = fitted.posterior();
+    for (i, e) in est.iter().enumerate() {
+        assert_eq!((e.mean, e.std), (post.mean[i], post.std[i]));
+    }
+    // … whose likelihood is at least the stale hyper-parameters' (on the same data).
+    let kind = fitted.kernel().kind;
+    let (xs, y) = (fitted.inputs().to_vec(), fitted.normalised_targets());
+    let ll = |h| {
+        seebelow_gp::log_marginal_likelihood(kind, h, &xs, &y)
+            .unwrap()
+            .0
+    };
+    assert!(
+        ll(hyper) >= ll(stale) - 1e-9,
+        "{} < {}",
+        ll(hyper),
+        ll(stale)
+    );
+    let mut refit = s.clone();
+    // After an explicit refit there is nothing new: the estimate uses the search's model.
+    refit.refit().unwrap();
+    assert!(refit.refitted().is_none());
+}
