@@ -154,3 +154,37 @@ pub fn assert_parseable(dir: &Path) {
 pub fn assert_ok(o: &Output) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// A Python interpreter that can import every module of `imports` (comma-separated, as in
+/// `import a, b`): `SEEBELOW_PYTHON`, else the workspace's `.venv` (made by `.ci/run` from
+/// `tests/python/requirements.txt`). `None`, with a message naming `what`, when there is none
+/// — except under CI (`CI` set), where a missing reference implementation fails the test.
+pub fn python_with(imports: &str, what: &str) -> Option<PathBuf> {
+    let candidates = [
+        std::env::var_os("SEEBELOW_PYTHON").map(PathBuf::from),
+        Some(root().join(".venv/bin/python")),
+    ];
+    for p in candidates.into_iter().flatten() {
+        let ok = std::process::Command::new(&p)
+            .args(["-c", &format!("import {imports}")])
+            .status()
+            .is_ok_and(|s| s.success());
+        if ok {
+            return Some(p);
+        }
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "CI: no Python with {what} (.ci/run installs them into .venv)"
+    );
+    eprintln!("skipped: no Python with {what}; run .ci/run or set SEEBELOW_PYTHON");
+    None
+}
+
+/// A TCP port free on 127.0.0.1 now (for an emulator to bind).
+pub fn free_tcp_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap_or(0)
+}

@@ -768,6 +768,3 @@ mod tests {
         assert!(err.to_string().contains("libzmq5"), "{err}");
     }
 }
-
-#[cfg(test)]
-mod wire_tests;

@@ -9,7 +9,6 @@
 //! grpcio-tools; without one the tests are skipped with a message, except under CI.
 
 use std::io::{BufRead, BufReader};
-use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
@@ -17,35 +16,6 @@ use std::time::{Duration, Instant};
 
 use seebelow_integration::*;
 use seebelow_runtime::experiment;
-
-fn python() -> Option<PathBuf> {
-    let candidates = [
-        std::env::var_os("SEEBELOW_PYTHON").map(PathBuf::from),
-        Some(root().join(".venv/bin/python")),
-    ];
-    for p in candidates.into_iter().flatten() {
-        let ok = Command::new(&p)
-            .args(["-c", "import zmq, google.protobuf, grpc_tools"])
-            .status()
-            .is_ok_and(|s| s.success());
-        if ok {
-            return Some(p);
-        }
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "CI: no Python with pyzmq, protobuf and grpcio-tools (.ci/run installs them into .venv)"
-    );
-    eprintln!("skipped: no Python with pyzmq, protobuf and grpcio-tools; run .ci/run");
-    None
-}
-
-fn free_tcp_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .unwrap()
-}
 
 fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")
@@ -89,7 +59,10 @@ impl Rig {
     /// Starts the emulators: `sim` puts sim-rig behind the deoxys emulator and feeds the Net
     /// F/T the load cell's reading; otherwise the arm is a lag with no contact.
     fn start(sim: bool) -> Option<Rig> {
-        let python = python()?;
+        let python = python_with(
+            "zmq, google.protobuf, grpc_tools",
+            "pyzmq, protobuf and grpcio-tools",
+        )?;
         let (netft_port, feed_port) = (free_udp_port(), free_udp_port());
         let (pub_port, sub_port) = (free_tcp_port(), free_tcp_port());
         let mut netft = Command::new(artifacts().join("netft-emulator"));

@@ -5,6 +5,7 @@ mod control_common;
 mod control_forces;
 mod control_hemisphere;
 mod control_safety;
+mod deoxys;
 mod devices;
 mod failures;
 mod graph;

@@ -7,34 +7,11 @@
 //! `SEEBELOW_PYTHON` naming an interpreter with those packages; without either they are
 //! skipped with a message, except under CI (`CI` set), where a missing reader fails.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use seebelow_integration::*;
 use seebelow_runtime::records::{self, Event, EventLine, PalpationRow, Status, WaypointRow};
-
-/// An interpreter with the reference readers, or `None` (outside CI) when there is none.
-fn python() -> Option<PathBuf> {
-    let candidates = [
-        std::env::var_os("SEEBELOW_PYTHON").map(PathBuf::from),
-        Some(root().join(".venv/bin/python")),
-    ];
-    for p in candidates.into_iter().flatten() {
-        let ok = Command::new(&p)
-            .args(["-c", "import jsonschema, mcap"])
-            .status()
-            .is_ok_and(|s| s.success());
-        if ok {
-            return Some(p);
-        }
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "CI: no Python with jsonschema and mcap (.ci/run installs them into .venv)"
-    );
-    eprintln!("skipped: no Python with jsonschema and mcap; run .ci/run or set SEEBELOW_PYTHON");
-    None
-}
 
 fn check(python: &Path, args: &[&str]) {
     let script = root().join("tests/python/check_run_dir.py");
@@ -127,7 +104,9 @@ fn a_simulator_trial_reads_back_typed_and_its_mcap_matches_its_csvs() {
     );
     std::fs::write(dir.join("summary.json"), original).unwrap();
 
-    let Some(python) = python() else { return };
+    let Some(python) = python_with("jsonschema, mcap", "jsonschema and mcap") else {
+        return;
+    };
     let schemas = root().join("docs/schemas");
     check(
         &python,

@@ -1,47 +1,23 @@
-//! The plugin against `tests/python/deoxys_emulator.py` over 127.0.0.1: the far end decodes
+//! The `deoxys` plugin against `tests/python/deoxys_emulator.py` over 127.0.0.1: the far end decodes
 //! what the plugin sends with the reference protobuf runtime and answers through pyzmq's
 //! libzmq, so these tests are the proof of wire compatibility. They need `.venv` (made by
 //! `.ci/run`) or `SEEBELOW_PYTHON` naming an interpreter with pyzmq, protobuf and grpcio-tools;
 //! without one they are skipped with a message, except under CI, where that fails.
 
 use std::io::{BufRead, BufReader};
-use std::net::TcpListener;
-use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
-use super::*;
+use nalgebra::{UnitQuaternion, Vector3};
+use seebelow_integration::{free_tcp_port, python_with, root};
+use seebelow_plugin_deoxys::{Deoxys, DeoxysConfig};
+use seebelow_sdk::*;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn python() -> Option<PathBuf> {
-    let candidates = [
-        std::env::var_os("SEEBELOW_PYTHON").map(PathBuf::from),
-        Some(root().join(".venv/bin/python")),
-    ];
-    for p in candidates.into_iter().flatten() {
-        let ok = Command::new(&p)
-            .args(["-c", "import zmq, google.protobuf, grpc_tools"])
-            .status()
-            .is_ok_and(|s| s.success());
-        if ok {
-            return Some(p);
-        }
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "CI: no Python with pyzmq, protobuf and grpcio-tools (.ci/run installs them into .venv)"
-    );
-    eprintln!("skipped: no Python with pyzmq, protobuf and grpcio-tools; run .ci/run");
-    None
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .unwrap()
+fn python() -> Option<std::path::PathBuf> {
+    python_with(
+        "zmq, google.protobuf, grpc_tools",
+        "pyzmq, protobuf and grpcio-tools",
+    )
 }
 
 /// A running emulator, killed when dropped.
@@ -55,7 +31,7 @@ impl Emulator {
     /// Starts the emulator (lag plant) with extra `args`; `None` when there is no Python.
     fn start(args: &[&str]) -> Option<Emulator> {
         let python = python()?;
-        let (pub_port, sub_port) = (free_port(), free_port());
+        let (pub_port, sub_port) = (free_tcp_port(), free_tcp_port());
         let log = tempfile::NamedTempFile::new().unwrap();
         let mut child = Command::new(python)
             .arg(root().join("tests/python/deoxys_emulator.py"))
@@ -345,8 +321,8 @@ fn a_silent_interface_is_an_error_within_the_state_timeout() {
 #[test]
 fn no_interface_is_a_config_error_at_its_address() {
     let cfg = DeoxysConfig {
-        pub_port: free_port(),
-        sub_port: free_port(),
+        pub_port: free_tcp_port(),
+        sub_port: free_tcp_port(),
         bind_address: "127.0.0.1".into(),
         connect_timeout_s: 0.2,
         ..DeoxysConfig::default()
