@@ -42,6 +42,9 @@ def typed(row, schema):
     return out
 
 
+# The record schema version this checker knows (seebelow_runtime::records::SCHEMA_VERSION).
+SCHEMA_VERSION = 2
+
 # Files every finished trial has, each with at least one record.
 REQUIRED = {
     "summary.json",
@@ -53,6 +56,7 @@ REQUIRED = {
     "waypoints.csv",
     "grid.csv",
     "estimate.csv",
+    "location.json",
 }
 
 
@@ -79,7 +83,7 @@ def check_schemas(run_dir, schema_dir):
             errors = sorted(validator.iter_errors(doc), key=lambda e: e.path)
             if errors:
                 fail(f"{file.name} #{i + 1}: {errors[0].message}")
-            if file.suffix != ".csv" and doc.get("schema_version") != 1:
+            if file.suffix != ".csv" and doc.get("schema_version") != SCHEMA_VERSION:
                 fail(f"{file.name} #{i + 1}: schema_version is {doc.get('schema_version')}")
         if not documents and file.name in REQUIRED:
             fail(f"{file.name} holds no records")

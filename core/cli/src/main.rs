@@ -124,6 +124,23 @@ enum Command {
         #[arg(long, default_value_t = 0.6)]
         tilt_rad: f64,
     },
+    /// Measure the tissue's compressible fraction (`[location] compressible_fraction`) by
+    /// discrete probes over a reference phantom whose rigid inclusion lies at a known depth
+    /// below the skin at every probed cell; prints (or writes) the `[location]` table. The
+    /// run directory keeps every probe.
+    CalibrateTissue {
+        #[command(flatten)]
+        exp: ExperimentArgs,
+        /// Depth of the inclusion's rigid surface below the skin at the probed cells (m).
+        #[arg(long)]
+        inclusion_depth_m: f64,
+        /// Run directory (default `runs/<name>`).
+        #[arg(long)]
+        run_dir: Option<PathBuf>,
+        /// Also write the `[location]` snippet to this file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// List every plugin found.
     Plugins {
         /// Directory to search instead of the defaults (repeatable).
@@ -300,6 +317,35 @@ fn real_main() -> Result<()> {
                 ..Default::default()
             };
             let found = seebelow_runtime::calibrate::calibrate_sensor(&exp, &plugin_path, &plan)?;
+            let snippet = found.toml_snippet(&config.display().to_string());
+            print!("{snippet}");
+            if let Some(out) = out {
+                std::fs::write(&out, &snippet)
+                    .with_context(|| format!("cannot write {}", out.display()))?;
+            }
+            Ok(())
+        }
+        Command::CalibrateTissue {
+            exp:
+                ExperimentArgs {
+                    config,
+                    set,
+                    plugin_path,
+                },
+            inclusion_depth_m,
+            run_dir,
+            out,
+        } => {
+            let exp = Experiment::load(&config, &set)?;
+            let opts = RunOptions {
+                out_dir: run_dir
+                    .unwrap_or_else(|| PathBuf::from("runs").join(&exp.experiment.name)),
+                plugin_dirs: plugin_path,
+                existing: Existing::Replace,
+                ..Default::default()
+            };
+            let found =
+                seebelow_runtime::calibrate::calibrate_tissue(&exp, &opts, inclusion_depth_m)?;
             let snippet = found.toml_snippet(&config.display().to_string());
             print!("{snippet}");
             if let Some(out) = out {
@@ -675,33 +721,36 @@ fn run(
         );
         if let Some(e) = &t.evaluation {
             println!(
-                "  F-score (r = {:.1} mm): world {:.3} (P {:.3}, R {:.3}), centred {:.3}; Chamfer {:.2} mm; centroid error {:.2} mm",
+                "  located tumor surface, world frame (r = {:.1} mm): F {:.3} (P {:.3}, R {:.3}); centroid error {:.2} mm; Chamfer {:.2} mm",
                 e.radius_m * 1e3,
                 e.world.fscore,
                 e.world.precision,
                 e.world.recall,
-                e.centred.fscore,
-                e.world.chamfer_m * 1e3,
-                e.world.centroid_error_m * 1e3
+                e.world.centroid_error_m * 1e3,
+                e.world.chamfer_m * 1e3
             );
             if let Some(x) = &e.exact {
                 println!(
-                    "  exact (point to surface): world {:.3} (P {:.3}, R {:.3}); Chamfer {:.2} mm",
+                    "    exact (point to surface): F {:.3} (P {:.3}, R {:.3}); Chamfer {:.2} mm",
                     x.fscore,
                     x.precision,
                     x.recall,
                     x.chamfer_m * 1e3
                 );
             }
-        }
-        if let Some(e) = &t.evaluation_corrected {
             println!(
-                "  offset-corrected: world {:.3} (P {:.3}, R {:.3}), centred {:.3}; Chamfer {:.2} mm",
+                "    centred (the paper's protocol, shape only): F {:.3}",
+                e.centred.fscore
+            );
+        }
+        if let Some(e) = &t.evaluation_tip {
+            println!(
+                "  tip-centre surface (not located): world F {:.3} (P {:.3}, R {:.3}), centred {:.3}; centroid error {:.2} mm",
                 e.world.fscore,
                 e.world.precision,
                 e.world.recall,
                 e.centred.fscore,
-                e.world.chamfer_m * 1e3
+                e.world.centroid_error_m * 1e3
             );
         }
     }

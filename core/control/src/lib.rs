@@ -7,6 +7,8 @@
 //! * [`impedance`]: the operational-space Cartesian PD and the contact-safe clamped impedance
 //!   law with its admissible force `f_adm`.
 //! * [`probe`]: contact detection, displacement `d_z`, stiffness `k = f_z / d_z`, tumor test.
+//! * [`tissue`]: the densifying-layer law fitted to loading curves, and the tissue left under
+//!   the tip (how far the rigid surface lies below it).
 //! * [`palpation`]: one palpation as a state machine (approach → descend → indent →
 //!   [contour] → retract → done), reused by the `discrete` and `contour-following` strategies.
 //!
@@ -18,6 +20,7 @@ pub mod impedance;
 pub mod minjerk;
 pub mod palpation;
 pub mod probe;
+pub mod tissue;
 
 use thiserror::Error;
 

@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 use crate::impedance::{CartesianPd, ClampedImpedance, clamp_norm};
 use crate::minjerk::{Move, Oscillation};
 use crate::probe::{Indentation, is_tumor, stiffness};
+use crate::tissue::{LoadingFit, fit_loading, indentation_at};
 use crate::{ControlError, check_nonneg, check_pos};
 
 /// Probing parameters (`[strategy.probe]`), shared by both strategies.
@@ -170,6 +171,13 @@ pub struct ContourConfig {
     /// Speed into the contact (against the measured reaction force) above which the law's
     /// push into the contact is dropped (m/s); keep it under the safety stage's limit.
     pub max_press_speed_m_s: f64,
+    /// Rim-aware tracing: a waypoint is emitted only where a discrete probe would find tumor
+    /// (the hit's loading curve, fitted, predicts `f_thres` before `d_thres` from the tip's
+    /// indentation and force there), and the trace ends after `rim_waypoints` waypoint slots
+    /// in a row that would not. Off: every slot emits, the trace ends at the boundary test.
+    pub rim_aware: bool,
+    /// Consecutive off-tumor waypoint slots that end the trace (`rim_aware`).
+    pub rim_waypoints: u32,
 }
 
 impl Default for ContourConfig {
@@ -186,6 +194,8 @@ impl Default for ContourConfig {
             push_m: 0.002,
             timeout_s: 7.0,
             max_press_speed_m_s: 0.015,
+            rim_aware: true,
+            rim_waypoints: 8,
         }
     }
 }
@@ -208,7 +218,14 @@ impl ContourConfig {
         check_pos("contour.e_thres_m", self.e_thres_m)?;
         check_nonneg("contour.push_m", self.push_m)?;
         check_pos("contour.timeout_s", self.timeout_s)?;
-        check_pos("contour.max_press_speed_m_s", self.max_press_speed_m_s)
+        check_pos("contour.max_press_speed_m_s", self.max_press_speed_m_s)?;
+        if self.rim_waypoints == 0 {
+            return Err(ControlError::config(
+                "contour.rim_waypoints",
+                "rim_waypoints must be at least 1",
+            ));
+        }
+        Ok(())
     }
 
     /// The clamped impedance law at control period `period` (s).
@@ -254,6 +271,8 @@ pub enum ContourEnd {
     Boundary,
     /// The timeout.
     Timeout,
+    /// The tip left the tumor (`rim_aware`).
+    Rim,
 }
 
 /// How a palpation hands its control laws to the robot (`[strategy] command_mode`).
@@ -277,6 +296,11 @@ impl CommandOutput {
         }
     }
 }
+
+/// The rim test's force floor, as a fraction of `f_thres`: loading-curve samples below it are
+/// not fitted, and waypoint slots below it get no verdict (contact geometry, not the layer,
+/// dominates there).
+pub const RIM_FIT_FLOOR: f64 = 0.2;
 
 /// Rotational stiffness of impedance commands (N·m/rad): holds the tool's orientation.
 pub const ROT_K: f64 = 50.0;
@@ -336,6 +360,9 @@ pub struct Palpation {
     contour_end: Option<ContourEnd>,
     waypoints: u32,
     output: CommandOutput,
+    loading: Vec<(f64, f64)>,
+    fit: Option<LoadingFit>,
+    off_tumor: u32,
 }
 
 impl Palpation {
@@ -371,6 +398,9 @@ impl Palpation {
             contour_end: None,
             waypoints: 0,
             output: CommandOutput::Wrench,
+            loading: Vec::new(),
+            fit: None,
+            off_tumor: 0,
         })
     }
 
@@ -463,6 +493,9 @@ impl Palpation {
         self.law = self.contour.as_ref().map(|c| c.law(input.dt));
         self.contour_end = None;
         self.waypoints = 0;
+        self.loading.clear();
+        self.fit = None;
+        self.off_tumor = 0;
         self.set_point = p;
         self.phase = Phase::Approach;
         Ok(())
@@ -512,6 +545,7 @@ impl Palpation {
                 let v_i = self.probe.indent_speed_m_s;
                 self.set_point += axis * (v_i * input.dt);
                 let d = self.ind.update(&p, f_z);
+                self.loading.push((d, f_z));
                 let lead = (self.set_point - p).dot(&axis);
                 let stalled = lead > self.probe.max_force_n / self.probe.kp_n_per_m + 0.005;
                 if f_z >= self.probe.force_threshold_n
@@ -540,18 +574,31 @@ impl Palpation {
                         p + self.axis_x * dx + self.axis_y * dy - self.normal * cfg.push_m;
                     self.next_update += 1.0 / cfg.update_hz;
                 }
+                let d = self.ind.update(&p, f_z);
+                let mut left = false;
                 if t + 1e-9 >= self.next_waypoint {
-                    waypoint = Some(p);
-                    self.waypoints += 1;
                     self.next_waypoint += 1.0 / cfg.waypoint_hz;
+                    match self.on_tumor(d, f_z, &cfg) {
+                        Some(true) => {
+                            waypoint = Some(p);
+                            self.waypoints += 1;
+                            self.off_tumor = 0;
+                        }
+                        Some(false) => {
+                            self.off_tumor += 1;
+                            left = self.off_tumor >= cfg.rim_waypoints;
+                        }
+                        None => {}
+                    }
                 }
                 let vx = self.osc(&cfg).velocity(tc);
                 let vy = self.osc(&cfg).velocity(tc + cfg.phase_y * cfg.period_s);
                 let v_d = self.axis_x * vx + self.axis_y * vy;
-                let d = self.ind.update(&p, f_z);
                 let end = if d > self.probe.depth_threshold_m && f_z < self.probe.force_threshold_n
                 {
                     Some(ContourEnd::Boundary)
+                } else if left {
+                    Some(ContourEnd::Rim)
                 } else if tc >= cfg.timeout_s {
                     Some(ContourEnd::Timeout)
                 } else {
@@ -566,7 +613,7 @@ impl Palpation {
                 });
                 if let Some(end) = end {
                     self.contour_end = Some(end);
-                    if waypoint.is_none() {
+                    if waypoint.is_none() && end != ContourEnd::Rim && !cfg.rim_aware {
                         waypoint = Some(p);
                         self.waypoints += 1;
                     }
@@ -698,6 +745,24 @@ impl Palpation {
         }
     }
 
+    /// Whether a discrete probe at the tip's place would find tumor: from the hit's fitted
+    /// loading curve (its half force), the indentation since first touch `d − s₀` (m) and
+    /// force `f_z` (N) here predict the indentation at `f_thres`, compared with `d_thres`.
+    /// `None` (no verdict) below the fit's force floor; always true without `rim_aware` or
+    /// without a fit.
+    fn on_tumor(&self, d: f64, f_z: f64, cfg: &ContourConfig) -> Option<bool> {
+        let Some(fit) = self.fit.filter(|_| cfg.rim_aware) else {
+            return Some(true);
+        };
+        let f_t = self.probe.force_threshold_n;
+        if f_z.is_nan() || f_z < RIM_FIT_FLOOR * f_t {
+            return None;
+        }
+        let delta = d - fit.offset_m;
+        let at = indentation_at(delta, f_z, fit.half_force_n, f_t)?;
+        Some(at + fit.offset_m < self.probe.depth_threshold_m)
+    }
+
     fn enter(&mut self, phase: Phase, t: f64) {
         self.phase = phase;
         self.t_phase = t;
@@ -732,6 +797,10 @@ impl Palpation {
                 self.probe.force_threshold_n,
                 self.probe.depth_threshold_m,
             );
+        if self.hit && self.contour.as_ref().is_some_and(|c| c.rim_aware) {
+            let (d, f): (Vec<f64>, Vec<f64>) = self.loading.iter().copied().unzip();
+            self.fit = fit_loading(&d, &f, RIM_FIT_FLOOR * self.probe.force_threshold_n);
+        }
         if self.hit && self.contour.is_some() {
             self.enter(Phase::Contour, t);
             self.next_update = t;

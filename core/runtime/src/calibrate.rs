@@ -235,3 +235,102 @@ pub fn calibrate_sensor(
         samples,
     })
 }
+
+// ---------------------------------------------------------------------------------------------
+// calibrate-tissue
+
+/// What `seebelow calibrate-tissue` measured on a reference phantom.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct TissueCalibration {
+    /// ε_m: the median over the probes of capacity / known depth.
+    pub compressible_fraction: f64,
+    /// Smallest and largest per-probe value.
+    pub range: (f64, f64),
+    /// Probes that gave a value (hits located at their peak).
+    pub probes: usize,
+    /// Palpations run.
+    pub palpations: u32,
+    /// The known depth of the rigid surface below the skin (m).
+    pub inclusion_depth_m: f64,
+    /// The trial's median half force (N).
+    pub half_force_n: Option<f64>,
+}
+
+impl TissueCalibration {
+    /// The `[location]` lines to paste into an experiment file.
+    pub fn toml_snippet(&self, source: &str) -> String {
+        format!(
+            "# From `seebelow calibrate-tissue {source} --inclusion-depth-m {}`: {} of {} probes, per-probe {:.4}..{:.4}, half force {} N.\n\
+             [location]\n\
+             compressible_fraction = {:.4}\n",
+            self.inclusion_depth_m,
+            self.probes,
+            self.palpations,
+            self.range.0,
+            self.range.1,
+            self.half_force_n
+                .map_or("–".to_string(), |b| format!("{b:.3}")),
+            self.compressible_fraction,
+        )
+    }
+}
+
+/// Runs `exp` (discrete probes over a reference phantom whose rigid surface lies
+/// `inclusion_depth_m` below the skin at every probed cell) into `opts.out_dir` and measures
+/// the compressible fraction ε_m the locator needs: each hit's capacity from the skin `A`
+/// (located as every contact is, with ε_m = 1) over the known depth; the median over the hits.
+pub fn calibrate_tissue(
+    exp: &Experiment,
+    opts: &crate::experiment::RunOptions,
+    inclusion_depth_m: f64,
+) -> Result<TissueCalibration, RuntimeError> {
+    if !(inclusion_depth_m > 0.0 && inclusion_depth_m < 0.2) {
+        return Err(RuntimeError::Internal(format!(
+            "--inclusion-depth-m {inclusion_depth_m} must be in (0, 0.2) m"
+        )));
+    }
+    let mut exp = exp.clone();
+    exp.location.compressible_fraction = 1.0;
+    let summary = crate::experiment::run(&exp, opts)?;
+    let mut values = Vec::new();
+    let mut palpations = 0;
+    let mut half_force_n = None;
+    for t in &summary.trials {
+        palpations += t.counts.palpations;
+        let path = t.dir.join("location.json");
+        let record: crate::locate::LocationRecord =
+            crate::records::read_json(&path).map_err(|e| RuntimeError::Internal(e.to_string()))?;
+        half_force_n = half_force_n.or(record.half_force_n);
+        values.extend(
+            record
+                .hits
+                .iter()
+                .filter_map(|h| h.peak)
+                .map(|p| p.capacity_m / inclusion_depth_m),
+        );
+    }
+    let compressible_fraction = seebelow_control::tissue::median(values.iter().copied())
+        .ok_or_else(|| {
+            RuntimeError::Internal(
+                "no probe of the reference phantom was a hit with a fitted loading curve: probe over the inclusion (the ROI), with a discrete strategy whose thresholds classify it as tumor".into(),
+            )
+        })?;
+    let range = values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+    if !(compressible_fraction > 0.0 && compressible_fraction <= 1.0) {
+        return Err(RuntimeError::Internal(format!(
+            "the probes give a compressible fraction of {compressible_fraction:.3}, outside (0, 1]: is the inclusion depth right ({inclusion_depth_m} m below the skin)?"
+        )));
+    }
+    Ok(TissueCalibration {
+        compressible_fraction,
+        range,
+        probes: values.len(),
+        palpations,
+        inclusion_depth_m,
+        half_force_n,
+    })
+}

@@ -12,6 +12,7 @@ use toml::{Table, Value};
 pub use crate::calibration::CalibrationSection;
 pub use crate::control::ControlSection;
 use crate::error::{ConfigError, Location};
+pub use crate::locate::LocationSection;
 pub use crate::recorder::RecorderSection;
 pub use crate::safety::SafetySection;
 pub use crate::sensing::SensingSection;
@@ -131,6 +132,7 @@ struct ExperimentSchema {
     calibration: Option<CalibrationSection>,
     recorder: Option<RecorderSection>,
     evaluation: Option<EvaluationSection>,
+    location: Option<LocationSection>,
     world: Option<RoleTableSchema>,
     scene: RoleTableSchema,
     force_sensor: RoleTableSchema,
@@ -194,15 +196,18 @@ pub struct Experiment {
     pub recorder: RecorderSection,
     /// `[evaluation]`.
     pub evaluation: EvaluationSection,
+    /// `[location]`.
+    pub location: LocationSection,
     /// One table per role that the experiment names (world is optional).
     pub roles: BTreeMap<Role, RoleTable>,
     /// Where each key came from.
     pub sources: SourceMap,
 }
 
-const CORE_SECTIONS: [&str; 9] = [
+const CORE_SECTIONS: [&str; 10] = [
     "experiment",
     "evaluation",
+    "location",
     "plugins",
     "control",
     "safety",
@@ -299,7 +304,8 @@ impl Experiment {
         let calibration: CalibrationSection = section(&table, "calibration", &sources, &err_at)?;
         let recorder: RecorderSection = section(&table, "recorder", &sources, &err_at)?;
         let evaluation: EvaluationSection = section(&table, "evaluation", &sources, &err_at)?;
-        let checks: [(&str, &dyn Validate); 7] = [
+        let location: LocationSection = section(&table, "location", &sources, &err_at)?;
+        let checks: [(&str, &dyn Validate); 8] = [
             ("experiment", &experiment),
             ("control", &control),
             ("safety", &safety),
@@ -307,6 +313,7 @@ impl Experiment {
             ("calibration", &calibration),
             ("recorder", &recorder),
             ("evaluation", &evaluation),
+            ("location", &location),
         ];
         for (name, section) in checks {
             section
@@ -339,6 +346,7 @@ impl Experiment {
             calibration,
             recorder,
             evaluation,
+            location,
             roles,
             sources,
         })

@@ -26,8 +26,35 @@ use serde::Deserialize;
 pub struct Waypoint {
     /// Time (s).
     pub t: f64,
-    /// Tip position (m).
+    /// Tip position the strategy emitted (m).
     pub p: Vec3,
+    /// What the runtime measured at that tick.
+    pub contact: Contact,
+}
+
+/// The tip position and the force on the tip at one tick, as the runtime measured them
+/// (base frame): the locator's input, never a plugin's claim.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Contact {
+    /// Tip-centre position (m).
+    pub tip: Vec3,
+    /// Force the tissue exerts on the tip, gravity-compensated (N); NaN when the sample is
+    /// not valid.
+    pub force: Vec3,
+}
+
+impl Contact {
+    /// The contact of a tick's input.
+    pub fn of(input: &ControlInput) -> Self {
+        let force = match input.force.valid {
+            0 => Vec3::new(f64::NAN, f64::NAN, f64::NAN),
+            _ => Vec3::from(input.robot.pose.orientation.na() * input.force.force.na()),
+        };
+        Self {
+            tip: input.robot.pose.position,
+            force,
+        }
+    }
 }
 
 /// One palpation to run.
@@ -74,6 +101,9 @@ pub struct PalpationReport {
     pub lost_samples: u64,
     /// Lateness of every tick on a wall clock (s); empty on the virtual clock.
     pub lateness: Vec<f32>,
+    /// Every tick's contact from the start up to the first waypoint (the whole palpation when
+    /// there is none): the loading curve the locator fits.
+    pub loading: Vec<Contact>,
     /// The robot's and the force sensor's plugin names, for messages.
     pub devices: (String, String),
 }
@@ -291,6 +321,7 @@ impl ControlLoop {
             hovered: run.hovered,
             lost_samples: self.lost_samples,
             lateness: self.clock.take_lateness(),
+            loading: run.loading,
             devices: (
                 self.robot.name().to_string(),
                 self.sensor.name().to_string(),
@@ -322,7 +353,11 @@ impl ControlLoop {
             let elapsed = started.map_or(0.0, |s| s.elapsed().as_secs_f64());
             if step.emit_waypoint != 0 {
                 let (t, p) = (input.t, step.waypoint);
-                run.waypoints.push(Waypoint { t, p });
+                let contact = Contact::of(&input);
+                run.waypoints.push(Waypoint { t, p, contact });
+            }
+            if run.waypoints.is_empty() {
+                run.loading.push(Contact::of(&input));
             }
             if crate::interrupt::level() >= crate::interrupt::ABORT {
                 self.safety.record(input.t, Cause::Interrupted);
@@ -361,6 +396,7 @@ impl ControlLoop {
 #[derive(Default)]
 struct TickRun {
     waypoints: Vec<Waypoint>,
+    loading: Vec<Contact>,
     ticks: u64,
     aborted: bool,
     timed_out: bool,

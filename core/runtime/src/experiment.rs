@@ -62,10 +62,11 @@ pub struct TrialSummary {
     pub dir: PathBuf,
     /// What the trial did.
     pub counts: TrialCounts,
-    /// Scores of the reconstruction against the world's ground truth, when it has one.
+    /// Scores of the reconstruction (the located surface) against the world's ground truth,
+    /// when it has one.
     pub evaluation: Option<Evaluation>,
-    /// The same for the offset-corrected reconstruction, when `[evaluation]` asks for one.
-    pub evaluation_corrected: Option<Evaluation>,
+    /// The same for the tip-centre surface.
+    pub evaluation_tip: Option<Evaluation>,
     /// Lateness of every control tick on a wall clock (s), for `timing.json`.
     pub lateness: Vec<f32>,
 }
@@ -79,7 +80,7 @@ impl TrialSummary {
             dir: dir.to_path_buf(),
             counts: TrialCounts::default(),
             evaluation: None,
-            evaluation_corrected: None,
+            evaluation_tip: None,
             lateness: Vec::new(),
         }
     }
@@ -237,7 +238,7 @@ fn finished_trial(dir: &Path) -> Result<Option<TrialSummary>, RuntimeError> {
         dir: dir.to_path_buf(),
         counts: record.counts.unwrap_or_default(),
         evaluation: record.evaluation,
-        evaluation_corrected: record.evaluation_corrected,
+        evaluation_tip: record.evaluation_tip,
         lateness: Vec::new(),
     }))
 }

@@ -15,6 +15,7 @@ pub mod error;
 pub mod experiment;
 pub mod interrupt;
 pub mod loader;
+pub mod locate;
 pub mod plugin;
 pub mod pool;
 pub mod provenance;

@@ -17,7 +17,7 @@ use seebelow_geometry::eval::Evaluation;
 use crate::safety::Cause;
 
 /// The version of every record type below; bumped when any of them changes incompatibly.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Why a record could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -121,24 +121,39 @@ pub enum Event {
         /// Cells estimated.
         cells: usize,
     },
-    /// The reconstructor built the tumor surface.
+    /// The locator moved the hits' contacts down to the rigid surface under them.
+    Locate {
+        /// Contacts handed in.
+        contacts: usize,
+        /// Contacts located.
+        located: usize,
+        /// Hits whose loading curve was fitted.
+        fitted: usize,
+        /// Mean tissue left under the tip (m).
+        mean_residual_m: f64,
+    },
+    /// The reconstructor built a surface.
     Reconstruct {
+        /// Which: `reconstruction` (the located surface) or `reconstruction_tip`.
+        surface: String,
         /// Points it was given.
         points: usize,
         /// Triangles it produced.
         triangles: usize,
     },
-    /// The reconstruction was scored against the ground truth.
+    /// The (located) reconstruction was scored against the ground truth.
     Evaluate {
         /// World-frame F-score.
         fscore_world: f64,
         /// Centred F-score.
         fscore_centred: f64,
+        /// World-frame centroid error (m).
+        centroid_error_m: f64,
+        /// World-frame Chamfer distance (m).
+        chamfer_m: f64,
     },
-    /// The offset-corrected reconstruction was scored.
-    EvaluateCorrected {
-        /// The tip-offset correction applied (m).
-        offset_m: f64,
+    /// The tip-centre surface was scored.
+    EvaluateTip {
         /// World-frame F-score.
         fscore_world: f64,
         /// Centred F-score.
@@ -236,12 +251,13 @@ pub struct TrialRecord {
     /// Counts (status `ok`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub counts: Option<TrialCounts>,
-    /// Scores against the world's ground truth, when it has one.
+    /// Scores of the reconstruction (the located tumor surface) against the world's ground
+    /// truth, when it has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub evaluation: Option<Evaluation>,
-    /// Scores of the offset-corrected reconstruction, when `[evaluation]` asks for one.
+    /// Scores of the tip-centre surface (the raw waypoints, not located).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub evaluation_corrected: Option<Evaluation>,
+    pub evaluation_tip: Option<Evaluation>,
 }
 
 impl TrialRecord {
@@ -255,7 +271,7 @@ impl TrialRecord {
             error: None,
             counts: None,
             evaluation: None,
-            evaluation_corrected: None,
+            evaluation_tip: None,
         }
     }
 }
@@ -479,6 +495,24 @@ pub struct WaypointRow {
     pub y_m: f64,
     /// Tip position (m).
     pub z_m: f64,
+    /// Measured tip-centre position at that tick (m).
+    #[serde(default)]
+    pub tip_x_m: f64,
+    /// Measured tip-centre position (m).
+    #[serde(default)]
+    pub tip_y_m: f64,
+    /// Measured tip-centre position (m).
+    #[serde(default)]
+    pub tip_z_m: f64,
+    /// Measured force of the tissue on the tip, base frame (N; empty when not valid).
+    #[serde(default)]
+    pub fx_n: f64,
+    /// Measured force, base frame (N).
+    #[serde(default)]
+    pub fy_n: f64,
+    /// Measured force, base frame (N).
+    #[serde(default)]
+    pub fz_n: f64,
 }
 
 /// A row of `grid.csv`.
@@ -553,6 +587,10 @@ pub fn schemas() -> Vec<(&'static str, serde_json::Value)> {
         ("events.jsonl", v(schema_for!(EventLine))),
         ("safety.jsonl", v(schema_for!(SafetyLine))),
         ("summary.json", v(schema_for!(TrialRecord))),
+        (
+            "location.json",
+            v(schema_for!(crate::locate::LocationRecord)),
+        ),
         ("timing.json", v(schema_for!(Timing))),
         ("provenance.json", v(schema_for!(Provenance))),
         ("palpations.csv", v(schema_for!(PalpationRow))),

@@ -100,8 +100,6 @@ pub(crate) struct Plugins {
     pub(crate) sampler: SamplerHandle,
     pub(crate) strategy: StrategyHandle,
     pub(crate) reconstructor: ReconstructorHandle,
-    /// A second reconstructor with the tip-offset correction, when `[evaluation]` asks for it.
-    pub(crate) corrected: Option<ReconstructorHandle>,
 }
 
 pub(crate) fn create_plugins(
@@ -117,19 +115,11 @@ pub(crate) fn create_plugins(
         max_command_force_n: exp.safety.max_command_force_n,
         max_speed_m_s: exp.safety.max_speed_m_s,
     };
-    let make_with = |role: Role,
-                     world: Option<&WorldHandle>,
-                     extra: Option<(&str, toml::Value)>|
-     -> Result<Instance, RuntimeError> {
+    let make = |role: Role, world: Option<&WorldHandle>| -> Result<Instance, RuntimeError> {
         let missing = || RuntimeError::Internal(format!("no plugin resolved for {role}"));
         let (info, lib) = resolved.plugins.get(&role).ok_or_else(missing)?;
         let table = exp.roles.get(&role).ok_or_else(missing)?;
-        let mut config = table.config.clone();
-        let corrected = extra.is_some();
-        if let Some((k, v)) = extra {
-            config.insert(k.to_string(), v);
-        }
-        let text = toml::to_string(&config).unwrap_or_default();
+        let text = toml::to_string(&table.config).unwrap_or_default();
         let spec = CreateSpec {
             seed: derive_seed(seed, role as u64),
             trial,
@@ -137,25 +127,8 @@ pub(crate) fn create_plugins(
             world,
             safety,
         };
-        Instance::create(info, lib.clone(), &text, &spec).map_err(|e| match e.key.as_deref() {
-            // The key was added by `[evaluation] offset_correction_m`: say so, and point there.
-            Some("offset_correction_m") if corrected => {
-                RuntimeError::Config(crate::error::ConfigError::Invalid {
-                    location: exp
-                        .sources
-                        .locate("evaluation.offset_correction_m")
-                        .unwrap_or_else(|| crate::error::Location::file(&exp.path)),
-                    key: "evaluation.offset_correction_m".into(),
-                    message: format!(
-                        "the {role} plugin `{}` has no `offset_correction_m`, so it cannot build the offset-corrected reconstruction; set this to 0 or use a reconstructor that has it",
-                        e.plugin
-                    ),
-                })
-            }
-            _ => config_or_call(exp, e),
-        })
+        Instance::create(info, lib.clone(), &text, &spec).map_err(|e| config_or_call(exp, e))
     };
-    let make = |role: Role, world: Option<&WorldHandle>| make_with(role, world, None);
     let world = match resolved.plugins.contains_key(&Role::World) {
         true => Some(WorldHandle::new(make(Role::World, None)?)?),
         false => None,
@@ -172,14 +145,6 @@ pub(crate) fn create_plugins(
         sampler: SamplerHandle::new(make(Role::Sampler, w)?)?,
         strategy,
         reconstructor: ReconstructorHandle::new(make(Role::Reconstructor, w)?)?,
-        corrected: match exp.evaluation.offset_correction_m {
-            d if d > 0.0 => Some(ReconstructorHandle::new(make_with(
-                Role::Reconstructor,
-                w,
-                Some(("offset_correction_m", toml::Value::Float(d))),
-            )?)?),
-            _ => None,
-        },
         world,
     })
 }

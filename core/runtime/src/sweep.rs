@@ -244,17 +244,16 @@ pub struct VariantSummary {
     pub chamfer_world_m: Option<Stat>,
     /// Centroid error (m).
     pub centroid_error_m: Option<Stat>,
-    /// World-frame F-score after the tip-offset correction, when computed.
-    pub fscore_world_corrected: Option<Stat>,
+    /// World-frame F-score of the tip-centre surface (not located).
+    pub fscore_world_tip: Option<Stat>,
     /// Published reference results, quoted from the config.
     pub reference: Option<Reference>,
     /// Every trial's world-frame F-score, in trial order.
     pub fscores_world: Vec<f64>,
     /// Every trial's centred F-score, in trial order.
     pub fscores_centred: Vec<f64>,
-    /// Every trial's offset-corrected world-frame F-score, in trial order (empty without
-    /// `[evaluation] offset_correction_m`).
-    pub fscores_world_corrected: Vec<f64>,
+    /// Every trial's tip-centre world-frame F-score, in trial order.
+    pub fscores_world_tip: Vec<f64>,
 }
 
 /// The summary of a sweep (the sweep directory's `summary.json`).
@@ -413,8 +412,7 @@ fn summarise(
     let world = |t: &TrialRecord| t.evaluation.as_ref().map(|e| e.world);
     let fscores_world = collect(&|t| world(t).map(|s| s.fscore));
     let fscores_centred = collect(&|t| t.evaluation.as_ref().map(|e| e.centred.fscore));
-    let fscores_world_corrected =
-        collect(&|t| t.evaluation_corrected.as_ref().map(|e| e.world.fscore));
+    let fscores_world_tip = collect(&|t| t.evaluation_tip.as_ref().map(|e| e.world.fscore));
     // Non-finite values (a trial with no reconstruction has no Chamfer distance) are left out.
     let finite = |v: Vec<f64>| v.into_iter().filter(|x| x.is_finite()).collect::<Vec<_>>();
     let counts = |f: fn(&TrialCounts) -> f64| collect(&|t| t.counts.as_ref().map(f));
@@ -439,11 +437,11 @@ fn summarise(
         fscore_centred: Stat::of(&fscores_centred),
         chamfer_world_m: Stat::of(&finite(collect(&|t| world(t).map(|s| s.chamfer_m)))),
         centroid_error_m: Stat::of(&finite(collect(&|t| world(t).map(|s| s.centroid_error_m)))),
-        fscore_world_corrected: Stat::of(&fscores_world_corrected),
+        fscore_world_tip: Stat::of(&fscores_world_tip),
         reference: cfg.experiment.reference.clone(),
         fscores_world,
         fscores_centred,
-        fscores_world_corrected,
+        fscores_world_tip,
         name,
     }
 }
@@ -463,21 +461,25 @@ pub fn markdown(summary: &SweepSummary) -> String {
     let mut s = String::from("# Sweep summary\n\n");
     s.push_str(
         "F-scores at r = 3 mm (unless a variant's `[evaluation]` says otherwise), over the trials \
-         that finished. **World** scores the reconstruction where it was found (localisation \
-         counts); **centred** moves both surfaces to their own centroids first, the protocol of \
-         the paper's evaluation. Simulated results; the paper's numbers are quoted as published \
-         and are **hardware results**.\n\n",
+         that finished. The reconstruction is the **located** tumor surface (each contact moved \
+         from the tip centre down to the rigid surface under it, from the trial's own \
+         force–indentation data; docs/reconstruction.md). **World** scores it where it was \
+         found (localisation counts), with its centroid error and Chamfer distance; **centred** \
+         moves both surfaces to their own centroids first, the protocol of the paper's \
+         evaluation; **tip, world** scores the raw tip-centre surface. Simulated results; the \
+         paper's numbers are quoted as published and are **hardware results, centred**.\n\n",
     );
-    s.push_str("| variant | sampler | strategy | #P | trials | F world mean ± sd | F world max | F centred mean ± sd | F centred max | F world, offset-corrected | Chamfer (mm) | hits | paper mean (hw) | paper max (hw) |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| variant | sampler | strategy | #P | trials | F world mean ± sd | F world max | centroid (mm) | Chamfer (mm) | F centred mean ± sd | F centred max | F tip, world | hits | paper mean (hw, centred) | paper max (hw, centred) |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for v in &summary.variants {
         let (wm, wx) = fmt_stat(&v.fscore_world, 2);
         let (cm, cx) = fmt_stat(&v.fscore_centred, 2);
-        let (corr, _) = fmt_stat(&v.fscore_world_corrected, 2);
-        let chamfer = v
-            .chamfer_world_m
-            .as_ref()
-            .map_or("–".into(), |c| format!("{:.1}", c.mean * 1000.0));
+        let (tip, _) = fmt_stat(&v.fscore_world_tip, 2);
+        let mm = |s: &Option<Stat>| {
+            s.as_ref()
+                .map_or("–".into(), |c| format!("{:.1}", c.mean * 1000.0))
+        };
+        let (centroid, chamfer) = (mm(&v.centroid_error_m), mm(&v.chamfer_world_m));
         let hits = v
             .hits
             .as_ref()
@@ -494,7 +496,7 @@ pub fn markdown(summary: &SweepSummary) -> String {
             v.trials.to_string()
         };
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             v.name,
             v.sampler,
             v.strategy,
@@ -502,10 +504,11 @@ pub fn markdown(summary: &SweepSummary) -> String {
             trials,
             wm,
             wx,
+            centroid,
+            chamfer,
             cm,
             cx,
-            corr,
-            chamfer,
+            tip,
             hits,
             r(|r| r.mean_f),
             r(|r| r.max_f)
@@ -515,8 +518,8 @@ pub fn markdown(summary: &SweepSummary) -> String {
 }
 
 /// Writes `summary.json`, `summary.md` and, when trials were scored, the F-score plots
-/// `fscore_world.png`, `fscore_centred.png` and (with offset-corrected scores)
-/// `fscore_world_corrected.png` into `out`.
+/// `fscore_world.png`, `fscore_centred.png` and (with tip-centre scores)
+/// `fscore_world_tip.png` into `out`.
 pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeError> {
     std::fs::create_dir_all(out).map_err(|e| RuntimeError::io(out, e))?;
     write(&out.join("summary.json"), &records::json_file(summary))?;
@@ -524,14 +527,14 @@ pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeEr
     type Pick = fn(&VariantSummary) -> Vec<f64>;
     let world: Pick = |v| v.fscores_world.clone();
     let centred: Pick = |v| v.fscores_centred.clone();
-    let corrected: Pick = |v| v.fscores_world_corrected.clone();
+    let tip: Pick = |v| v.fscores_world_tip.clone();
     for (name, metric, pick) in [
         ("fscore_world.png", "world-frame F-score", world),
         ("fscore_centred.png", "centred F-score", centred),
         (
-            "fscore_world_corrected.png",
-            "world-frame F-score, offset-corrected",
-            corrected,
+            "fscore_world_tip.png",
+            "world-frame F-score, tip-centre surface",
+            tip,
         ),
     ] {
         let series: Vec<(String, Vec<f64>)> = summary
@@ -557,7 +560,7 @@ pub fn write_summary(summary: &SweepSummary, out: &Path) -> Result<(), RuntimeEr
 mod tests {
     use super::*;
 
-    fn variant(name: &str, world: &[f64], corrected: &[f64]) -> VariantSummary {
+    fn variant(name: &str, world: &[f64], tip: &[f64]) -> VariantSummary {
         VariantSummary {
             name: name.into(),
             description: String::new(),
@@ -572,11 +575,11 @@ mod tests {
             fscore_centred: Stat::of(world),
             chamfer_world_m: None,
             centroid_error_m: None,
-            fscore_world_corrected: Stat::of(corrected),
+            fscore_world_tip: Stat::of(tip),
             reference: None,
             fscores_world: world.to_vec(),
             fscores_centred: world.to_vec(),
-            fscores_world_corrected: corrected.to_vec(),
+            fscores_world_tip: tip.to_vec(),
         }
     }
 
@@ -596,7 +599,7 @@ mod tests {
         for f in [
             "fscore_world.png",
             "fscore_centred.png",
-            "fscore_world_corrected.png",
+            "fscore_world_tip.png",
         ] {
             assert!(png(dir.path(), f), "{f}");
         }
@@ -607,7 +610,7 @@ mod tests {
         };
         write_summary(&without, dir.path()).unwrap();
         assert!(png(dir.path(), "fscore_world.png"));
-        assert!(!dir.path().join("fscore_world_corrected.png").exists());
+        assert!(!dir.path().join("fscore_world_tip.png").exists());
     }
 
     #[test]

@@ -22,6 +22,7 @@ use crate::config::Experiment;
 use crate::control::{self, ControlLoop, PalpationReport, PalpationRequest};
 use crate::error::RuntimeError;
 use crate::experiment::{Progress, ProgressFn, TrialSummary};
+use crate::locate::{Hit, Location, locate};
 use crate::plugin::*;
 use crate::recorder::{Cloud, Record, Recorder, Surface};
 use crate::records::{self, Event, Status, TrialRecord};
@@ -30,7 +31,7 @@ use crate::rundir::write;
 use crate::safety::{SafetyStage, Workspace};
 use crate::seeds::trial_seed;
 use crate::sensing::Sensing;
-use crate::validate::{Invalid, Validate, ceiling, count_up_to, positive_up_to, show};
+use crate::validate::{Invalid, Validate, ceiling, count_up_to, positive_up_to};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -81,7 +82,7 @@ fn summary_record(
             record.status = Status::Ok;
             record.counts = Some(s.counts.clone());
             record.evaluation = s.evaluation.clone();
-            record.evaluation_corrected = s.evaluation_corrected.clone();
+            record.evaluation_tip = s.evaluation_tip.clone();
         }
         Err(e) => {
             record.status = match e {
@@ -168,7 +169,6 @@ impl Trial<'_> {
             sampler,
             strategy,
             reconstructor,
-            corrected,
         } = plugins;
         let cloud = self.capture(scene).await?;
         let grid = self.register(registration, cloud).await?;
@@ -184,26 +184,17 @@ impl Trial<'_> {
             thread,
         };
         let result = async {
-            let points = self.search_loop(&search.addr, &control.addr, &grid).await?;
+            let (tips, hits) = self.search_loop(&search.addr, &control.addr, &grid).await?;
             self.estimate(&search.addr).await?;
-            let mesh = self.reconstruct(reconstructor, &points, &grid).await?;
+            let located = self.locate(&hits, &grid).await?;
+            let rec = ReconstructionActor(reconstructor).start();
+            let mesh = self.reconstruct(&rec, &located, &grid, false).await?;
             if let Some(gt) = &ground_truth {
                 self.summary.evaluation = Some(self.evaluate(&mesh, gt, false).await?);
             }
-            if let Some(corrected) = corrected {
-                let fixed = self
-                    .reconstruct_corrected(corrected, &points, &grid)
-                    .await?;
-                if let Some(gt) = &ground_truth {
-                    let e = self.evaluate(&fixed, gt, true).await?;
-                    self.summary.evaluation_corrected = Some(e);
-                }
-                let surface = Surface::ReconstructionCorrected;
-                self.record(Record::Mesh {
-                    surface,
-                    mesh: fixed,
-                })
-                .await?;
+            let tip_mesh = self.reconstruct(&rec, &tips, &grid, true).await?;
+            if let Some(gt) = &ground_truth {
+                self.summary.evaluation_tip = Some(self.evaluate(&tip_mesh, gt, true).await?);
             }
             Ok(())
         }
@@ -319,15 +310,16 @@ impl Trial<'_> {
     }
 
     /// The search loop: until the budget is spent or the sampler has no cell left; returns the
-    /// reconstruction's input points.
+    /// hits' tip-centre points and the hits (for the locator).
     async fn search_loop(
         &mut self,
         search: &Addr<SearchActor>,
         control: &Addr<ControlActor>,
         grid: &Grid,
-    ) -> Result<Vec<Vec3>, RuntimeError> {
+    ) -> Result<(Vec<Vec3>, Vec<Hit>), RuntimeError> {
         let budget = self.exp.experiment.palpations;
         let mut points = Vec::new();
+        let mut hits = Vec::new();
         let mut aborts_in_a_row = 0u32;
         for palpation in 0..budget {
             if crate::interrupt::level() >= crate::interrupt::FINISH {
@@ -340,6 +332,9 @@ impl Trial<'_> {
             };
             let (target, report) = self.palpate(control, grid, palpation, cell).await?;
             self.count(&report, &mut points);
+            if report.observation.hit != 0 {
+                hits.push(Hit::of(palpation, &target, &report, &self.exp.location));
+            }
             let abort = report.abort_reason(self.exp.control.max_palpation_s);
             aborts_in_a_row = if abort.is_some() {
                 aborts_in_a_row + 1
@@ -356,7 +351,7 @@ impl Trial<'_> {
                 });
             }
         }
-        Ok(points)
+        Ok((points, hits))
     }
 
     /// Propose and palpate: one palpation of `cell` on the control thread.
@@ -489,34 +484,51 @@ impl Trial<'_> {
         .await
     }
 
-    /// Reconstruct: the hits' points become the tumor surface (points and mesh recorded).
+    /// Locate: the hits' contacts moved down to the rigid surface under them (recorded).
+    async fn locate(&self, hits: &[Hit], grid: &Grid) -> Result<Vec<Vec3>, RuntimeError> {
+        let Location { points, record } = locate(hits, grid, &self.exp.location);
+        self.event(Event::Locate {
+            contacts: record.contacts,
+            located: record.located,
+            fitted: record.hits.iter().filter(|h| h.fit.is_some()).count(),
+            mean_residual_m: record.mean_residual_m,
+        })
+        .await?;
+        self.record(Record::Location(Box::new(record))).await?;
+        Ok(points)
+    }
+
+    /// Reconstruct: points become a tumor surface (points and mesh recorded): the located
+    /// points (the reconstruction), or the raw tip centres (`tip`).
     async fn reconstruct(
         &mut self,
-        reconstructor: ReconstructorHandle,
+        rec: &Addr<ReconstructionActor>,
         points: &[Vec3],
         grid: &Grid,
+        tip: bool,
     ) -> Result<Mesh, RuntimeError> {
-        let rec = ReconstructionActor(reconstructor).start();
-        let mesh = ask(
-            &rec,
-            Reconstruct {
-                points: points.to_vec(),
-                grid: grid.info,
-            },
-        )
-        .await?;
-        let c = &mut self.summary.counts;
-        c.reconstruction_points = points.len();
-        c.reconstruction_triangles = mesh.triangles.len();
+        let msg = Reconstruct {
+            points: points.to_vec(),
+            grid: grid.info,
+        };
+        let mesh = ask(rec, msg).await?;
+        let (cloud, surface) = match tip {
+            false => (Cloud::ReconstructionPoints, Surface::Reconstruction),
+            true => (Cloud::TipPoints, Surface::TipCentre),
+        };
+        if !tip {
+            let c = &mut self.summary.counts;
+            c.reconstruction_points = points.len();
+            c.reconstruction_triangles = mesh.triangles.len();
+        }
         self.event(Event::Reconstruct {
+            surface: surface.stem().to_string(),
             points: points.len(),
             triangles: mesh.triangles.len(),
         })
         .await?;
-        let cloud = Cloud::ReconstructionPoints;
         let points = points.to_vec();
         self.record(Record::Points { cloud, points }).await?;
-        let surface = Surface::Reconstruction;
         let copy = mesh.clone();
         self.record(Record::Mesh {
             surface,
@@ -526,37 +538,23 @@ impl Trial<'_> {
         Ok(mesh)
     }
 
-    /// The offset-corrected reconstruction (`[evaluation] offset_correction_m`).
-    async fn reconstruct_corrected(
-        &self,
-        reconstructor: ReconstructorHandle,
-        points: &[Vec3],
-        grid: &Grid,
-    ) -> Result<Mesh, RuntimeError> {
-        let rec = ReconstructionActor(reconstructor).start();
-        let msg = Reconstruct {
-            points: points.to_vec(),
-            grid: grid.info,
-        };
-        ask(&rec, msg).await
-    }
-
     /// Evaluate: scores a reconstruction against the ground truth (the event recorded).
     async fn evaluate(
         &self,
         mesh: &Mesh,
         gt: &Mesh,
-        corrected: bool,
+        tip: bool,
     ) -> Result<Evaluation, RuntimeError> {
         let e = score(self.exp, mesh, gt)?;
         let (fscore_world, fscore_centred) = (e.world.fscore, e.centred.fscore);
-        let event = match corrected {
+        let event = match tip {
             false => Event::Evaluate {
                 fscore_world,
                 fscore_centred,
+                centroid_error_m: e.world.centroid_error_m,
+                chamfer_m: e.world.chamfer_m,
             },
-            true => Event::EvaluateCorrected {
-                offset_m: self.exp.evaluation.offset_correction_m,
+            true => Event::EvaluateTip {
                 fscore_world,
                 fscore_centred,
             },
@@ -614,9 +612,6 @@ pub struct EvaluationSection {
     pub samples: usize,
     /// Seed of the sampling.
     pub seed: u64,
-    /// Tip-to-tumor offset (m) to correct in a second, separately reported reconstruction
-    /// (the reconstructor's `offset_correction_m`); 0: raw only.
-    pub offset_correction_m: f64,
 }
 
 impl Default for EvaluationSection {
@@ -625,7 +620,6 @@ impl Default for EvaluationSection {
             radius_m: 0.003,
             samples: 10_000,
             seed: 0,
-            offset_correction_m: 0.0,
         }
     }
 }
@@ -634,18 +628,6 @@ impl Validate for EvaluationSection {
     fn validate(&self) -> Result<(), Invalid> {
         positive_up_to("radius_m", self.radius_m, ceiling::RADIUS_M, "m")?;
         count_up_to("samples", self.samples, ceiling::SAMPLES)?;
-        if !(self.offset_correction_m.is_finite()
-            && (0.0..=ceiling::RADIUS_M).contains(&self.offset_correction_m))
-        {
-            return Err(Invalid {
-                key: "offset_correction_m",
-                message: format!(
-                    "`offset_correction_m` = {} is out of range: must be finite, in [0, {}] m",
-                    show(self.offset_correction_m),
-                    ceiling::RADIUS_M
-                ),
-            });
-        }
         Ok(())
     }
 }

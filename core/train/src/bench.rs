@@ -27,14 +27,14 @@ pub struct Episode {
     pub seed: u64,
 }
 
-/// The outcome of one episode: world-frame F-scores of the reconstruction and of the
-/// offset-corrected reconstruction (0 when none).
+/// The outcome of one episode: world-frame F-scores of the reconstruction (the located
+/// surface) and of the tip-centre surface.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Outcome {
     /// `evaluation.world.fscore`.
     pub f_world: f64,
-    /// `evaluation_corrected.world.fscore` (equal to `f_world` without offset correction).
-    pub f_corrected: f64,
+    /// `evaluation_tip.world.fscore` (0 when none).
+    pub f_tip: f64,
     /// Palpations classified as tumor.
     pub hits: u32,
 }
@@ -44,8 +44,8 @@ impl Outcome {
     pub fn reward(&self, r: Reward) -> f64 {
         match r {
             Reward::World => self.f_world,
-            Reward::Corrected => self.f_corrected,
-            Reward::Mean => 0.5 * (self.f_world + self.f_corrected),
+            Reward::Tip => self.f_tip,
+            Reward::Mean => 0.5 * (self.f_world + self.f_tip),
         }
     }
 }
@@ -161,10 +161,7 @@ impl Bench {
                 Ok(s) => match &s.evaluation {
                     Some(e) => Ok(Outcome {
                         f_world: e.world.fscore,
-                        f_corrected: s
-                            .evaluation_corrected
-                            .as_ref()
-                            .map_or(e.world.fscore, |c| c.world.fscore),
+                        f_tip: s.evaluation_tip.as_ref().map_or(0.0, |c| c.world.fscore),
                         hits: s.counts.hits,
                     }),
                     None => Err("the world has no ground truth to score against".into()),

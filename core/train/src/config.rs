@@ -25,10 +25,11 @@ pub struct TrainConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Reward {
-    /// World-frame F-score of the reconstruction (`summary.json` `evaluation.world.fscore`).
+    /// World-frame F-score of the reconstruction, the located tumor surface (`summary.json`
+    /// `evaluation.world.fscore`).
     World,
-    /// World-frame F-score of the offset-corrected reconstruction (`evaluation_corrected`).
-    Corrected,
+    /// World-frame F-score of the tip-centre surface (`evaluation_tip`).
+    Tip,
     /// The mean of the two.
     Mean,
 }

@@ -40,8 +40,8 @@ pub struct Row {
     pub budget: u32,
     /// World-frame F-score per phantom.
     pub f_world: Vec<f64>,
-    /// World-frame F-score of the offset-corrected reconstruction per phantom.
-    pub f_corrected: Vec<f64>,
+    /// World-frame F-score of the tip-centre surface per phantom.
+    pub f_tip: Vec<f64>,
     /// Failed trials (scored 0), with their messages.
     pub failures: Vec<String>,
 }
@@ -154,9 +154,9 @@ pub fn evaluate(
                     .iter()
                     .map(|o| o.as_ref().map_or(0.0, |o| o.f_world))
                     .collect(),
-                f_corrected: chunk
+                f_tip: chunk
                     .iter()
-                    .map(|o| o.as_ref().map_or(0.0, |o| o.f_corrected))
+                    .map(|o| o.as_ref().map_or(0.0, |o| o.f_tip))
                     .collect(),
                 failures: chunk.iter().filter_map(|o| o.clone().err()).collect(),
             }
@@ -208,14 +208,14 @@ impl Heldout {
         s.push_str("\n|---|");
         s.push_str(&"---|".repeat(budgets.len()));
         s.push('\n');
-        for (title, corrected) in [
+        for (title, tip) in [
             ("", false),
             (
-                "Offset-corrected reconstruction, world-frame F-score, mean ± std:\n\n",
+                "Tip-centre surface (not located), world-frame F-score, mean ± std:\n\n",
                 true,
             ),
         ] {
-            if corrected {
+            if tip {
                 s.push('\n');
                 s.push_str(title);
                 s.push_str("| sampler |");
@@ -231,19 +231,11 @@ impl Heldout {
                 for &b in &budgets {
                     match self.row(sm, b) {
                         Some(r) => {
-                            let v = if corrected {
-                                &r.f_corrected
-                            } else {
-                                &r.f_world
-                            };
+                            let v = if tip { &r.f_tip } else { &r.f_world };
                             let (m, sd) = mean_std(v);
                             let best = samplers.iter().all(|o| {
                                 self.row(o, b).is_none_or(|q| {
-                                    let w = if corrected {
-                                        &q.f_corrected
-                                    } else {
-                                        &q.f_world
-                                    };
+                                    let w = if tip { &q.f_tip } else { &q.f_world };
                                     mean_std(w).0 <= m
                                 })
                             });

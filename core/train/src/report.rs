@@ -52,9 +52,9 @@ pub fn plot_curve(path: &Path, trained: &Trained, trained_reward: Reward) -> Tra
             .build_cartesian_2d(-0.5..n - 0.5, y0..y1)
             .map_err(|e| e.to_string())?;
         let reward = match trained_reward {
-            Reward::World => "world-frame F-score",
-            Reward::Corrected => "corrected world-frame F-score",
-            Reward::Mean => "mean of raw and corrected world-frame F",
+            Reward::World => "world-frame F-score (located)",
+            Reward::Tip => "tip-centre world-frame F-score",
+            Reward::Mean => "mean of located and tip-centre world-frame F",
         };
         chart
             .configure_mesh()

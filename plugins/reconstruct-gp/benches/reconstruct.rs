@@ -1,4 +1,4 @@
-//! `gp-height` on 300 and 1 000 tip points over a 10 mm hemisphere cap (offset-corrected,
+//! `gp-height` on 300 and 1 000 points of a 15 mm spherical cap (polar angle ≤ 1.2 rad;
 //! hyper-parameters fitted on ≤ 300 points, 1 mm lattice).
 
 use std::hint::black_box;
@@ -22,10 +22,7 @@ fn cap_points(n: usize) -> Vec<Vec3> {
 
 fn bench(c: &mut Criterion) {
     let grid = GridInfo::default();
-    let config = GpHeightConfig {
-        offset_correction_m: 0.005,
-        ..GpHeightConfig::default()
-    };
+    let config = GpHeightConfig::default();
     let mut g = c.benchmark_group("gp_height");
     g.sample_size(10);
     for n in [300, 1000] {

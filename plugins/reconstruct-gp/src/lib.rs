@@ -8,16 +8,15 @@
 //! lattice of spacing `lattice_spacing_m` restricted to the points' footprint (nodes within
 //! `footprint_radius_m` of a point and inside the points' convex hull grown by
 //! `hull_margin_m`, in the plane: a concave-ish hull), the lattice is triangulated (two triangles
-//! per full cell, one per cell with three nodes) and lifted back to the base frame. An
-//! optional `offset_correction_m` moves every vertex inward along the fitted surface's normal
-//! (or along −grid normal). Fewer than three points or collinear points give a vertex-only
-//! mesh. See `docs/reconstruction.md`.
+//! per full cell, one per cell with three nodes) and lifted back to the base frame. The points
+//! are fitted as given: the runtime locates the tumor surface before meshing, so no
+//! tip-to-tumor offset is applied here. Fewer than three points or collinear points give a
+//! vertex-only mesh (the points themselves). See `docs/reconstruction.md`.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{UnitQuaternion, Vector3};
 use seebelow_geometry::cloud::fit_plane;
-use seebelow_geometry::mesh::vertex_normals;
 use seebelow_gp::{
     Candidates, FitOptions, Gp, GpError, Hyper, HyperBounds, KernelKind, PriorMean, TargetScale,
 };
@@ -26,17 +25,6 @@ use seebelow_sdk::{
     Context, GridInfo, Mesh, Plugin, PluginError, PluginResult, Reconstructor, Vec3,
 };
 use serde::{Deserialize, Serialize};
-
-/// Which way the offset correction moves the surface.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum OffsetDirection {
-    /// Inward along the fitted surface's vertex normals (area weighted).
-    #[default]
-    SurfaceNormal,
-    /// Along minus the grid plane's normal.
-    GridNormal,
-}
 
 /// Config of `gp-height` (SI units; every key optional, unknown keys rejected).
 ///
@@ -81,10 +69,6 @@ pub struct GpHeightConfig {
     pub noise_var_bounds: [f64; 2],
     /// Smallest height scale `s` (m, > 0; default 1e-4), so a flat patch is not blown up.
     pub min_scale_m: f64,
-    /// Tip-to-tumor offset removed from the surface (m, ≥ 0; default 0 = raw waypoints).
-    pub offset_correction_m: f64,
-    /// Direction of the offset correction (default `surface_normal`).
-    pub offset_direction: OffsetDirection,
 }
 
 impl Default for GpHeightConfig {
@@ -107,8 +91,6 @@ impl Default for GpHeightConfig {
             signal_var_bounds: [0.01, 100.0],
             noise_var_bounds: [1e-6, 1.0],
             min_scale_m: 1e-4,
-            offset_correction_m: 0.0,
-            offset_direction: OffsetDirection::SurfaceNormal,
         }
     }
 }
@@ -170,15 +152,6 @@ impl GpHeightConfig {
             "normalised units²",
         )?;
         positive("min_scale_m", self.min_scale_m, "m")?;
-        if !(self.offset_correction_m.is_finite() && self.offset_correction_m >= 0.0) {
-            return Err(PluginError::config(
-                "offset_correction_m",
-                format!(
-                    "offset_correction_m must be a finite length >= 0 m, got {}",
-                    self.offset_correction_m
-                ),
-            ));
-        }
         Ok(())
     }
 
@@ -224,7 +197,7 @@ impl GpHeight {
 impl Plugin for GpHeight {
     type Config = GpHeightConfig;
     const NAME: &'static str = "gp-height";
-    const DESCRIPTION: &'static str = "Gaussian-process height field over the grid plane, evaluated and triangulated on a lattice over the points' footprint, optional tip-offset correction";
+    const DESCRIPTION: &'static str = "Gaussian-process height field over the grid plane, evaluated and triangulated on a lattice over the points' footprint";
 
     fn new(config: Self::Config, _ctx: &Context) -> PluginResult<Self> {
         config.validate()?;
@@ -349,14 +322,9 @@ pub fn reconstruct_height(
 ) -> PluginResult<HeightField> {
     check_points(points)?;
     let (origin, rot) = plane_frame(grid)?;
-    let normal = rot * Vector3::z();
-    let offset = config.offset_correction_m;
     let fallback = || HeightField {
         mesh: Mesh {
-            vertices: points
-                .iter()
-                .map(|p| Vec3::from(p.na() - offset * normal))
-                .collect(),
+            vertices: points.to_vec(),
             triangles: Vec::new(),
         },
         hyper: None,
@@ -500,21 +468,11 @@ pub fn reconstruct_height(
     }
     let mean = gp.posterior().mean;
 
-    let mut vertices: Vec<Vec3> = used
+    let vertices: Vec<Vec3> = used
         .iter()
         .zip(&mean)
         .map(|(xy, h)| Vec3::from(origin + rot * Vector3::new(xy[0], xy[1], *h)))
         .collect();
-    if offset > 0.0 {
-        let normals = vertex_normals(&vertices, &triangles);
-        for (v, n) in vertices.iter_mut().zip(&normals) {
-            let dir = match config.offset_direction {
-                OffsetDirection::SurfaceNormal if n.norm() > 0.0 => n.na(),
-                _ => normal,
-            };
-            *v = Vec3::from(v.na() - offset * dir);
-        }
-    }
     Ok(HeightField {
         mesh: Mesh {
             vertices,

@@ -1,5 +1,8 @@
-//! `gp-height` through its trait: hemisphere caps with a known tip offset, planes, the
-//! footprint lattice, degenerate inputs and config errors.
+//! `gp-height` through its trait: points on hemisphere caps (on the true surface and 5 mm off
+//! it), face orientation and winding, planes, the footprint lattice, degenerate inputs and
+//! config errors.
+
+use std::collections::HashMap;
 
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -8,7 +11,9 @@ use rand_distr::{Distribution, Normal};
 use seebelow_geometry::eval::{EvalParams, evaluate};
 use seebelow_geometry::synth::CapScene as Scene;
 use seebelow_plugin_reconstruct_gp::{GpHeight, GpHeightConfig};
-use seebelow_sdk::{Context, ErrorKind, Mesh, Plugin, Reconstructor, Vec3, parse_config};
+use seebelow_sdk::{
+    Context, ErrorKind, GridInfo, Mesh, Plugin, Pose, Reconstructor, Vec3, parse_config,
+};
 
 const R: f64 = 0.01;
 const OFFSET: f64 = 0.005;
@@ -51,34 +56,101 @@ fn plane_points(scene: &Scene, n: usize, s: f64, (a, b, c): (f64, f64, f64)) -> 
     p
 }
 
+/// `points` moved radially towards the scene's sphere centre by `d` (m).
+fn moved_inward(scene: &Scene, points: &[Vec3], d: f64) -> Vec<Vec3> {
+    points
+        .iter()
+        .map(|p| {
+            let r = p.na() - scene.centre;
+            Vec3::from(scene.centre + r * (1.0 - d / r.norm()))
+        })
+        .collect()
+}
+
 #[test]
-fn offset_corrected_cap_scores_above_point_nine() {
+fn points_on_the_true_surface_score_above_point_nine() {
     for scene in [upright(), tilted()] {
-        let points = scene.tip_points(400, OFFSET, NOISE, 5);
+        // Tip centres 5 mm out, moved back inward along their radial direction by the known
+        // offset: samples of the true 10 mm sphere (plus the tip noise).
+        let tips = scene.tip_points(400, OFFSET, NOISE, 5);
+        let points = moved_inward(&scene, &tips, OFFSET);
+        for p in &points {
+            let r = (p.na() - scene.centre).norm();
+            assert!((r - R).abs() < 5.0 * NOISE, "{r}");
+        }
         let truth = scene.cap();
         let params = EvalParams::default();
 
-        let mut p = plugin("offset_correction_m = 0.005\n");
-        let corrected = p.reconstruct(&points, &scene.grid()).unwrap();
-        assert!(
-            corrected.triangles.len() > 500,
-            "{}",
-            corrected.triangles.len()
-        );
-        let e = evaluate(&corrected, &truth, &params).unwrap();
+        let mut p = plugin("");
+        let m = p.reconstruct(&points, &scene.grid()).unwrap();
+        // The plan is a disk of radius R·sin(MAX_POLAR) ≈ 9.3 mm: ≈ 545 triangles of the 1 mm
+        // lattice when full.
+        assert!(m.triangles.len() > 400, "{}", m.triangles.len());
+        let e = evaluate(&m, &truth, &params).unwrap();
         eprintln!(
-            "corrected: world {:?}\ncentred {:?}\nhyper {:?}",
+            "true surface: world {:?}\ncentred {:?}\nhyper {:?}",
             e.world,
             e.centred,
             p.last_hyper()
         );
         assert!(e.world.fscore > 0.9, "{:?}", e.world);
         assert!(e.centred.fscore > 0.9, "{:?}", e.centred);
+        assert!(e.world.chamfer_m < 1e-3, "{:?}", e.world);
 
-        let raw = plugin("").reconstruct(&points, &scene.grid()).unwrap();
+        // Raw tip centres sit 5 mm off the truth and are fitted as given.
+        let raw = plugin("").reconstruct(&tips, &scene.grid()).unwrap();
         let e = evaluate(&raw, &truth, &params).unwrap();
         eprintln!("raw: world {:?}\ncentred {:?}", e.world, e.centred);
         assert!(e.world.fscore < 0.1, "{:?}", e.world);
+    }
+}
+
+/// Faces whose normal does not point along `up` (inverted), and directed edges used by more
+/// than one face or undirected edges used by more than two (inconsistent winding).
+fn inverted_and_bad_edges(m: &Mesh, up: &Vector3<f64>) -> (usize, usize) {
+    let inverted = m
+        .triangles
+        .iter()
+        .filter(|t| {
+            let [a, b, c] = t.map(|i| m.vertices[i as usize].na());
+            (b - a).cross(&(c - a)).dot(up) <= 0.0
+        })
+        .count();
+    let mut directed: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut undirected: HashMap<(u32, u32), usize> = HashMap::new();
+    for t in &m.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            *directed.entry((a, b)).or_default() += 1;
+            *undirected.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    let bad = directed.values().filter(|&&n| n > 1).count()
+        + undirected.values().filter(|&&n| n > 2).count();
+    (inverted, bad)
+}
+
+#[test]
+fn a_hemisphere_cap_has_no_inverted_faces_and_a_consistent_winding() {
+    // A 10 mm hemisphere centred on the grid plane z = 0 (frame at the origin, normal +z).
+    let grid = GridInfo {
+        nu: 20,
+        nv: 20,
+        dx: 0.001,
+        dy: 0.001,
+        frame: Pose::default(),
+    };
+    let scene = Scene::upright(Vector3::zeros(), R, std::f64::consts::FRAC_PI_2);
+    let up = Vector3::z();
+    for (name, points) in [
+        ("exact", scene.tip_points(400, 0.0, 0.0, 11)),
+        ("noisy", scene.tip_points(400, 0.0, NOISE, 12)),
+    ] {
+        let m = plugin("").reconstruct(&points, &grid).unwrap();
+        assert!(m.triangles.len() > 300, "{name}: {}", m.triangles.len());
+        let (inverted, bad) = inverted_and_bad_edges(&m, &up);
+        assert_eq!(inverted, 0, "{name}: inverted faces");
+        assert_eq!(bad, 0, "{name}: edges with inconsistent winding");
     }
 }
 
@@ -148,25 +220,6 @@ fn the_lattice_covers_the_footprint_only() {
 }
 
 #[test]
-fn grid_normal_correction_moves_every_vertex_by_the_offset() {
-    let scene = tilted();
-    let points = plane_points(&scene, 10, 0.002, (0.1, 0.3, 0.0));
-    let raw = plugin("fit_hyper = false\n")
-        .reconstruct(&points, &scene.grid())
-        .unwrap();
-    let moved = plugin(
-        "fit_hyper = false\noffset_correction_m = 0.003\noffset_direction = \"grid_normal\"\n",
-    )
-    .reconstruct(&points, &scene.grid())
-    .unwrap();
-    assert_eq!(raw.triangles, moved.triangles);
-    let n = scene.rot * Vector3::z();
-    for (a, b) in raw.vertices.iter().zip(&moved.vertices) {
-        assert!(((a.na() - b.na()) - 0.003 * n).norm() < 1e-12);
-    }
-}
-
-#[test]
 fn fixed_hyper_parameters_are_used_as_given() {
     let scene = upright();
     let mut p = plugin("fit_hyper = false\nlength_scale_m = 0.007\nnoise_var = 0.01\n");
@@ -211,12 +264,13 @@ fn noisy_heights_are_smoothed_below_the_noise() {
 fn degenerate_inputs_give_vertex_only_meshes_and_bad_ones_errors() {
     let scene = upright();
     let grid = scene.grid();
-    let mut p = plugin("offset_correction_m = 0.005\n");
+    let mut p = plugin("");
     assert!(p.reconstruct(&[], &grid).unwrap().is_empty());
     let two = [Vec3::new(0.5, 0.0, 0.01), Vec3::new(0.501, 0.0, 0.01)];
     let m = p.reconstruct(&two, &grid).unwrap();
     assert!(m.triangles.is_empty());
-    assert!((m.vertices[1].z - 0.005).abs() < 1e-15);
+    // The points as given.
+    assert_eq!(m.vertices, two);
     assert!(p.last_hyper().is_none());
     let line: Vec<Vec3> = (0..10)
         .map(|i| Vec3::new(0.5 + i as f64 * 0.001, 0.0, 0.0))
@@ -258,11 +312,18 @@ fn config_defaults_round_trip_and_bad_keys_are_named() {
             "length_scale_bounds_m = [0.01, 0.001]\n",
             "length_scale_bounds_m",
         ),
-        ("offset_correction_m = -0.001\n", "offset_correction_m"),
     ] {
         let cfg: GpHeightConfig = parse_config(text).unwrap();
         let err = GpHeight::new(cfg, &Context::new(0, 0)).unwrap_err();
         assert_eq!(err.kind, ErrorKind::Config);
+        assert_eq!(err.key.as_deref(), Some(key), "{text}");
+    }
+    // The removed tip-offset keys are unknown now.
+    for (text, key) in [
+        ("offset_correction_m = 0.005\n", "offset_correction_m"),
+        ("offset_direction = \"grid_normal\"\n", "offset_direction"),
+    ] {
+        let err = parse_config::<GpHeightConfig>(text).unwrap_err();
         assert_eq!(err.key.as_deref(), Some(key), "{text}");
     }
 }

@@ -1,4 +1,4 @@
-//! `surface-2.5d` on 1 000 tip points over a 10 mm hemisphere cap (offset-corrected), and on
+//! `surface-2.5d` on 1 000 points of a 15 mm spherical cap (polar angle ≤ 1.2 rad), and on
 //! 10 000 points of a plane.
 
 use std::hint::black_box;
@@ -26,19 +26,13 @@ fn bench(c: &mut Criterion) {
     let plane: Vec<Vec3> = (0..10_000)
         .map(|i| Vec3::new((i % 100) as f64 * 0.0005, (i / 100) as f64 * 0.0005, 0.0))
         .collect();
-    let corrected = Surface25dConfig {
-        offset_correction_m: 0.005,
-        ..Surface25dConfig::default()
-    };
+    let config = Surface25dConfig::default();
     let mut g = c.benchmark_group("surface_2_5d");
-    g.bench_function("cap_1000_points_offset_corrected", |b| {
-        b.iter(|| reconstruct_surface(black_box(&cap), &grid, &corrected).expect("mesh"))
+    g.bench_function("cap_1000_points", |b| {
+        b.iter(|| reconstruct_surface(black_box(&cap), &grid, &config).expect("mesh"))
     });
     g.bench_function("plane_10000_points", |b| {
-        b.iter(|| {
-            reconstruct_surface(black_box(&plane), &grid, &Surface25dConfig::default())
-                .expect("mesh")
-        })
+        b.iter(|| reconstruct_surface(black_box(&plane), &grid, &config).expect("mesh"))
     });
     g.finish();
 }

@@ -5,10 +5,11 @@
 //! into the grid's plane frame ([`GridInfo::frame`]), Delaunay-triangulated there with
 //! [`seebelow_geometry::mesh::triangulate_height_field`], lifted back to their 3D positions,
 //! filtered (3D edges longer than `max_edge_length_m`, triangles tilted more than
-//! `max_tilt_rad` from the grid plane, slivers of collinear points), optionally Taubin-smoothed, and optionally moved
-//! inward by `offset_correction_m` to undo the tip-to-tumor offset. Fewer than three points,
-//! collinear points or points that leave no triangle give a vertex-only mesh (the points,
-//! offset-corrected along −grid normal), so that a run with few hits still finishes.
+//! `max_tilt_rad` from the grid plane, slivers of collinear points) and optionally
+//! Taubin-smoothed. The points are meshed as given: the runtime locates the tumor surface
+//! before meshing, so no tip-to-tumor offset is applied here. Fewer than three points,
+//! collinear points or points that leave no triangle give a vertex-only mesh (the points
+//! themselves), so that a run with few hits still finishes.
 //! See `docs/reconstruction.md`.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
@@ -23,17 +24,6 @@ use serde::{Deserialize, Serialize};
 
 /// Triangles with `2·area < SLIVER_RATIO · longest_edge²` are dropped as degenerate.
 const SLIVER_RATIO: f64 = 1e-6;
-
-/// Which way the offset correction moves the points.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum OffsetDirection {
-    /// Inward along the reconstructed surface's vertex normals (area weighted).
-    #[default]
-    SurfaceNormal,
-    /// Along minus the grid plane's normal (straight "down" into the tissue).
-    GridNormal,
-}
 
 /// Config of `surface-2.5d` (SI units; every key optional, unknown keys rejected).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -50,11 +40,6 @@ pub struct Surface25dConfig {
     pub taubin_lambda: f64,
     /// Taubin inflating factor μ (−1 < μ < −λ; default −0.53).
     pub taubin_mu: f64,
-    /// Tip-to-tumor offset removed from the surface (m, ≥ 0; default 0 = raw waypoints).
-    /// About 0.005 for the simulator at 5 N (tip radius 2.5 mm + compressed tissue).
-    pub offset_correction_m: f64,
-    /// Direction of the offset correction (default `surface_normal`).
-    pub offset_direction: OffsetDirection,
 }
 
 impl Default for Surface25dConfig {
@@ -65,8 +50,6 @@ impl Default for Surface25dConfig {
             smoothing_iterations: 0,
             taubin_lambda: 0.5,
             taubin_mu: -0.53,
-            offset_correction_m: 0.0,
-            offset_direction: OffsetDirection::SurfaceNormal,
         }
     }
 }
@@ -110,15 +93,6 @@ impl Surface25dConfig {
                 ),
             ));
         }
-        if !(self.offset_correction_m.is_finite() && self.offset_correction_m >= 0.0) {
-            return Err(PluginError::config(
-                "offset_correction_m",
-                format!(
-                    "offset_correction_m must be a finite length >= 0 m, got {}",
-                    self.offset_correction_m
-                ),
-            ));
-        }
         Ok(())
     }
 }
@@ -139,7 +113,7 @@ impl Surface25d {
 impl Plugin for Surface25d {
     type Config = Surface25dConfig;
     const NAME: &'static str = "surface-2.5d";
-    const DESCRIPTION: &'static str = "2.5D Delaunay surface of the palpation points over the grid plane, long-edge filtered, optional smoothing and tip-offset correction";
+    const DESCRIPTION: &'static str = "2.5D Delaunay surface of the palpation points over the grid plane, long-edge filtered, optional smoothing";
 
     fn new(config: Self::Config, _ctx: &Context) -> PluginResult<Self> {
         config.validate()?;
@@ -177,13 +151,10 @@ pub fn plane_frame(grid: &GridInfo) -> PluginResult<(Vector3<f64>, UnitQuaternio
     Ok((f.position.na(), q.na()))
 }
 
-/// The points as a vertex-only mesh, moved by `offset` (m) along minus `normal`.
-pub fn vertex_only(points: &[Vec3], offset: f64, normal: &Vector3<f64>) -> Mesh {
+/// The points as a vertex-only mesh (no triangles).
+pub fn vertex_only(points: &[Vec3]) -> Mesh {
     Mesh {
-        vertices: points
-            .iter()
-            .map(|p| Vec3::from(p.na() - offset * normal))
-            .collect(),
+        vertices: points.to_vec(),
         triangles: Vec::new(),
     }
 }
@@ -197,8 +168,7 @@ pub fn reconstruct_surface(
     check_points(points)?;
     let (origin, rot) = plane_frame(grid)?;
     let normal = rot * Vector3::z();
-    let offset = config.offset_correction_m;
-    let fallback = || vertex_only(points, offset, &normal);
+    let fallback = || vertex_only(points);
     if points.len() < 3 {
         return Ok(fallback());
     }
@@ -268,19 +238,10 @@ pub fn reconstruct_surface(
         )
         .map_err(|e| PluginError::config("taubin_mu", e.to_string()))?;
     }
-    if offset > 0.0 {
-        for (v, n) in mesh.vertices.iter_mut().zip(&mesh.normals) {
-            let dir = match config.offset_direction {
-                OffsetDirection::SurfaceNormal if n.norm() > 0.0 => n.na(),
-                _ => normal,
-            };
-            *v = Vec3::from(v.na() - offset * dir);
-        }
-    }
     Ok(mesh.to_mesh())
 }
 
-/// The mesh of the referenced points only, triangles renumbered, with face normals.
+/// The mesh of the referenced points only, triangles renumbered, with vertex normals.
 fn compact(points: &[Vec3], triangles: &[[u32; 3]]) -> SurfaceMesh {
     let mut remap = vec![u32::MAX; points.len()];
     let mut vertices = Vec::new();

@@ -1,5 +1,8 @@
-//! `surface-2.5d` through its trait: hemisphere caps with a known tip offset, planes, tilted
-//! grid frames, degenerate inputs and config errors.
+//! `surface-2.5d` through its trait: points on hemisphere caps (on the true surface and 5 mm
+//! off it), face orientation and winding, planes, tilted grid frames, degenerate inputs and
+//! config errors.
+
+use std::collections::HashMap;
 
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -8,7 +11,9 @@ use rand_distr::{Distribution, Normal};
 use seebelow_geometry::eval::{EvalParams, evaluate};
 use seebelow_geometry::synth::CapScene as Scene;
 use seebelow_plugin_reconstruct_surface::{Surface25d, Surface25dConfig};
-use seebelow_sdk::{Context, ErrorKind, Mesh, Plugin, Quat, Reconstructor, Vec3, parse_config};
+use seebelow_sdk::{
+    Context, ErrorKind, GridInfo, Mesh, Plugin, Pose, Quat, Reconstructor, Vec3, parse_config,
+};
 
 const R: f64 = 0.01;
 const OFFSET: f64 = 0.005;
@@ -38,33 +43,111 @@ fn tri_normal(m: &Mesh, t: &[u32; 3]) -> Vector3<f64> {
     (b - a).cross(&(c - a)).normalize()
 }
 
+/// `points` moved radially towards the scene's sphere centre by `d` (m).
+fn moved_inward(scene: &Scene, points: &[Vec3], d: f64) -> Vec<Vec3> {
+    points
+        .iter()
+        .map(|p| {
+            let r = p.na() - scene.centre;
+            Vec3::from(scene.centre + r * (1.0 - d / r.norm()))
+        })
+        .collect()
+}
+
 #[test]
-fn offset_corrected_cap_scores_above_point_nine() {
+fn points_on_the_true_surface_score_above_point_nine() {
     for scene in [upright(), tilted()] {
-        let points = scene.tip_points(400, OFFSET, NOISE, 5);
+        // Tip centres 5 mm out, moved back inward along their radial direction by the known
+        // offset: samples of the true 10 mm sphere (plus the tip noise).
+        let tips = scene.tip_points(400, OFFSET, NOISE, 5);
+        let points = moved_inward(&scene, &tips, OFFSET);
+        for p in &points {
+            let r = (p.na() - scene.centre).norm();
+            assert!((r - R).abs() < 5.0 * NOISE, "{r}");
+        }
         let truth = scene.cap();
         let params = EvalParams::default();
 
-        let corrected = plugin("offset_correction_m = 0.005\n")
-            .reconstruct(&points, &scene.grid())
-            .unwrap();
-        assert!(
-            corrected.triangles.len() > 500,
-            "{}",
-            corrected.triangles.len()
-        );
-        let e = evaluate(&corrected, &truth, &params).unwrap();
-        eprintln!("corrected: world {:?}\ncentred {:?}", e.world, e.centred);
+        let m = plugin("").reconstruct(&points, &scene.grid()).unwrap();
+        assert!(m.triangles.len() > 500, "{}", m.triangles.len());
+        // The mesh is made of the given points: no vertex is moved off the sphere.
+        assert!(m.vertices.iter().all(|v| points.contains(v)));
+        let e = evaluate(&m, &truth, &params).unwrap();
+        eprintln!("true surface: world {:?}\ncentred {:?}", e.world, e.centred);
         assert!(e.world.fscore > 0.9, "{:?}", e.world);
         assert!(e.centred.fscore > 0.9, "{:?}", e.centred);
         assert!(e.world.chamfer_m < 1e-3, "{:?}", e.world);
 
-        // Raw tip centres sit 5 mm off the truth: nothing is within 3 mm in the world frame.
-        let raw = plugin("").reconstruct(&points, &scene.grid()).unwrap();
+        // Raw tip centres sit 5 mm off the truth and are meshed as given: nothing is within
+        // 3 mm in the world frame.
+        let raw = plugin("").reconstruct(&tips, &scene.grid()).unwrap();
         let e = evaluate(&raw, &truth, &params).unwrap();
         eprintln!("raw: world {:?}\ncentred {:?}", e.world, e.centred);
         assert!(e.world.fscore < 0.1, "{:?}", e.world);
         assert!(e.world.chamfer_m > 4e-3, "{:?}", e.world);
+    }
+}
+
+/// Faces whose normal does not point along `up` (inverted), and directed edges used by more
+/// than one face or undirected edges used by more than two (inconsistent winding).
+fn inverted_and_bad_edges(m: &Mesh, up: &Vector3<f64>) -> (usize, usize) {
+    let inverted = m
+        .triangles
+        .iter()
+        .filter(|t| {
+            let [a, b, c] = t.map(|i| m.vertices[i as usize].na());
+            (b - a).cross(&(c - a)).dot(up) <= 0.0
+        })
+        .count();
+    let mut directed: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut undirected: HashMap<(u32, u32), usize> = HashMap::new();
+    for t in &m.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            *directed.entry((a, b)).or_default() += 1;
+            *undirected.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    let bad = directed.values().filter(|&&n| n > 1).count()
+        + undirected.values().filter(|&&n| n > 2).count();
+    (inverted, bad)
+}
+
+#[test]
+fn a_hemisphere_cap_has_no_inverted_faces_and_a_consistent_winding() {
+    // A 10 mm hemisphere centred on the grid plane z = 0 (frame at the origin, normal +z).
+    let grid = GridInfo {
+        nu: 20,
+        nv: 20,
+        dx: 0.001,
+        dy: 0.001,
+        frame: Pose::default(),
+    };
+    let scene = Scene::upright(Vector3::zeros(), R, std::f64::consts::FRAC_PI_2);
+    let random = scene.tip_points(400, 0.0, 0.0, 11);
+    let noisy = scene.tip_points(400, 0.0, NOISE, 12);
+    // A 1 mm lattice over the plane, lifted onto the sphere.
+    let mut lattice = Vec::new();
+    for j in -10..=10 {
+        for i in -10..=10 {
+            let (x, y) = (i as f64 * 0.001, j as f64 * 0.001);
+            let s = R * R - x * x - y * y;
+            if s >= 0.0 {
+                lattice.push(Vec3::new(x, y, s.sqrt()));
+            }
+        }
+    }
+    let up = Vector3::z();
+    for (name, points) in [
+        ("random", &random),
+        ("noisy", &noisy),
+        ("lattice", &lattice),
+    ] {
+        let m = plugin("").reconstruct(points, &grid).unwrap();
+        assert!(m.triangles.len() > 300, "{name}: {}", m.triangles.len());
+        let (inverted, bad) = inverted_and_bad_edges(&m, &up);
+        assert_eq!(inverted, 0, "{name}: inverted faces");
+        assert_eq!(bad, 0, "{name}: edges with inconsistent winding");
     }
 }
 
@@ -106,21 +189,15 @@ fn plane_points(scene: &Scene, n: usize, s: f64, h: f64) -> Vec<Vec3> {
 }
 
 #[test]
-fn a_plane_offset_by_d_comes_back_to_the_plane() {
+fn a_plane_is_meshed_where_its_points_are() {
     let scene = tilted();
     let points = plane_points(&scene, 12, 0.002, 0.004);
-    for dir in ["surface_normal", "grid_normal"] {
-        let m = plugin(&format!(
-            "offset_correction_m = 0.004\noffset_direction = \"{dir}\"\n"
-        ))
-        .reconstruct(&points, &scene.grid())
-        .unwrap();
-        // 11 × 11 squares, two triangles each.
-        assert_eq!(m.triangles.len(), 242, "{dir}");
-        for v in &m.vertices {
-            let local = scene.rot.inverse_transform_vector(&(v.na() - scene.centre));
-            assert!(local.z.abs() < 1e-12, "{dir}: {}", local.z);
-        }
+    let m = plugin("").reconstruct(&points, &scene.grid()).unwrap();
+    // 11 × 11 squares, two triangles each.
+    assert_eq!(m.triangles.len(), 242);
+    for v in &m.vertices {
+        let local = scene.rot.inverse_transform_vector(&(v.na() - scene.centre));
+        assert!((local.z - 0.004).abs() < 1e-12, "{}", local.z);
     }
 }
 
@@ -176,15 +253,14 @@ fn smoothing_reduces_height_noise_on_a_plane() {
 fn degenerate_inputs_give_vertex_only_meshes() {
     let scene = upright();
     let grid = scene.grid();
-    let mut p = plugin("offset_correction_m = 0.005\n");
+    let mut p = plugin("");
     let empty = p.reconstruct(&[], &grid).unwrap();
     assert!(empty.is_empty());
     let two = [Vec3::new(0.5, 0.0, 0.01), Vec3::new(0.501, 0.0, 0.01)];
     let m = p.reconstruct(&two, &grid).unwrap();
     assert!(m.triangles.is_empty());
-    // Moved 5 mm along −grid normal (base −z for the upright scene).
-    assert_eq!(m.vertices.len(), 2);
-    assert!((m.vertices[0].z - 0.005).abs() < 1e-15);
+    // The points as given.
+    assert_eq!(m.vertices, two);
     let line: Vec<Vec3> = (0..10)
         .map(|i| Vec3::new(0.5 + i as f64 * 0.001, 0.0, 0.0))
         .collect();
@@ -227,7 +303,6 @@ fn config_defaults_round_trip_and_bad_keys_are_named() {
     let text = seebelow_sdk::toml::to_string(&Surface25dConfig::default()).unwrap();
     let back: Surface25dConfig = parse_config(&text).unwrap();
     assert_eq!(back, Surface25dConfig::default());
-    assert_eq!(back.offset_correction_m, 0.0);
     let err = parse_config::<Surface25dConfig>("bogus = 1\n").unwrap_err();
     assert_eq!(err.key.as_deref(), Some("bogus"));
     for (text, key) in [
@@ -235,13 +310,18 @@ fn config_defaults_round_trip_and_bad_keys_are_named() {
         ("max_tilt_rad = 2.0\n", "max_tilt_rad"),
         ("taubin_lambda = 1.5\n", "taubin_lambda"),
         ("taubin_mu = -0.4\n", "taubin_mu"),
-        ("offset_correction_m = -0.001\n", "offset_correction_m"),
     ] {
         let cfg: Surface25dConfig = parse_config(text).unwrap();
         let err = Surface25d::new(cfg, &Context::new(0, 0)).unwrap_err();
         assert_eq!(err.kind, ErrorKind::Config);
         assert_eq!(err.key.as_deref(), Some(key), "{text}");
     }
-    let err = parse_config::<Surface25dConfig>("offset_direction = \"sideways\"\n").unwrap_err();
-    assert_eq!(err.key.as_deref(), Some("offset_direction"));
+    // The removed tip-offset keys are unknown now.
+    for (text, key) in [
+        ("offset_correction_m = 0.005\n", "offset_correction_m"),
+        ("offset_direction = \"grid_normal\"\n", "offset_direction"),
+    ] {
+        let err = parse_config::<Surface25dConfig>(text).unwrap_err();
+        assert_eq!(err.key.as_deref(), Some(key), "{text}");
+    }
 }

@@ -128,6 +128,8 @@ fn contour_following_ends_at_the_tumor_muscle_boundary_and_traces_the_surface() 
             &list,
             &n,
             "experiment.trials=3",
+            // The paper's end of the trace, d_z > d_thres and f_z < f_thres: not the rim test.
+            "strategy.contour.rim_aware=false",
         ],
         out.path(),
     )

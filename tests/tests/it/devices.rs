@@ -287,7 +287,6 @@ fn a_recorded_scan_registers_to_the_live_grid() {
     let once = [
         "experiment.palpations=1",
         "recorder.plots=false",
-        "evaluation.offset_correction_m=0",
         "evaluation.samples=1000",
     ];
     let live = dir.path().join("live");

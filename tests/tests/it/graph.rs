@@ -13,7 +13,7 @@ fn a_palpation_cycle_sends_its_messages_in_order() {
     for _ in 0..12 {
         expected.extend(["propose", "palpate", "observe"].map(String::from));
     }
-    expected.extend(["estimate", "reconstruct"].map(String::from));
+    expected.extend(["estimate", "locate", "reconstruct", "reconstruct"].map(String::from));
     assert_eq!(events(out.path()), expected);
     // seq numbers are consecutive from 0
     for (i, line) in read(out.path(), "events.jsonl").lines().enumerate() {

@@ -117,7 +117,6 @@ fn scan() -> &'static Path {
         let once = [
             "experiment.palpations=1",
             "recorder.plots=false",
-            "evaluation.offset_correction_m=0",
             "evaluation.samples=1000",
         ];
         run_into("configs/sim-hemisphere.toml", &once, dir.path()).unwrap();

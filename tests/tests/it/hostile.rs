@@ -155,9 +155,15 @@ fn cases(dir: &Path) -> Vec<Case> {
         ("evaluation.radius_m=0", "evaluation.radius_m"),
         ("evaluation.samples=0", "evaluation.samples"),
         (
-            "evaluation.offset_correction_m=-0.001",
-            "evaluation.offset_correction_m",
+            "location.compressible_fraction=0",
+            "location.compressible_fraction",
         ),
+        (
+            "location.compressible_fraction=1.5",
+            "location.compressible_fraction",
+        ),
+        ("location.tip_radius_m=nan", "location.tip_radius_m"),
+        ("location.min_force_n=-1", "location.min_force_n"),
         ("sensing.tip_mass_kg=nan", "sensing.tip_mass_kg"),
         ("sensing.gravity_m_s2=0", "sensing.gravity_m_s2"),
         ("sensing.offset_n=[1.0, nan, 0.0]", "sensing.offset_n"),

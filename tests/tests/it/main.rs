@@ -12,6 +12,7 @@ mod graph;
 mod hardware;
 mod hostile;
 mod interrupt;
+mod located;
 mod netft;
 mod records;
 mod registration_sim;

@@ -95,11 +95,11 @@ fn a_simulator_trial_reads_back_typed_and_its_mcap_matches_its_csvs() {
     assert!(waypoints.windows(2).all(|w| w[0].t_s <= w[1].t_s));
     // A record of another version is refused by name.
     let original = read(dir, "summary.json");
-    let other = original.replace("\"schema_version\": 1", "\"schema_version\": 7");
+    let other = original.replace("\"schema_version\": 2", "\"schema_version\": 7");
     std::fs::write(dir.join("summary.json"), other).unwrap();
     let e = records::read_trial(dir).unwrap_err().to_string();
     assert!(
-        e.contains("schema version 7") && e.contains("reads version 1"),
+        e.contains("schema version 7") && e.contains("reads version 2"),
         "{e}"
     );
     std::fs::write(dir.join("summary.json"), original).unwrap();
@@ -141,12 +141,12 @@ fn merge_refuses_trials_of_mixed_record_versions() {
     let typed: records::TrialRecord =
         records::read_json(&sweep.path().join("b-farthest/trial-000/summary.json")).unwrap();
     assert_eq!(typed.status, Status::Ok);
-    // One trial written by a future seebelow (version 2): merge names both versions.
+    // One trial written by a future seebelow (version 3): merge names both versions.
     let trial = sweep.path().join("b-farthest/trial-001/summary.json");
     let text = std::fs::read_to_string(&trial).unwrap();
     std::fs::write(
         &trial,
-        text.replace("\"schema_version\": 1", "\"schema_version\": 2"),
+        text.replace("\"schema_version\": 2", "\"schema_version\": 3"),
     )
     .unwrap();
     let out = merge(&[sweep.path()]);
@@ -154,8 +154,8 @@ fn merge_refuses_trials_of_mixed_record_versions() {
     assert!(!out.status.success());
     assert!(
         err.contains("different record schema versions")
-            && err.contains("version 1")
             && err.contains("version 2")
+            && err.contains("version 3")
             && err.contains("trial-001"),
         "{err}"
     );

@@ -30,7 +30,6 @@ fn run_registration(extra: &[&str]) -> tempfile::TempDir {
     let mut set = vec![
         "strategy.plugin=mock-strategy",
         "reconstructor.plugin=mock-reconstructor",
-        "evaluation.offset_correction_m=0.0",
         "sampler.plugin=mock-sampler",
         "experiment.palpations=3",
     ];

@@ -194,7 +194,6 @@ mod recording {
                 "recorder.rerun=true",
                 "recorder.plots=false",
                 "experiment.palpations=2",
-                "evaluation.offset_correction_m=0",
             ],
             out.path(),
         )

@@ -133,6 +133,12 @@ impl FileSink {
                 x_m: w.p.x,
                 y_m: w.p.y,
                 z_m: w.p.z,
+                tip_x_m: w.contact.tip.x,
+                tip_y_m: w.contact.tip.y,
+                tip_z_m: w.contact.tip.z,
+                fx_n: w.contact.force.x,
+                fy_n: w.contact.force.y,
+                fz_n: w.contact.force.z,
             })
             .collect();
         self.append_rows("waypoints.csv", &waypoints)?;
@@ -242,6 +248,9 @@ impl Sink for FileSink {
                 estimate,
                 history,
             } => self.estimate(*palpations, estimate, *history),
+            Record::Location(location) => {
+                self.write_file("location.json", &records::json_file(location))
+            }
             Record::Summary(summary) => {
                 self.write_file("summary.json", &records::json_file(summary))
             }

@@ -308,11 +308,12 @@ enum Topic {
     Waypoints,
     Estimate,
     ReconstructionPoints,
+    TipPoints,
     Surfaces,
 }
 
 impl Topic {
-    const ALL: [Topic; 8] = [
+    const ALL: [Topic; 9] = [
         Topic::Scan,
         Topic::Grid,
         Topic::TipPose,
@@ -320,6 +321,7 @@ impl Topic {
         Topic::Waypoints,
         Topic::Estimate,
         Topic::ReconstructionPoints,
+        Topic::TipPoints,
         Topic::Surfaces,
     ];
 
@@ -332,15 +334,18 @@ impl Topic {
             Topic::Waypoints => "/waypoints",
             Topic::Estimate => "/estimate",
             Topic::ReconstructionPoints => "/reconstruction_points",
+            Topic::TipPoints => "/reconstruction_tip_points",
             Topic::Surfaces => "/surfaces",
         }
     }
 
     fn schema(self) -> (&'static str, Vec<u8>) {
         match self {
-            Topic::Scan | Topic::Grid | Topic::Estimate | Topic::ReconstructionPoints => {
-                ("foxglove.PointCloud", schema_of::<PointCloud>())
-            }
+            Topic::Scan
+            | Topic::Grid
+            | Topic::Estimate
+            | Topic::ReconstructionPoints
+            | Topic::TipPoints => ("foxglove.PointCloud", schema_of::<PointCloud>()),
             Topic::TipPose | Topic::Waypoints => {
                 ("foxglove.PoseInFrame", schema_of::<PoseInFrame>())
             }
@@ -453,7 +458,7 @@ impl McapSink {
         let color = match surface {
             Surface::GroundTruth => (0.94, 0.63, 0.12, 0.6),
             Surface::Reconstruction => (0.16, 0.7, 0.35, 1.0),
-            Surface::ReconstructionCorrected => (0.12, 0.59, 0.63, 1.0),
+            Surface::TipCentre => (0.12, 0.59, 0.63, 1.0),
             Surface::SurfaceMesh | Surface::RoiMesh => (0.78, 0.67, 0.59, 0.35),
         };
         let t = self.now_ns;
@@ -488,6 +493,7 @@ impl Sink for McapSink {
                 let topic = match c {
                     Cloud::Scan => Topic::Scan,
                     Cloud::ReconstructionPoints => Topic::ReconstructionPoints,
+                    Cloud::TipPoints => Topic::TipPoints,
                 };
                 let t = self.now_ns;
                 self.write(
@@ -522,7 +528,7 @@ impl Sink for McapSink {
                 self.write(Topic::Estimate, t, &c)
             }
             Record::Mesh { surface, mesh } => self.mesh(*surface, mesh),
-            Record::Event(_) | Record::Summary(_) => Ok(()),
+            Record::Event(_) | Record::Summary(_) | Record::Location(_) => Ok(()),
         }
     }
 

@@ -37,8 +37,10 @@ pub mod rerun;
 pub enum Cloud {
     /// The depth camera's scan.
     Scan,
-    /// The points handed to the reconstructor.
+    /// The located points: the reconstruction's input.
     ReconstructionPoints,
+    /// The hits' raw tip centres.
+    TipPoints,
 }
 
 /// A mesh the trial produces.
@@ -52,8 +54,8 @@ pub enum Surface {
     RoiMesh,
     /// The reconstructed tumor surface.
     Reconstruction,
-    /// The offset-corrected reconstruction (`[evaluation] offset_correction_m`).
-    ReconstructionCorrected,
+    /// The surface through the raw tip centres.
+    TipCentre,
 }
 
 impl Cloud {
@@ -62,6 +64,7 @@ impl Cloud {
         match self {
             Cloud::Scan => "scan",
             Cloud::ReconstructionPoints => "reconstruction_points",
+            Cloud::TipPoints => "reconstruction_tip_points",
         }
     }
 }
@@ -74,7 +77,7 @@ impl Surface {
             Surface::SurfaceMesh => "surface_mesh",
             Surface::RoiMesh => "roi_mesh",
             Surface::Reconstruction => "reconstruction",
-            Surface::ReconstructionCorrected => "reconstruction_corrected",
+            Surface::TipCentre => "reconstruction_tip",
         }
     }
 }
@@ -120,6 +123,8 @@ pub enum Record {
         /// false for the final one.
         history: bool,
     },
+    /// What the locator fitted and did (`location.json`).
+    Location(Box<crate::locate::LocationRecord>),
     /// How the trial ended: the last record.
     Summary(Box<TrialRecord>),
 }

@@ -17,7 +17,7 @@
 //! * `world/estimate`: the grid cells coloured by the sampler's p_tumor (blue 0 … red 1), at
 //!   every estimate the recorder gets (after every palpation with
 //!   `estimate_every_palpation = true`, else only the final one);
-//! * `world/reconstruction_points`, `world/reconstruction`, `world/reconstruction_corrected`:
+//! * `world/reconstruction_points`, `world/reconstruction`, `world/reconstruction_tip`:
 //!   the reconstructor's input points and output meshes (a mesh without triangles is logged as
 //!   points);
 //! * `plots/stiffness_n_per_m`, `plots/max_force_n`: per-palpation scalars (N/m, N);
@@ -260,6 +260,7 @@ impl Sink for RerunSink {
                     Cloud::ReconstructionPoints => {
                         (Color::from_rgb(40, 180, 90), self.spacing_m * 0.2)
                     }
+                    Cloud::TipPoints => (Color::from_rgb(30, 150, 160), self.spacing_m * 0.2),
                 };
                 self.at(self.palpations, self.sim_time_s);
                 self.log(
@@ -273,7 +274,7 @@ impl Sink for RerunSink {
                 let color = match surface {
                     Surface::GroundTruth => Color::from_unmultiplied_rgba(240, 160, 30, 160),
                     Surface::Reconstruction => Color::from_rgb(40, 180, 90),
-                    Surface::ReconstructionCorrected => Color::from_rgb(30, 150, 160),
+                    Surface::TipCentre => Color::from_rgb(30, 150, 160),
                     Surface::SurfaceMesh | Surface::RoiMesh => {
                         Color::from_unmultiplied_rgba(200, 170, 150, 90)
                     }
@@ -288,6 +289,7 @@ impl Sink for RerunSink {
                 estimate,
                 history,
             } => self.estimate(*palpations, estimate, *history),
+            Record::Location(_) => Ok(()),
             Record::Summary(v) => {
                 self.at(self.palpations, self.sim_time_s);
                 let text = serde_json::to_string_pretty(v).unwrap_or_default();

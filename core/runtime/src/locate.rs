@@ -1,0 +1,369 @@
+//! Locating the tumor under the tip (`[location]`): every hit's measured contacts (the
+//! contour-following waypoints, or the deepest point of a discrete probe) moved from the tip
+//! centre down to the rigid surface it presses on, using only what the trial measured.
+//!
+//! Per hit, the loading curve (travel along the cell's normal against the force along it, from
+//! the runtime's own ticks) is fitted by the densifying-layer law ([`seebelow_control::tissue`]):
+//! capacity `A` and half force `B`; the trial's `B` is the median over its hits' good fits
+//! (it depends on the tissue and the tip, not on the thickness). At each contact, with the
+//! undeformed skin under the tip from the registered grid (point and normal, bilinear over
+//! the cell corners): indentation `δ = (skin − tip)·n + a`, force `F = f·n`; the column's
+//! capacity is `A = δ·(B + F)/F`, the tissue left under the tip `A/ε_m − δ`, and the located
+//! point `tip − (a + A/ε_m − δ)·n`. `ε_m`
+//! (`compressible_fraction`) is measured once by `seebelow calibrate-tissue`. Units: SI.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use schemars::JsonSchema;
+use seebelow_control::tissue::{LoadingFit, fit_loading, median, residual_m};
+use seebelow_sdk::{Grid, GridCell, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::control::{Contact, PalpationReport};
+use crate::validate::{Invalid, Validate, positive_up_to, show};
+
+/// `[location]`: how the tumor surface is located under the tip.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct LocationSection {
+    /// Radius of the spherical tip (m): the probe's geometry.
+    pub tip_radius_m: f64,
+    /// ε_m: the fraction of the tissue's thickness that can compress at all, in (0, 1]
+    /// (`seebelow calibrate-tissue` measures it; 1 when not calibrated).
+    pub compressible_fraction: f64,
+    /// Smallest force of the loading-curve samples fitted (N).
+    pub fit_min_force_n: f64,
+    /// Smallest force along the normal at which a contact is located (N).
+    pub min_force_n: f64,
+    /// Largest root-mean-square residual of a loading-curve fit that is used (m): a curve the
+    /// law does not describe (a slip, a second contact) is left out.
+    pub max_fit_rms_m: f64,
+}
+
+impl Default for LocationSection {
+    fn default() -> Self {
+        Self {
+            tip_radius_m: 0.0025,
+            compressible_fraction: 1.0,
+            fit_min_force_n: 1.0,
+            min_force_n: 1.0,
+            max_fit_rms_m: 2e-4,
+        }
+    }
+}
+
+impl Validate for LocationSection {
+    fn validate(&self) -> Result<(), Invalid> {
+        positive_up_to("tip_radius_m", self.tip_radius_m, 0.05, "m")?;
+        if !(self.compressible_fraction > 0.0 && self.compressible_fraction <= 1.0) {
+            return Err(Invalid {
+                key: "compressible_fraction",
+                message: format!(
+                    "`compressible_fraction` = {} must be in (0, 1]",
+                    show(self.compressible_fraction)
+                ),
+            });
+        }
+        positive_up_to("fit_min_force_n", self.fit_min_force_n, 1000.0, "N")?;
+        positive_up_to("min_force_n", self.min_force_n, 1000.0, "N")?;
+        positive_up_to("max_fit_rms_m", self.max_fit_rms_m, 0.01, "m")
+    }
+}
+
+/// One hit: its loading-curve fit and the contacts to locate.
+#[derive(Clone, Debug)]
+pub struct Hit {
+    /// Palpation number.
+    pub palpation: u32,
+    /// The palpated cell.
+    pub cell: GridCell,
+    /// The loading curve's fit, when it stiffens.
+    pub fit: Option<LoadingFit>,
+    /// The contacts: the waypoints, or the deepest point of a discrete probe.
+    pub contacts: Vec<Contact>,
+    /// The contact at the loading curve's peak force.
+    pub peak: Option<Contact>,
+}
+
+impl Hit {
+    /// A hit's fit and contacts from its report.
+    pub fn of(
+        palpation: u32,
+        cell: &GridCell,
+        report: &PalpationReport,
+        sec: &LocationSection,
+    ) -> Self {
+        let n = cell.normal.na();
+        let along = |c: &Contact| {
+            let travel = (cell.point.na() - c.tip.na()).dot(&n);
+            (travel, c.force.na().dot(&n))
+        };
+        let curve: Vec<(f64, f64)> = report.loading.iter().map(along).collect();
+        // The final rise to the largest force: from the last sample below the fit's floor.
+        let peak = curve
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.1.is_finite())
+            .max_by(|a, b| a.1.1.total_cmp(&b.1.1))
+            .map(|(i, _)| i);
+        let fit = peak.and_then(|peak| {
+            let start = curve[..peak]
+                .iter()
+                .rposition(|p| p.1.is_nan() || p.1 < sec.fit_min_force_n)
+                .map_or(0, |i| i + 1);
+            let (s, f): (Vec<f64>, Vec<f64>) = curve[start..=peak].iter().copied().unzip();
+            fit_loading(&s, &f, sec.fit_min_force_n)
+        });
+        let peak = peak.map(|i| report.loading[i]);
+        let contacts = match report.waypoints.is_empty() {
+            false => report.waypoints.iter().map(|w| w.contact).collect(),
+            true => peak.into_iter().collect(),
+        };
+        Self {
+            palpation,
+            cell: *cell,
+            fit,
+            contacts,
+            peak,
+        }
+    }
+}
+
+/// The undeformed skin from the registered grid: bilinear in the plane frame over the valid
+/// corners of the cell a point lies over.
+pub struct Skin<'a> {
+    grid: &'a Grid,
+    origin: Vector3<f64>,
+    to_plane: UnitQuaternion<f64>,
+}
+
+impl<'a> Skin<'a> {
+    /// The grid's skin.
+    pub fn new(grid: &'a Grid) -> Self {
+        let frame = grid.info.frame;
+        Self {
+            grid,
+            origin: frame.position.na(),
+            to_plane: frame.orientation.na().inverse(),
+        }
+    }
+
+    /// The skin point and unit outward normal under `p` (base frame); `None` when no valid
+    /// cell is near.
+    pub fn at(&self, p: &Vector3<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let info = &self.grid.info;
+        if info.nu == 0 || info.nv == 0 || !(info.dx > 0.0 && info.dy > 0.0) {
+            return None;
+        }
+        let q = self.to_plane * (p - self.origin);
+        let clamp = |x: f64, n: u32| x.clamp(0.0, (n.max(1) - 1) as f64);
+        let (u, v) = (clamp(q.x / info.dx, info.nu), clamp(q.y / info.dy, info.nv));
+        let (u0, v0) = (u.floor() as u32, v.floor() as u32);
+        let (fu, fv) = (u - u0 as f64, v - v0 as f64);
+        let from_plane = self.to_plane.inverse();
+        let (mut h, mut nrm, mut w_sum) = (0.0, Vector3::zeros(), 0.0);
+        for (du, dv, w) in [
+            (0, 0, (1.0 - fu) * (1.0 - fv)),
+            (1, 0, fu * (1.0 - fv)),
+            (0, 1, (1.0 - fu) * fv),
+            (1, 1, fu * fv),
+        ] {
+            let Some(i) = info.index((u0 + du).min(info.nu - 1), (v0 + dv).min(info.nv - 1)) else {
+                continue;
+            };
+            let Some(c) = self.grid.cells.get(i as usize).filter(|c| c.valid != 0) else {
+                continue;
+            };
+            let w = w + 1e-9;
+            h += w * (self.to_plane * (c.point.na() - self.origin)).z;
+            nrm += w * c.normal.na();
+            w_sum += w;
+        }
+        if w_sum <= 0.0 {
+            return None;
+        }
+        let point = self.origin + from_plane * Vector3::new(q.x, q.y, h / w_sum);
+        let normal = nrm.try_normalize(1e-12)?;
+        Some((point, normal))
+    }
+}
+
+/// `location.json`: what the locator fitted and did.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LocationRecord {
+    /// [`crate::records::SCHEMA_VERSION`].
+    #[serde(default)]
+    pub schema_version: u32,
+    /// The `[location]` it ran with.
+    pub section: Option<LocationSection>,
+    /// Each hit's loading-curve fit (`null` where the curve did not stiffen).
+    pub hits: Vec<HitFit>,
+    /// The half force B used for every contact: the median over the hits' good fits (N;
+    /// `null` without any: nothing located).
+    pub half_force_n: Option<f64>,
+    /// Hits whose fit went into it.
+    pub fits_used: usize,
+    /// Contacts handed in.
+    pub contacts: usize,
+    /// Contacts located.
+    pub located: usize,
+    /// Contacts left out for a force below `min_force_n` (or not valid).
+    pub low_force: usize,
+    /// Contacts left out for lying above the skin or off the grid.
+    pub off_skin: usize,
+    /// Mean tissue left under the tip over the located contacts (m).
+    pub mean_residual_m: f64,
+}
+
+/// One hit's fit, as recorded.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct HitFit {
+    /// Palpation number.
+    pub palpation: u32,
+    /// Cell (linear index is not kept here: u, v).
+    pub u: u32,
+    /// Cell row.
+    pub v: u32,
+    /// The fit.
+    pub fit: Option<LoadingFit>,
+    /// At the hit's peak force, located like every contact (`null` when it could not be):
+    /// the indentation from the skin (m), the force (N) and the capacity `A` (m).
+    pub peak: Option<Peak>,
+}
+
+/// One contact as the locator saw it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Peak {
+    /// Indentation from the undeformed skin, tip radius included (m).
+    pub indentation_m: f64,
+    /// Force along the skin normal (N).
+    pub force_n: f64,
+    /// Capacity `A` solved from the two and the half-force relation (m).
+    pub capacity_m: f64,
+    /// Tissue left under the tip, `A/ε_m − δ` (m).
+    pub residual_m: f64,
+}
+
+/// The located points and what was done.
+pub struct Location {
+    /// Points on the estimated rigid surface (m).
+    pub points: Vec<Vec3>,
+    /// The record.
+    pub record: LocationRecord,
+}
+
+/// Why a contact was not located.
+enum Skip {
+    LowForce,
+    OffSkin,
+}
+
+/// A contact's indentation from the undeformed skin, tip radius included (m), and its force
+/// along the skin normal (N).
+fn indentation(skin: &Skin, sec: &LocationSection, c: &Contact) -> Result<(f64, f64), Skip> {
+    let tip = c.tip.na();
+    let (surface, n) = skin.at(&tip).ok_or(Skip::OffSkin)?;
+    let force = c.force.na().dot(&n);
+    if force.is_nan() || force < sec.min_force_n {
+        return Err(Skip::LowForce);
+    }
+    let delta = (surface - tip).dot(&n) + sec.tip_radius_m;
+    if !(delta > 0.0 && delta.is_finite() && tip.iter().all(|x| x.is_finite())) {
+        return Err(Skip::OffSkin);
+    }
+    Ok((delta, force))
+}
+
+/// One contact located: the point on the rigid surface under it and what led there.
+fn seen(
+    skin: &Skin,
+    half_force_n: f64,
+    sec: &LocationSection,
+    c: &Contact,
+) -> Result<(Vector3<f64>, Peak), Skip> {
+    let (delta, force) = indentation(skin, sec, c)?;
+    let n = skin.at(&c.tip.na()).ok_or(Skip::OffSkin)?.1;
+    let tip = c.tip.na();
+    let a = delta * (half_force_n + force) / force;
+    let residual = residual_m(delta, force, half_force_n, sec.compressible_fraction)
+        .ok_or(Skip::OffSkin)?
+        .max(0.0);
+    let peak = Peak {
+        indentation_m: delta,
+        force_n: force,
+        capacity_m: a,
+        residual_m: residual,
+    };
+    Ok((tip - n * (sec.tip_radius_m + residual), peak))
+}
+
+/// Locates every hit's contacts on the rigid surface under them.
+pub fn locate(hits: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
+    let skin = Skin::new(grid);
+    let good = |h: &Hit| h.fit.filter(|f| f.rms_m <= sec.max_fit_rms_m);
+    let fits_used = hits.iter().filter_map(good).count();
+    let half_force_n = median(hits.iter().filter_map(good).map(|f| f.half_force_n));
+    let mut record = LocationRecord {
+        schema_version: crate::records::SCHEMA_VERSION,
+        section: Some(sec.clone()),
+        hits: hits
+            .iter()
+            .map(|h| HitFit {
+                palpation: h.palpation,
+                u: h.cell.u,
+                v: h.cell.v,
+                fit: h.fit,
+                peak: None,
+            })
+            .collect(),
+        half_force_n,
+        fits_used,
+        ..Default::default()
+    };
+    let mut points = Vec::new();
+    let mut residual_sum = 0.0;
+    if let Some(b) = half_force_n {
+        for (h, r) in hits.iter().zip(&mut record.hits) {
+            r.peak = h
+                .peak
+                .and_then(|c| seen(&skin, b, sec, &c).ok())
+                .map(|s| s.1);
+        }
+    }
+    for c in hits.iter().flat_map(|h| &h.contacts) {
+        record.contacts += 1;
+        let Some(b) = half_force_n else { continue };
+        match seen(&skin, b, sec, c) {
+            Ok((point, peak)) => {
+                residual_sum += peak.residual_m;
+                points.push(Vec3::from(point));
+            }
+            Err(Skip::LowForce) => record.low_force += 1,
+            Err(Skip::OffSkin) => record.off_skin += 1,
+        }
+    }
+    record.located = points.len();
+    if record.located > 0 {
+        record.mean_residual_m = residual_sum / record.located as f64;
+    }
+    Location { points, record }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn skin_is_interpolated_on_a_tilted_plane() {
+        // A flat grid, then a point 3 mm below it between cells.
+        let grid = Grid::flat(5, 5, 0.002, |_, _| true);
+        let skin = Skin::new(&grid);
+        let (p, n) = skin.at(&Vector3::new(0.0031, 0.0047, -0.003)).unwrap();
+        assert!(
+            (p - Vector3::new(0.0031, 0.0047, 0.0)).norm() < 1e-12,
+            "{p}"
+        );
+        assert!((n - Vector3::z()).norm() < 1e-12);
+        let none = Grid::flat(5, 5, 0.002, |_, _| false);
+        assert!(Skin::new(&none).at(&Vector3::zeros()).is_none());
+    }
+}

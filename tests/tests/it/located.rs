@@ -1,0 +1,138 @@
+//! The located reconstruction on the simulator: the hits' contacts moved from the tip centre
+//! down to the rigid surface, scored against the hemisphere's analytic geometry, and the
+//! tissue calibration on the flat reference phantom against the simulator's strain limit.
+
+use std::collections::HashSet;
+
+use seebelow_geometry::io::{read_mesh_ply, read_point_cloud_ply};
+use seebelow_integration::*;
+use seebelow_runtime::experiment::RunOptions;
+use seebelow_runtime::locate::LocationRecord;
+use seebelow_runtime::records::{self, TrialRecord};
+
+/// The default hemisphere: radius 10 mm on the muscle, whose top lies 4 + 15 mm below the
+/// skin's top at base (0.5, 0, 0).
+const CENTRE: [f64; 3] = [0.5, 0.0, -0.019];
+const RADIUS: f64 = 0.010;
+
+fn radial(p: &seebelow_sdk::Vec3) -> f64 {
+    ((p.x - CENTRE[0]).powi(2) + (p.y - CENTRE[1]).powi(2)).sqrt()
+}
+
+fn from_centre(p: &seebelow_sdk::Vec3) -> f64 {
+    (radial(p).powi(2) + (p.z - CENTRE[2]).powi(2)).sqrt()
+}
+
+#[test]
+fn located_hemisphere_sits_on_the_tumor_not_above_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let set = ["experiment.palpations=20", "recorder.plots=false"];
+    run_into("configs/sim-hemisphere.toml", &set, dir.path()).unwrap();
+    let trial = dir.path().join("trial-000");
+    let trial = if trial.is_dir() {
+        trial
+    } else {
+        dir.path().to_path_buf()
+    };
+    assert_parseable(&trial);
+    let summary: TrialRecord = records::read_trial(&trial).unwrap();
+    let located = summary.evaluation.expect("located scores");
+    let tip = summary.evaluation_tip.expect("tip-centre scores");
+    eprintln!("located {:?}\ntip {:?}", located.world, tip.world);
+    // The tip centres ride ≈ 5 mm above the tumor: almost nothing within 3 mm of it.
+    assert!(tip.world.fscore < 0.3, "{:?}", tip.world);
+    assert!(located.world.fscore > 0.6, "{:?}", located.world);
+    assert!(located.world.fscore > tip.world.fscore + 0.4);
+    assert!(located.world.precision > 0.85, "{:?}", located.world);
+    assert!(located.world.centroid_error_m < tip.world.centroid_error_m);
+
+    let location: LocationRecord = records::read_json(&trial.join("location.json")).unwrap();
+    let b = location.half_force_n.expect("a half force");
+    assert!(b > 0.1 && b < 10.0, "{b}");
+    assert_eq!(
+        location.located,
+        location.contacts - location.low_force - location.off_skin
+    );
+
+    // Every located point lies on the rigid surface under its contact: near the apex (tip
+    // within 3 mm of the axis) within 1 mm of the analytic sphere, and every one below the
+    // skin and above the rigid base plate.
+    let points = read_point_cloud_ply(trial.join("reconstruction_points.ply"))
+        .unwrap()
+        .points;
+    assert_eq!(points.len(), location.located);
+    let apex: Vec<f64> = points
+        .iter()
+        .filter(|p| radial(p) < 0.003)
+        .map(|p| from_centre(p) - RADIUS)
+        .collect();
+    assert!(apex.len() > 10, "{} apex points", apex.len());
+    for e in &apex {
+        assert!(
+            e.abs() < 0.001,
+            "apex point {:.2} mm off the sphere",
+            e * 1e3
+        );
+    }
+    for p in &points {
+        assert!(p.z < -0.004 && p.z > -0.029, "{p:?}");
+    }
+
+    // The located mesh is one height field over the grid plane: every face up (+z), no
+    // directed edge twice (consistently wound), no edge in more than two faces.
+    let mesh = read_mesh_ply(trial.join("reconstruction.ply")).unwrap();
+    assert!(
+        mesh.triangles.len() > 50,
+        "{} triangles",
+        mesh.triangles.len()
+    );
+    let v = |i: u32| mesh.vertices[i as usize].na();
+    let mut directed = HashSet::new();
+    let mut undirected = std::collections::HashMap::new();
+    let mut inverted = 0;
+    for t in &mesh.triangles {
+        let n = (v(t[1]) - v(t[0])).cross(&(v(t[2]) - v(t[0])));
+        inverted += usize::from(n.z <= 0.0);
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            assert!(
+                directed.insert((a, b)),
+                "edge {a}->{b} used twice the same way"
+            );
+            *undirected.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        }
+    }
+    assert_eq!(inverted, 0, "inverted faces");
+    assert!(undirected.values().all(|&c| c <= 2));
+}
+
+#[test]
+fn tissue_calibration_recovers_the_strain_limit() {
+    // The simulator's layers densify at strain 0.9 (`strain_limit`, docs/simulator.md): the
+    // reference phantom's inclusion lies 12 mm below the skin.
+    let dir = tempfile::tempdir().unwrap();
+    let exp = load(
+        "configs/calibrate-tissue-sim.toml",
+        &["experiment.palpations=5", "recorder.plots=false"],
+    )
+    .unwrap();
+    let opts = RunOptions {
+        out_dir: dir.path().to_path_buf(),
+        plugin_dirs: vec![artifacts()],
+        ..Default::default()
+    };
+    let found = seebelow_runtime::calibrate::calibrate_tissue(&exp, &opts, 0.012).unwrap();
+    eprintln!("{found:?}");
+    assert_eq!(found.probes, 5);
+    assert!(
+        (found.compressible_fraction - 0.9).abs() < 0.02,
+        "{found:?}"
+    );
+    assert!(
+        found
+            .toml_snippet("x")
+            .contains("compressible_fraction = 0.")
+    );
+    // A wrong depth is refused, not turned into a fraction above 1.
+    let wrong = seebelow_runtime::calibrate::calibrate_tissue(&exp, &opts, 0.005);
+    assert!(wrong.is_err());
+}
