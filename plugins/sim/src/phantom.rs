@@ -914,7 +914,17 @@ impl Phantom {
                 depth[k] = depth[k].min(d);
             }
         }
-        let depth = gaussian_blur(&depth, nx, ny, sigma / res);
+        // The blur spreads a tumor's influence past its rim; it must not let the tip sink into
+        // a rigid body, so the felt depth never exceeds the rigid surface under the tip (itself
+        // rounded by `RIGID_SIGMA`, so that walls and fillets stay finitely steep), through a C¹
+        // smooth minimum over `RIGID_BLEND`, which keeps the gradient continuous.
+        let blurred = gaussian_blur(&depth, nx, ny, sigma / res);
+        let rigid = gaussian_blur(&depth, nx, ny, (sigma.min(RIGID_SIGMA)) / res);
+        let depth: Vec<f64> = rigid
+            .iter()
+            .zip(&blurred)
+            .map(|(&raw, &b)| smooth_min(raw, b, RIGID_BLEND))
+            .collect();
         let mut values = vec![[0.0; 3]; nx * ny];
         for j in 0..ny {
             for i in 0..nx {
@@ -1093,6 +1103,28 @@ impl Phantom {
         }
         mesh
     }
+}
+
+/// Rounding of the rigid surface's own depth field (m): a 10 mm dome's apex sinks by
+/// σ²/R = 0.2 mm.
+const RIGID_SIGMA: f64 = 0.0015;
+
+/// Width over which the felt depth blends from the blurred depth into the rigid one (m).
+const RIGID_BLEND: f64 = 0.0002;
+
+/// A C¹ minimum of the rigid depth `a` and the blurred depth `b`: `b` where `b ≤ a`, `a + k/2`
+/// where `b ≥ a + k`, a quadratic blend between (so it equals both where they agree, as over a
+/// flat top, and exceeds the rigid depth by at most `k/2`).
+fn smooth_min(a: f64, b: f64, k: f64) -> f64 {
+    let x = b - a;
+    let over = if x <= 0.0 {
+        0.0
+    } else if x < k {
+        x * x / (2.0 * k)
+    } else {
+        x - 0.5 * k
+    };
+    b - over
 }
 
 /// Separable Gaussian blur with standard deviation `sigma` nodes, edges clamped.

@@ -116,7 +116,9 @@ fn force_is_continuous_in_position() {
     };
     let j1 = sweep(1e-4);
     let j2 = sweep(5e-5);
-    assert!(j1 < 0.5, "force jumps by {j1} N over 0.1 mm");
+    // Steep, not discontinuous: across the rim the tip meets the rigid wall under 4 mm of
+    // tissue (the rigid surface rounded by 1.5 mm), ≈ 0.65 N per 0.1 mm.
+    assert!(j1 < 1.0, "force jumps by {j1} N over 0.1 mm");
     // No discontinuity: halving the step roughly halves the largest change.
     assert!(j2 < 0.7 * j1, "jump {j2} N at 0.05 mm vs {j1} N at 0.1 mm");
 }
