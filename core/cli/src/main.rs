@@ -318,12 +318,7 @@ fn real_main() -> Result<()> {
             };
             let found = seebelow_runtime::calibrate::calibrate_sensor(&exp, &plugin_path, &plan)?;
             let snippet = found.toml_snippet(&config.display().to_string());
-            print!("{snippet}");
-            if let Some(out) = out {
-                std::fs::write(&out, &snippet)
-                    .with_context(|| format!("cannot write {}", out.display()))?;
-            }
-            Ok(())
+            emit_snippet(&snippet, out.as_deref())
         }
         Command::CalibrateTissue {
             exp:
@@ -347,12 +342,7 @@ fn real_main() -> Result<()> {
             let found =
                 seebelow_runtime::calibrate::calibrate_tissue(&exp, &opts, inclusion_depth_m)?;
             let snippet = found.toml_snippet(&config.display().to_string());
-            print!("{snippet}");
-            if let Some(out) = out {
-                std::fs::write(&out, &snippet)
-                    .with_context(|| format!("cannot write {}", out.display()))?;
-            }
-            Ok(())
+            emit_snippet(&snippet, out.as_deref())
         }
         Command::Plugins { path, defaults } => {
             let dirs = if path.is_empty() {
@@ -759,5 +749,14 @@ fn run(
         summary.wall_s,
         summary.dir.display()
     );
+    Ok(())
+}
+
+/// Prints a config snippet, and writes it to `out` too when given.
+fn emit_snippet(snippet: &str, out: Option<&Path>) -> Result<()> {
+    print!("{snippet}");
+    if let Some(out) = out {
+        std::fs::write(out, snippet).with_context(|| format!("cannot write {}", out.display()))?;
+    }
     Ok(())
 }

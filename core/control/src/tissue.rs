@@ -138,44 +138,43 @@ pub fn fit_loading(travel_m: &[f64], force_n: &[f64], min_force_n: f64) -> Optio
     })
 }
 
+/// The capacity `A = δ·(B + F)/F` (m) of a column at indentation `indentation_m` (from the
+/// undeformed skin, m) under force `force_n` (N), for half force `half_force_n` (N); `None`
+/// unless the three are positive and finite.
+pub fn capacity_m(indentation_m: f64, force_n: f64, half_force_n: f64) -> Option<f64> {
+    let ok = indentation_m > 0.0
+        && force_n > 0.0
+        && indentation_m.is_finite()
+        && force_n.is_finite()
+        && half_force_n > 0.0;
+    ok.then(|| indentation_m * (half_force_n + force_n) / force_n)
+}
+
 /// Tissue left between the tip and the rigid surface (m) at indentation `indentation_m` (from
 /// the undeformed skin, m) under force `force_n` (N), for half force `half_force_n` (N) and
-/// compressible fraction `compressible_fraction` (ε_m, in (0, 1]). `None` unless the force and
-/// indentation are positive and finite.
+/// compressible fraction `compressible_fraction` (ε_m, in (0, 1]): `A/ε_m − δ`. `None` unless
+/// the inputs are positive and finite.
 pub fn residual_m(
     indentation_m: f64,
     force_n: f64,
     half_force_n: f64,
     compressible_fraction: f64,
 ) -> Option<f64> {
-    let ok = indentation_m > 0.0
-        && force_n > 0.0
-        && indentation_m.is_finite()
-        && force_n.is_finite()
-        && half_force_n > 0.0
-        && compressible_fraction > 0.0;
-    ok.then(|| indentation_m * ((half_force_n + force_n) / (compressible_fraction * force_n) - 1.0))
+    let a = capacity_m(indentation_m, force_n, half_force_n)?;
+    (compressible_fraction > 0.0).then(|| a / compressible_fraction - indentation_m)
 }
 
 /// The indentation (m) at which a column pressed to `indentation_m` (m) by `force_n` (N)
-/// would carry `target_n` (N), for half force `half_force_n` (N); `None` unless the inputs are
-/// positive and finite.
+/// would carry `target_n` (N), for half force `half_force_n` (N): `A·f/(B + f)`; `None`
+/// unless the inputs are positive and finite.
 pub fn indentation_at(
     indentation_m: f64,
     force_n: f64,
     half_force_n: f64,
     target_n: f64,
 ) -> Option<f64> {
-    let ok = indentation_m > 0.0
-        && force_n > 0.0
-        && indentation_m.is_finite()
-        && force_n.is_finite()
-        && half_force_n > 0.0
-        && target_n > 0.0;
-    ok.then(|| {
-        let capacity = indentation_m * (half_force_n + force_n) / force_n;
-        capacity * target_n / (half_force_n + target_n)
-    })
+    let a = capacity_m(indentation_m, force_n, half_force_n)?;
+    (target_n > 0.0).then(|| a * target_n / (half_force_n + target_n))
 }
 
 /// The median of finite values; `None` for none.

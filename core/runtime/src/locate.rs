@@ -14,7 +14,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use schemars::JsonSchema;
-use seebelow_control::tissue::{LoadingFit, fit_loading, median, residual_m};
+use seebelow_control::tissue::{LoadingFit, capacity_m, fit_loading, median};
 use seebelow_sdk::{Grid, GridCell, Vec3};
 use serde::{Deserialize, Serialize};
 
@@ -257,9 +257,13 @@ enum Skip {
     OffSkin,
 }
 
-/// A contact's indentation from the undeformed skin, tip radius included (m), and its force
-/// along the skin normal (N).
-fn indentation(skin: &Skin, sec: &LocationSection, c: &Contact) -> Result<(f64, f64), Skip> {
+/// A contact's indentation from the undeformed skin, tip radius included (m), its force along
+/// the skin normal (N), and that normal.
+fn indentation(
+    skin: &Skin,
+    sec: &LocationSection,
+    c: &Contact,
+) -> Result<(f64, f64, Vector3<f64>), Skip> {
     let tip = c.tip.na();
     let (surface, n) = skin.at(&tip).ok_or(Skip::OffSkin)?;
     let force = c.force.na().dot(&n);
@@ -270,7 +274,7 @@ fn indentation(skin: &Skin, sec: &LocationSection, c: &Contact) -> Result<(f64, 
     if !(delta > 0.0 && delta.is_finite() && tip.iter().all(|x| x.is_finite())) {
         return Err(Skip::OffSkin);
     }
-    Ok((delta, force))
+    Ok((delta, force, n))
 }
 
 /// One contact located: the point on the rigid surface under it and what led there.
@@ -280,20 +284,16 @@ fn seen(
     sec: &LocationSection,
     c: &Contact,
 ) -> Result<(Vector3<f64>, Peak), Skip> {
-    let (delta, force) = indentation(skin, sec, c)?;
-    let n = skin.at(&c.tip.na()).ok_or(Skip::OffSkin)?.1;
-    let tip = c.tip.na();
-    let a = delta * (half_force_n + force) / force;
-    let residual = residual_m(delta, force, half_force_n, sec.compressible_fraction)
-        .ok_or(Skip::OffSkin)?
-        .max(0.0);
+    let (delta, force, n) = indentation(skin, sec, c)?;
+    let a = capacity_m(delta, force, half_force_n).ok_or(Skip::OffSkin)?;
+    let residual = (a / sec.compressible_fraction - delta).max(0.0);
     let peak = Peak {
         indentation_m: delta,
         force_n: force,
         capacity_m: a,
         residual_m: residual,
     };
-    Ok((tip - n * (sec.tip_radius_m + residual), peak))
+    Ok((c.tip.na() - n * (sec.tip_radius_m + residual), peak))
 }
 
 /// Locates every hit's contacts on the rigid surface under them.
