@@ -65,12 +65,24 @@ impl Instance {
             .world
             .filter(|w| Arc::ptr_eq(&w.0.lib, &lib))
             .map_or(std::ptr::null_mut(), |w| w.0.ptr);
+        let table = toml::from_str::<toml::Table>(config).map_err(|e| CallError {
+            plugin: info.name.clone(),
+            role: info.role,
+            call: "create",
+            failure: Failure::Plugin(ErrorKind::Config),
+            message: format!("the config is not a TOML table: {}", e.message().trim()),
+            key: None,
+        })?;
+        // The host owns the flat entries (and the text they view) until `create` returns.
+        let flat = flatten_config(&table);
+        let entries = config_entries(&flat);
         let ctx = CreateContext {
             seed: spec.seed,
             trial: spec.trial,
             run_dir: AbiStr::new(spec.run_dir),
             world,
             safety: spec.safety,
+            config: AbiSlice::new(&entries),
         };
         let mut ptr: *mut c_void = std::ptr::null_mut();
         // SAFETY: config and ctx outlive the call; `ptr` is a valid out pointer.
@@ -155,6 +167,81 @@ impl Instance {
         // descriptor of that role points to that role's table (the SDK's export builds both).
         Ok(unsafe { *(self.descriptor.vtable as *const V) })
     }
+}
+
+/// One value of a plugin's config table, flattened (what [`CreateContext::config`] views).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlatEntry {
+    /// The dotted key: nested tables as `a.b`, array elements as `key.0`, `key.1` …
+    pub key: String,
+    /// The value.
+    pub value: FlatValue,
+}
+
+/// A flattened config value.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FlatValue {
+    /// A boolean.
+    Bool(bool),
+    /// An integer.
+    Int(i64),
+    /// A floating-point number.
+    Float(f64),
+    /// A string, or a TOML date-time as its TOML text.
+    String(String),
+}
+
+/// Flattens a config table into typed values with dotted keys, in the table's order; empty
+/// arrays and tables give no entry.
+pub fn flatten_config(table: &toml::Table) -> Vec<FlatEntry> {
+    fn walk(key: String, value: &toml::Value, out: &mut Vec<FlatEntry>) {
+        let value = match value {
+            toml::Value::Boolean(b) => FlatValue::Bool(*b),
+            toml::Value::Integer(i) => FlatValue::Int(*i),
+            toml::Value::Float(f) => FlatValue::Float(*f),
+            toml::Value::String(s) => FlatValue::String(s.clone()),
+            toml::Value::Datetime(d) => FlatValue::String(d.to_string()),
+            toml::Value::Array(items) => {
+                for (i, item) in items.iter().enumerate() {
+                    walk(format!("{key}.{i}"), item, out);
+                }
+                return;
+            }
+            toml::Value::Table(table) => {
+                for (k, v) in table {
+                    walk(format!("{key}.{k}"), v, out);
+                }
+                return;
+            }
+        };
+        out.push(FlatEntry { key, value });
+    }
+    let mut out = Vec::new();
+    for (k, v) in table {
+        walk(k.clone(), v, &mut out);
+    }
+    out
+}
+
+/// The ABI views of flattened entries; they borrow from `flat`.
+pub fn config_entries(flat: &[FlatEntry]) -> Vec<ConfigEntry> {
+    flat.iter()
+        .map(|e| {
+            let (kind, int_value, float_value, string_value) = match &e.value {
+                FlatValue::Bool(b) => (config_type::BOOL, i64::from(*b), 0.0, AbiStr::EMPTY),
+                FlatValue::Int(i) => (config_type::INT, *i, *i as f64, AbiStr::EMPTY),
+                FlatValue::Float(f) => (config_type::FLOAT, 0, *f, AbiStr::EMPTY),
+                FlatValue::String(s) => (config_type::STRING, 0, 0.0, AbiStr::new(s)),
+            };
+            ConfigEntry {
+                key: AbiStr::new(&e.key),
+                kind,
+                int_value,
+                float_value,
+                string_value,
+            }
+        })
+        .collect()
 }
 
 /// A call error for an inconsistent value returned by `plugin`.
@@ -595,6 +682,92 @@ mod tests {
         assert_eq!(
             err.to_string(),
             "plugin `odd-strategy` (palpation strategy) failed in `step`: returned an invalid value: unknown strategy status code 99"
+        );
+    }
+
+    #[test]
+    fn a_config_table_flattens_to_dotted_typed_entries() {
+        let table: toml::Table = toml::from_str(
+            r#"
+stride = 3
+name = "sweep"
+fast = true
+spacing_m = 0.002
+cells = [4, 9]
+when = 1979-05-27T07:32:00Z
+empty = []
+[probe]
+force_threshold_n = 1.5
+[probe.limits]
+depths_m = [0.01, 0.02]
+[[layers]]
+kind = "skin"
+"#,
+        )
+        .unwrap();
+        let mut flat = flatten_config(&table);
+        flat.sort_by(|a, b| a.key.cmp(&b.key));
+        let s = |v: &str| FlatValue::String(v.to_string());
+        let expected = [
+            ("cells.0", FlatValue::Int(4)),
+            ("cells.1", FlatValue::Int(9)),
+            ("fast", FlatValue::Bool(true)),
+            ("layers.0.kind", s("skin")),
+            ("name", s("sweep")),
+            ("probe.force_threshold_n", FlatValue::Float(1.5)),
+            ("probe.limits.depths_m.0", FlatValue::Float(0.01)),
+            ("probe.limits.depths_m.1", FlatValue::Float(0.02)),
+            ("spacing_m", FlatValue::Float(0.002)),
+            ("stride", FlatValue::Int(3)),
+            ("when", s("1979-05-27T07:32:00Z")),
+        ];
+        let got: Vec<(&str, FlatValue)> = flat
+            .iter()
+            .map(|e| (e.key.as_str(), e.value.clone()))
+            .collect();
+        assert_eq!(got, expected.map(|(k, v)| (k, v)).to_vec());
+    }
+
+    #[test]
+    fn config_entries_carry_type_codes_and_values() {
+        let flat = [
+            FlatEntry {
+                key: "on".into(),
+                value: FlatValue::Bool(true),
+            },
+            FlatEntry {
+                key: "n".into(),
+                value: FlatValue::Int(-7),
+            },
+            FlatEntry {
+                key: "x".into(),
+                value: FlatValue::Float(0.25),
+            },
+            FlatEntry {
+                key: "s".into(),
+                value: FlatValue::String("hé".into()),
+            },
+        ];
+        let entries = config_entries(&flat);
+        // SAFETY: `flat`, which the views borrow, outlives the reads.
+        let read = |e: &ConfigEntry| unsafe {
+            (
+                e.key.as_str().into_owned(),
+                e.kind,
+                e.int_value,
+                e.float_value,
+                e.string_value.as_str().into_owned(),
+            )
+        };
+        let got: Vec<_> = entries.iter().map(read).collect();
+        assert_eq!(
+            got,
+            [
+                ("on".to_string(), 1, 1, 0.0, String::new()),
+                ("n".to_string(), 2, -7, -7.0, String::new()),
+                ("x".to_string(), 3, 0, 0.25, String::new()),
+                ("s".to_string(), 4, 0, 0.0, "hé".to_string()),
+            ]
         );
     }
 

@@ -46,7 +46,10 @@ use crate::types::*;
 /// samples and status; [`CommandMode::Impedance`] with [`Impedance`] in [`AbiRobotCommand`];
 /// [`RobotVtable::info`] ([`RobotInfo`]: rate, modes, simulated, blocking step);
 /// [`StrategyVtable::modes`]; [`SceneSourceVtable::frame`] ([`CloudFrame`]).
-pub const ABI_VERSION: u32 = 3;
+///
+/// Version 4 (C plugins): [`CreateContext::config`], the config table as flat typed
+/// [`ConfigEntry`]s; the C header `core/sdk/include/seebelow_plugin.h` mirrors this module.
+pub const ABI_VERSION: u32 = 4;
 /// Symbol of the version function.
 pub const ABI_VERSION_SYMBOL: &str = "seebelow_abi_version";
 /// Symbol of the library descriptor function.
@@ -311,6 +314,37 @@ pub struct HostApi {
     pub log: unsafe extern "C" fn(level: u32, target: AbiStr, message: AbiStr),
 }
 
+/// Type codes of [`ConfigEntry::kind`].
+pub mod config_type {
+    /// A boolean: [`super::ConfigEntry::int_value`] is 0 or 1.
+    pub const BOOL: u32 = 1;
+    /// An integer: [`super::ConfigEntry::int_value`], and the same value as a double in
+    /// [`super::ConfigEntry::float_value`].
+    pub const INT: u32 = 2;
+    /// A floating-point number: [`super::ConfigEntry::float_value`].
+    pub const FLOAT: u32 = 3;
+    /// A string (or a TOML date-time, as its TOML text): [`super::ConfigEntry::string_value`].
+    pub const STRING: u32 = 4;
+}
+
+/// One value of a plugin's config table, flattened: what a plugin written in C reads instead
+/// of the TOML text. Nested tables give dotted keys (`probe.force_threshold_n`), arrays one
+/// entry per element (`cells.0`, `cells.1` …); empty arrays and tables give no entry.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct ConfigEntry {
+    /// The dotted key, relative to the plugin's table.
+    pub key: AbiStr,
+    /// [`config_type`] code.
+    pub kind: u32,
+    /// The value of a bool (0 or 1) or an int; else 0.
+    pub int_value: i64,
+    /// The value of a float, or of an int as a double; else 0.
+    pub float_value: f64,
+    /// The value of a string; else empty.
+    pub string_value: AbiStr,
+}
+
 /// What `create` receives besides the config text.
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
@@ -326,6 +360,8 @@ pub struct CreateContext {
     pub world: *mut c_void,
     /// The trial's safety limits.
     pub safety: SafetyLimits,
+    /// The config table as flat typed entries (ABI 4), owned by the host for the call.
+    pub config: AbiSlice<ConfigEntry>,
 }
 
 /// Creates an instance from TOML config text; writes the opaque instance to `out`.
@@ -569,7 +605,9 @@ layout! {
     AbiStrategyStep => 248, 8;
     ErrorInfo => 40, 8;
     HostApi => 16, 8;
-    CreateContext => 64, 8;
+    ConfigEntry => 56, 8;
+    AbiSlice<ConfigEntry> => 16, 8;
+    CreateContext => 80, 8;
     PluginDescriptor => 112, 8;
     LibraryDescriptor => 72, 8;
     WorldVtable => 8, 8;
@@ -581,6 +619,9 @@ layout! {
     StrategyVtable => 32, 8;
     ReconstructorVtable => 8, 8;
 }
+
+#[cfg(test)]
+mod c_header;
 
 #[cfg(test)]
 mod tests {
