@@ -11,6 +11,7 @@ use seebelow_runtime::experiment::{self, Existing, Progress, RunOptions};
 use seebelow_runtime::loader::{self, Registry};
 use seebelow_runtime::{Experiment, config, sweep};
 
+mod new_plugin;
 mod train;
 
 /// Autonomous robotic palpation experiments.
@@ -143,9 +144,9 @@ enum Command {
     },
     /// List every plugin found.
     Plugins {
-        /// Directory to search instead of the defaults (repeatable).
-        #[arg(long = "path", value_name = "DIR")]
-        path: Vec<PathBuf>,
+        /// Extra plugin directory, searched before the defaults (repeatable).
+        #[arg(long = "plugin-path", value_name = "DIR")]
+        plugin_path: Vec<PathBuf>,
         /// Also print each plugin's default config.
         #[arg(long)]
         defaults: bool,
@@ -160,6 +161,29 @@ enum Command {
         /// Where to write summary.json and summary.md.
         #[arg(long)]
         out: PathBuf,
+    },
+    /// Create a plugin crate outside this repository: it builds, is listed by `plugins
+    /// --plugin-path DIR/target/release`, runs, and tests itself (conformance + a simulated run)
+    /// with no edits.
+    NewPlugin {
+        /// The plugin's name (what experiment files say): lower-case, digits and `-`.
+        name: String,
+        /// Its role (templates: sampler).
+        #[arg(long)]
+        role: String,
+        /// Where to create the crate (default: ./NAME); must be empty or missing.
+        #[arg(long)]
+        dir: Option<PathBuf>,
+        /// A seebelow checkout to take the SDK and test kit from (default: the one this
+        /// `seebelow` was built from).
+        #[arg(long, value_name = "DIR", conflicts_with = "git")]
+        seebelow_src: Option<PathBuf>,
+        /// Take the SDK and test kit from this git repository instead.
+        #[arg(long, value_name = "URL")]
+        git: Option<String>,
+        /// The git revision (commit, tag or branch) with `--git`.
+        #[arg(long, value_name = "REV", requires = "git")]
+        rev: Option<String>,
     },
     /// Print the JSON Schema of experiment files, or write the run directory's record schemas.
     Schema {
@@ -344,13 +368,13 @@ fn real_main() -> Result<()> {
             let snippet = found.toml_snippet(&config.display().to_string());
             emit_snippet(&snippet, out.as_deref())
         }
-        Command::Plugins { path, defaults } => {
-            let dirs = if path.is_empty() {
-                loader::default_dirs()
-            } else {
-                loader::check_dirs(&path)?;
-                path
-            };
+        Command::Plugins {
+            plugin_path,
+            defaults,
+        } => {
+            loader::check_dirs(&plugin_path)?;
+            let mut dirs = plugin_path;
+            dirs.extend(loader::default_dirs());
             let reg = Registry::scan(&dirs);
             let mut rows: Vec<_> = reg.plugins().collect();
             rows.sort_by(|a, b| (a.0.role, &a.0.name).cmp(&(b.0.role, &b.0.name)));
@@ -426,6 +450,43 @@ fn real_main() -> Result<()> {
             sweep::write_summary(&summary, &out)?;
             print!("{}", sweep::markdown(&summary));
             println!("\nsummary: {}", out.join("summary.md").display());
+            Ok(())
+        }
+        Command::NewPlugin {
+            name,
+            role,
+            dir,
+            seebelow_src,
+            git,
+            rev,
+        } => {
+            let source = match (seebelow_src, git) {
+                (Some(root), _) => {
+                    let root = std::path::absolute(&root)?;
+                    if !root.join("core/sdk/Cargo.toml").is_file() {
+                        anyhow::bail!(
+                            "{}: not a seebelow checkout (no core/sdk/Cargo.toml)",
+                            root.display()
+                        );
+                    }
+                    new_plugin::Source::Path(root)
+                }
+                (None, Some(url)) => new_plugin::Source::Git { url, rev },
+                (None, None) => new_plugin::Source::built_from().ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "the seebelow checkout this binary was built from is gone: pass --seebelow-src DIR or --git URL"
+                    )
+                })?,
+            };
+            let dir = dir.unwrap_or_else(|| PathBuf::from(&name));
+            let files = new_plugin::create(&name, &role, &dir, &source)?;
+            for f in &files {
+                println!("wrote {}", f.display());
+            }
+            println!(
+                "\nnext: cd {} && cargo build --release && seebelow plugins --plugin-path target/release",
+                dir.display()
+            );
             Ok(())
         }
         Command::Schema { records: None } => {

@@ -130,7 +130,7 @@ pub enum LoadError {
         message: String,
     },
     /// No plugin of that name and role was found.
-    #[error("{}", not_found_message(name, *role, available, skipped))]
+    #[error("{}", not_found_message(name, *role, available, skipped, searched))]
     NotFound {
         /// The name asked for.
         name: String,
@@ -140,6 +140,8 @@ pub enum LoadError {
         available: Vec<String>,
         /// Libraries that were skipped while scanning, with the reason.
         skipped: Vec<String>,
+        /// The directories searched, in order (empty for a library named by `library = …`).
+        searched: Vec<PathBuf>,
     },
     /// The plugin exists but plays another role.
     #[error("plugin `{name}` is a {actual} plugin, but [{}] needs a {expected} plugin", expected.table())]
@@ -186,7 +188,13 @@ pub enum LoadError {
     },
 }
 
-fn not_found_message(name: &str, role: Role, available: &[String], skipped: &[String]) -> String {
+fn not_found_message(
+    name: &str,
+    role: Role,
+    available: &[String],
+    skipped: &[String],
+    searched: &[PathBuf],
+) -> String {
     let mut s = format!("no {role} plugin named `{name}`");
     if available.is_empty() {
         s.push_str(&format!(
@@ -197,6 +205,14 @@ fn not_found_message(name: &str, role: Role, available: &[String], skipped: &[St
             "; available {role} plugins: {}",
             available.join(", ")
         ));
+    }
+    if !searched.is_empty() {
+        s.push_str("\n  searched, in order:");
+        for d in searched {
+            let note = if d.is_dir() { "" } else { " (missing)" };
+            s.push_str(&format!("\n    {}{note}", d.display()));
+        }
+        s.push_str("\n  (add a directory with --plugin-path DIR, [plugins] paths or $SEEBELOW_PLUGIN_PATH)");
     }
     for k in skipped {
         s.push_str(&format!("\n  skipped: {k}"));

@@ -393,7 +393,7 @@ pub fn default_dirs() -> Vec<PathBuf> {
     dirs
 }
 
-/// Checks that every directory named explicitly (`--plugin-path`, `plugins --path`) exists.
+/// Checks that every directory named explicitly (`--plugin-path`) exists.
 pub fn check_dirs(dirs: &[PathBuf]) -> Result<(), LoadError> {
     for dir in dirs {
         match std::fs::metadata(dir) {
@@ -422,6 +422,8 @@ pub struct Registry {
     pub libraries: Vec<Arc<Library>>,
     /// Libraries that could not be used, with the reason.
     pub skipped: Vec<String>,
+    /// The directories scanned, in order (missing ones included).
+    pub searched: Vec<PathBuf>,
 }
 
 /// A plugin role and name exported by more than one library file.
@@ -440,7 +442,10 @@ impl Registry {
     /// Each file is one library, even when it is a copy of another: copies are reported as
     /// duplicates rather than merged.
     pub fn scan(dirs: &[PathBuf]) -> Self {
-        let mut reg = Registry::default();
+        let mut reg = Registry {
+            searched: dirs.to_vec(),
+            ..Registry::default()
+        };
         let mut seen = std::collections::HashSet::new();
         for dir in dirs {
             let Ok(entries) = std::fs::read_dir(dir) else {
@@ -506,9 +511,9 @@ impl Registry {
     ) -> Result<(PluginInfo, Arc<Library>), LoadError> {
         if let Some(path) = library {
             let lib = load_library(path)?;
-            return pick(role, name, lib.plugins.iter().map(|p| (p, &lib)), &[]);
+            return pick(role, name, lib.plugins.iter().map(|p| (p, &lib)), &[], &[]);
         }
-        pick(role, name, self.plugins(), &self.skipped)
+        pick(role, name, self.plugins(), &self.skipped, &self.searched)
     }
 }
 
@@ -517,6 +522,7 @@ fn pick<'a>(
     name: &str,
     plugins: impl Iterator<Item = (&'a PluginInfo, &'a Arc<Library>)>,
     skipped: &[String],
+    searched: &[PathBuf],
 ) -> Result<(PluginInfo, Arc<Library>), LoadError> {
     let mut found: Option<(PluginInfo, Arc<Library>)> = None;
     let mut other_role = None;
@@ -562,6 +568,7 @@ fn pick<'a>(
                 role,
                 available,
                 skipped: skipped.to_vec(),
+                searched: searched.to_vec(),
             })
         }
     }

@@ -37,6 +37,9 @@ pub fn provenance(exp: &Experiment, resolved: &Resolved) -> Provenance {
                 .path
                 .file_name()
                 .map(|n| n.to_string_lossy().into_owned()),
+            library_path: std::path::absolute(&lib.path)
+                .ok()
+                .map(|p| p.display().to_string()),
             library_sha256: lib.sha256().to_string(),
             library_sdk_version: lib.sdk_version.clone(),
         })

@@ -124,6 +124,10 @@ impl Context {
     pub fn world<W: World>(&self) -> Option<Arc<W>> {
         self.world.clone()?.downcast::<W>().ok()
     }
+    /// A random generator seeded by [`Context::seed`]: the same seed gives the same stream.
+    pub fn rng(&self) -> crate::rng::SeededRng {
+        crate::rng::seeded(self.seed)
+    }
 }
 
 /// Longest plugin or library name, bytes.

@@ -117,7 +117,7 @@ fn a_truncated_library_is_skipped_by_name_by_plugins_and_check() {
     let bad = truncated_copy(&dir, 4096);
     let skipped = format!("{} is not a loadable library: truncated", bad.display());
 
-    let out = cli(&["plugins", "--path", dir.to_str().unwrap()]);
+    let out = cli(&["plugins", "--plugin-path", dir.to_str().unwrap()]);
     let (_, stderr) = text(&out);
     assert_eq!(
         out.status.code(),
@@ -178,9 +178,9 @@ fn a_plugin_exported_by_two_library_files_is_an_error_unless_the_library_is_name
 
     let out = cli(&[
         "plugins",
-        "--path",
+        "--plugin-path",
         dir.to_str().unwrap(),
-        "--path",
+        "--plugin-path",
         artifacts().to_str().unwrap(),
     ]);
     let (_, stderr) = text(&out);
@@ -235,7 +235,7 @@ fn a_missing_plugin_directory_is_an_error() {
         vec!["check", "configs/mock.toml", "--plugin-path", m],
         vec!["run", "configs/mock.toml", "--plugin-path", m, "--out", m],
         vec!["sweep", "configs/mock.toml", "--plugin-path", m, "--out", m],
-        vec!["plugins", "--path", m],
+        vec!["plugins", "--plugin-path", m],
     ] {
         let out = cli(&args);
         let (_, stderr) = text(&out);

@@ -101,6 +101,14 @@ fn a_missing_plugin_lists_what_is_available() {
         !err.contains("mock-robot"),
         "only samplers are listed: {err}"
     );
+    // The directories searched, the `--plugin-path` ones first.
+    let searched = err
+        .split_once("\n  searched, in order:\n")
+        .map(|(_, rest)| rest)
+        .unwrap_or_else(|| panic!("no searched directories: {err}"));
+    let first = searched.lines().next().unwrap_or_default().trim();
+    assert_eq!(first, artifacts().display().to_string(), "{err}");
+    assert!(err.contains("--plugin-path DIR"), "{err}");
 }
 
 #[test]

@@ -121,6 +121,10 @@ fn a_config_line_swaps_the_sampler_without_rebuilding_core() {
     assert_eq!(plugins.len(), 7, "{prov}");
     for p in plugins {
         let file = artifacts().join(p["library_file"].as_str().unwrap());
+        // The path recorded is the absolute path of that same file.
+        let path = std::path::PathBuf::from(p["library_path"].as_str().unwrap());
+        assert!(path.is_absolute(), "{p}");
+        assert_eq!(path.canonicalize().unwrap(), file.canonicalize().unwrap());
         let bytes = std::fs::read(&file).unwrap();
         let hex: String = sha2::Sha256::digest(&bytes)
             .iter()
@@ -132,7 +136,7 @@ fn a_config_line_swaps_the_sampler_without_rebuilding_core() {
 
 #[test]
 fn cli_lists_plugins_checks_and_runs_the_mock_graph() {
-    let out = cli(&["plugins", "--path", artifacts().to_str().unwrap()]);
+    let out = cli(&["plugins", "--plugin-path", artifacts().to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success());
     for (name, role) in [

@@ -16,7 +16,7 @@ fn text(out: &std::process::Output) -> (String, String) {
 fn rl_is_listed_with_its_default_weights() {
     let out = cli(&[
         "plugins",
-        "--path",
+        "--plugin-path",
         artifacts().to_str().unwrap(),
         "--defaults",
     ]);
