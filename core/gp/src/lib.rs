@@ -7,18 +7,21 @@
 //!   in log space, analytic gradients).
 //! * [`acquisition`]: normal pdf/cdf and the acquisition functions the sampler plugins share.
 //! * [`sampling`]: the sampler-side glue shared by the sampler plugins: observation tracking,
-//!   candidate sets, the GP config table and per-cell estimates (stiffness in N/m).
-//! * [`samplers`]: the sampler plugins' implementations (`random`, `bo-ei`, `bo-ucb`, `lse`,
-//!   `coverage`); the plugin crates re-export them and add the library exports.
+//!   candidate sets, the GP config table and per-cell estimates (stiffness in N/m), the
+//!   propose/observe/estimate skeleton ([`sampling::GpSamplerCore`]) and the config keys every
+//!   GP sampler shares ([`gp_sampler_config!`]). The samplers themselves (`random`, `bo-ei`,
+//!   `bo-ucb`, `lse`, `coverage`, and `rl` on `seebelow-learn`) are the plugin crates in
+//!   `plugins/<name>`.
+//! * [`fixtures`]: synthetic stiffness fields for the sampler crates' tests and benchmarks.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 pub mod acquisition;
 pub mod error;
 pub mod fit;
+pub mod fixtures;
 pub mod gp;
 pub mod kernel;
 pub mod linalg;
-pub mod samplers;
 pub mod sampling;
 
 pub use error::{GpError, GpResult};

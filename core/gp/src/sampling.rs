@@ -545,6 +545,21 @@ impl Surrogate {
         }
     }
 
+    /// The candidate cell of largest `score(mean, std, best)` on normalised stiffness (each
+    /// cell's posterior mean and std, the best observed value), ties broken by the larger
+    /// std: the choice of an acquisition function such as expected improvement.
+    pub fn argmax_normalised(&self, score: impl Fn(f64, f64, f64) -> f64) -> Option<u32> {
+        let (mean, var, best) = self.posterior_normalised();
+        let sigma: Vec<f64> = var.iter().map(|v| v.sqrt()).collect();
+        let scores: Vec<f64> = mean
+            .iter()
+            .zip(&sigma)
+            .map(|(m, sd)| score(*m, *sd, best))
+            .collect();
+        crate::acquisition::argmax_masked(&scores, &sigma, |i| self.tracker.is_candidate(i))
+            .map(|i| i as u32)
+    }
+
     /// Posterior mean and variance at every cell in normalised units, with the normalised
     /// best observed value (`−inf` before any observation).
     pub fn posterior_normalised(&self) -> (Vec<f64>, Vec<f64>, f64) {
@@ -689,4 +704,99 @@ impl GpSamplerCore {
             .random_candidate(&mut self.rng)
             .map_or(Proposal::Exhausted, Proposal::Cell))
     }
+}
+
+/// Defines a GP sampler's config struct: the sampler's own keys, then the keys every GP
+/// sampler shares (`stiffness_threshold`, `search_phase` and the `[gp]` table, [`GpConfig`]),
+/// with `#[serde(deny_unknown_fields, default)]`, a `Default` from the values given (the
+/// shared keys default to 325 N/m, `true` and [`GpConfig::default`]) and a `core(seed)`
+/// method that validates the shared keys and builds the [`GpSamplerCore`].
+///
+/// Every GP sampler names its `n_initial` (random palpations before its rule takes over) and
+/// its default first. One definition keeps the shared keys, their docs and their checks the
+/// same in every sampler crate; `#[serde(flatten)]` would do it without a macro but loses the
+/// position of a bad value (the host could no longer name its key). Used by
+/// `plugins/{bo-ei,bo-ucb,lse,coverage,rl}`:
+///
+/// ```text
+/// seebelow_gp::gp_sampler_config! {
+///     /// Config of the `bo-ucb` sampler.
+///     pub struct BoUcbConfig {
+///         /// Random palpations before UCB takes over. Default 1.
+///         n_initial: u32 = 1,
+///         /// Exploration weight β (UCB = μ + √β σ, normalised units). Default 4.
+///         pub beta: f64 = 4.0,
+///     }
+/// }
+/// ```
+#[macro_export]
+macro_rules! gp_sampler_config {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $(#[$n_meta:meta])*
+            n_initial: u32 = $n_initial:expr,
+            $(
+                $(#[$f_meta:meta])*
+                pub $field:ident: $ty:ty = $default:expr,
+            )*
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(
+            Clone,
+            Debug,
+            PartialEq,
+            ::seebelow_sdk::serde::Serialize,
+            ::seebelow_sdk::serde::Deserialize,
+        )]
+        #[serde(crate = "seebelow_sdk::serde", deny_unknown_fields, default)]
+        pub struct $name {
+            $(#[$n_meta])*
+            pub n_initial: u32,
+            $(
+                $(#[$f_meta])*
+                pub $field: $ty,
+            )*
+            /// Stiffness threshold k_thres between healthy tissue and tumor (N/m), for the
+            /// search phase and the estimates. Default 325.
+            pub stiffness_threshold: f64,
+            /// Until a reading exceeds the threshold, palpate the cell farthest from every
+            /// palpated cell and from the ROI border (greedy maximin search) instead of the
+            /// sampler's own rule, whose uncertainty term would otherwise favour the ROI's rim.
+            /// Default true.
+            pub search_phase: bool,
+            /// The GP model.
+            pub gp: $crate::sampling::GpConfig,
+        }
+
+        impl ::core::default::Default for $name {
+            fn default() -> Self {
+                Self {
+                    n_initial: $n_initial,
+                    $($field: $default,)*
+                    stiffness_threshold: $crate::sampling::DEFAULT_STIFFNESS_THRESHOLD,
+                    search_phase: true,
+                    gp: $crate::sampling::GpConfig::default(),
+                }
+            }
+        }
+
+        impl $name {
+            /// The GP skeleton these keys configure, seeded with `seed`; errors name the key
+            /// (`gp.length_scale`, `stiffness_threshold`, …).
+            pub fn core(
+                &self,
+                seed: u64,
+            ) -> ::seebelow_sdk::PluginResult<$crate::sampling::GpSamplerCore> {
+                $crate::sampling::GpSamplerCore::new(
+                    self.gp.clone(),
+                    self.stiffness_threshold,
+                    self.n_initial,
+                    self.search_phase,
+                    seed,
+                )
+            }
+        }
+    };
 }

@@ -93,6 +93,20 @@ pub struct PolicySpec {
     pub w2: Vec<f64>,
 }
 
+impl PolicySpec {
+    /// A linear policy (no hidden units) on the named features, one weight each.
+    pub fn linear(features: &[&str], linear: Vec<f64>) -> PolicySpec {
+        PolicySpec {
+            features: features.iter().map(|s| s.to_string()).collect(),
+            hidden: 0,
+            linear,
+            w1: Vec::new(),
+            b1: Vec::new(),
+            w2: Vec::new(),
+        }
+    }
+}
+
 /// A weights file: format tag, version, the policy and free-form metadata.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -18,6 +18,7 @@ pub mod export;
 pub mod fs;
 pub mod log;
 pub mod roles;
+pub mod testing;
 pub mod types;
 
 pub use error::{ErrorKind, PluginError, PluginResult};

@@ -18,3 +18,4 @@ mod records;
 mod registration_sim;
 mod rerun;
 mod rl;
+mod samplers;

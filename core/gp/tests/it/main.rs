@@ -1,5 +1,4 @@
 //! Integration tests of `gp`, one binary (one link step) with a module per topic.
 
 mod gp_correctness;
-mod sampler_inputs;
-mod samplers;
+mod sampling;

@@ -1,0 +1,174 @@
+//! The sampler skeleton shared by the GP sampler crates: the surrogate's refits and estimates,
+//! and the config keys every GP sampler shares (`gp_sampler_config!`), tested once here for
+//! all of them. Each sampler's own behaviour is tested in its crate (`plugins/<name>/tests`).
+
+use seebelow_gp::fixtures::DiscField;
+use seebelow_gp::sampling::{GpConfig, GpSamplerCore, Surrogate};
+use seebelow_sdk::testing::{check_sampler, config_error, observation, quarter_field};
+use seebelow_sdk::{
+    CellEstimate, Context, ErrorKind, Grid, GridView, Observation, Plugin, PluginResult, Proposal,
+    Sampler,
+};
+
+seebelow_gp::gp_sampler_config! {
+    /// The shared keys alone, with the skeleton's own choice (the lowest candidate) as the rule.
+    pub struct SkeletonConfig {
+        /// Random palpations first. Default 2.
+        n_initial: u32 = 2,
+    }
+}
+
+/// A GP sampler of the shared keys only.
+struct Skeleton(GpSamplerCore);
+
+impl Plugin for Skeleton {
+    type Config = SkeletonConfig;
+    const NAME: &'static str = "skeleton";
+    const DESCRIPTION: &'static str = "the GP sampler skeleton";
+    fn new(config: SkeletonConfig, ctx: &Context) -> PluginResult<Self> {
+        Ok(Skeleton(config.core(ctx.seed)?))
+    }
+}
+
+impl Sampler for Skeleton {
+    fn propose(&mut self, grid: &GridView<'_>, history: &[Observation]) -> PluginResult<Proposal> {
+        self.0.propose(grid, history, |s| {
+            (0..grid.cells.len())
+                .find(|&i| s.tracker().is_candidate(i))
+                .map(|i| i as u32)
+        })
+    }
+    fn observe(&mut self, observation: &Observation) -> PluginResult<()> {
+        self.0.observe(observation)
+    }
+    fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
+        self.0.estimate(grid)
+    }
+}
+
+#[test]
+fn the_skeleton_conforms_and_the_shared_keys_name_themselves() {
+    let report = check_sampler::<Skeleton>(&SkeletonConfig::default(), 6);
+    assert_eq!(report.proposals.len(), report.valid_cells);
+    for (text, key) in [
+        ("[gp]\nlength_scale = 0.0\n", "gp.length_scale"),
+        ("[gp]\nlength_scale = -0.002\n", "gp.length_scale"),
+        ("[gp]\nsignal_var = nan\n", "gp.signal_var"),
+        ("[gp]\nnoise_var = 0.0\n", "gp.noise_var"),
+        ("[gp]\nmin_scale = -1.0\n", "gp.min_scale"),
+        (
+            "[gp]\nlength_scale_bounds = [0.01, 0.001]\n",
+            "gp.length_scale_bounds",
+        ),
+        (
+            "[gp]\nsignal_var_bounds = [0.0, 1.0]\n",
+            "gp.signal_var_bounds",
+        ),
+        (
+            "[gp]\nnoise_var_bounds = [1.0, inf]\n",
+            "gp.noise_var_bounds",
+        ),
+        ("[gp]\nrestarts = 0\n", "gp.restarts"),
+        ("[gp]\nprior_mean = inf\n", "gp.prior_mean"),
+        ("[gp]\nwhat = 1\n", "gp.what"),
+        ("stiffness_threshold = nan\n", "stiffness_threshold"),
+        ("stiffness_threshold = \"x\"\n", "stiffness_threshold"),
+        ("search_phase = 1\n", "search_phase"),
+    ] {
+        let e = config_error::<Skeleton>(text);
+        assert_eq!(e.kind, ErrorKind::Config, "{text}");
+        assert_eq!(e.key.as_deref(), Some(key), "{text}: {}", e.message);
+    }
+    // The shared defaults, and the sampler's own `n_initial`.
+    let d = SkeletonConfig::default();
+    assert_eq!(
+        (d.n_initial, d.stiffness_threshold, d.search_phase),
+        (2, 325.0, true)
+    );
+    assert_eq!(d.gp, GpConfig::default());
+    let text = seebelow_sdk::toml::to_string(&d).unwrap();
+    assert!(
+        text.starts_with("n_initial = 2\nstiffness_threshold = 325.0\nsearch_phase = true\n"),
+        "{text}"
+    );
+}
+
+#[test]
+fn fixed_hyper_parameters_stay_fixed_and_refits_happen_when_informative() {
+    let g = Grid::flat(20, 20, 0.001, |_, _| true);
+    let mut cfg = GpConfig {
+        refit_every: 0,
+        ..GpConfig::default()
+    };
+    let mut fixed = Surrogate::new(cfg.clone(), 325.0).unwrap();
+    cfg.refit_every = 5;
+    let mut fitted = Surrogate::new(cfg.clone(), 325.0).unwrap();
+    let h0 = fixed.hyper();
+    let mut history = Vec::new();
+    for c in (0..400).step_by(13) {
+        history.push(observation(c, quarter_field(&g.view(), c)));
+    }
+    fixed.sync(&g.view(), &history).unwrap();
+    fitted.sync(&g.view(), &history).unwrap();
+    assert!(!fixed.maybe_refit().unwrap());
+    assert_eq!(fixed.hyper(), h0);
+    assert!(fitted.informative());
+    assert!(fitted.maybe_refit().unwrap());
+    assert_ne!(fitted.hyper(), h0);
+    // Not again until `refit_every` more observations arrive.
+    assert!(!fitted.maybe_refit().unwrap());
+}
+
+#[test]
+fn the_estimate_is_refitted_on_every_observation_without_changing_the_search() {
+    const N: u32 = 40;
+    let g = Grid::flat(N, N, 0.001, |_, _| true);
+    let view = g.view();
+    let mut field = DiscField::new(3, (N - 1) as f64 * 0.001);
+    // Refits every 1000 observations: the search never refits in this test.
+    let cfg = GpConfig {
+        refit_every: 1000,
+        ..GpConfig::default()
+    };
+    let mut s = Surrogate::new(cfg, 325.0).unwrap();
+    let mut history = Vec::new();
+    for i in 0..40u32 {
+        history.push(field.palpate(&view, (i * 37) % (N * N)));
+    }
+    s.sync(&view, &history).unwrap();
+    assert!(s.informative(), "the history spans both classes");
+    let stale = s.hyper();
+    let generation = s.generation();
+    let est = s.estimate(&view).unwrap();
+    // The estimate's model is the optimum on all data: the same as an explicit refit …
+    assert_eq!(
+        (s.hyper(), s.generation()),
+        (stale, generation),
+        "search untouched"
+    );
+    let fitted = s.refitted().unwrap();
+    let hyper = fitted.kernel().hyper;
+    assert_ne!(hyper, stale);
+    let post = fitted.posterior();
+    for (i, e) in est.iter().enumerate() {
+        assert_eq!((e.mean, e.std), (post.mean[i], post.std[i]));
+    }
+    // … whose likelihood is at least the stale hyper-parameters' (on the same data).
+    let kind = fitted.kernel().kind;
+    let (xs, y) = (fitted.inputs().to_vec(), fitted.normalised_targets());
+    let ll = |h| {
+        seebelow_gp::log_marginal_likelihood(kind, h, &xs, &y)
+            .unwrap()
+            .0
+    };
+    assert!(
+        ll(hyper) >= ll(stale) - 1e-9,
+        "{} < {}",
+        ll(hyper),
+        ll(stale)
+    );
+    let mut refit = s.clone();
+    // After an explicit refit there is nothing new: the estimate uses the search's model.
+    refit.refit().unwrap();
+    assert!(refit.refitted().is_none());
+}
