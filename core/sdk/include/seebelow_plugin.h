@@ -24,7 +24,7 @@
 extern "C" {
 #endif
 
-/* The ABI version and the two symbols a library exports. */
+/* The ABI version, the two symbols a library exports, the SDK version, name lengths. */
 /**
  * The ABI version this SDK speaks. Bump on any change to a type or table that crosses the
  * boundary (this module and the `#[repr(C)]` types of `types`).
@@ -45,6 +45,8 @@ extern "C" {
 #define SEEBELOW_ABI_VERSION_SYMBOL "seebelow_abi_version"
 /** Symbol of the library descriptor function. */
 #define SEEBELOW_LIBRARY_SYMBOL "seebelow_library"
+/** The SDK's crate version, stamped into every library. */
+#define SEEBELOW_SDK_VERSION "0.1.0"
 /** Longest plugin or library name, bytes. */
 #define SEEBELOW_MAX_NAME_LEN 64u
 

@@ -1,6 +1,7 @@
 //! Integration tests: actor graphs run with the real plugin libraries, one binary (one link step) with a module per topic.
 
 mod abi;
+mod c_plugin;
 mod control_common;
 mod control_forces;
 mod control_hemisphere;

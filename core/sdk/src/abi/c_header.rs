@@ -369,7 +369,7 @@ fn constants() -> Vec<Group> {
     let u = |v: u32| format!("{v}u");
     let mut groups = Vec::new();
     groups.push(Group {
-        heading: "The ABI version and the two symbols a library exports.",
+        heading: "The ABI version, the two symbols a library exports, the SDK version, name lengths.",
         defines: vec![
             (
                 "SEEBELOW_ABI_VERSION".into(),
@@ -385,6 +385,11 @@ fn constants() -> Vec<Group> {
                 "SEEBELOW_LIBRARY_SYMBOL".into(),
                 format!("{LIBRARY_SYMBOL:?}"),
                 doc(None, "pub const LIBRARY_SYMBOL:"),
+            ),
+            (
+                "SEEBELOW_SDK_VERSION".into(),
+                format!("{SDK_VERSION:?}"),
+                doc(None, "pub const SDK_VERSION:"),
             ),
             (
                 "SEEBELOW_MAX_NAME_LEN".into(),
