@@ -127,3 +127,36 @@ impl ProposeBench {
         Ok((p, s))
     }
 }
+
+/// Defines a sampler crate's `propose` benchmark (`benches/propose.rs`, `harness = false`,
+/// `criterion` as a dev-dependency): each `label => sampler` is [primed](ProposeBench::primed)
+/// once, and every timed iteration runs [`ProposeBench::step`] on a clone of it.
+///
+/// ```text
+/// seebelow_gp::propose_bench!("lse propose 100x100, n=100, fixed hyper" => fixed());
+/// ```
+#[macro_export]
+macro_rules! propose_bench {
+    ($($label:expr => $sampler:expr),+ $(,)?) => {
+        fn propose(c: &mut ::criterion::Criterion) {
+            let bench = $crate::fixtures::ProposeBench::default();
+            $(
+                let s = bench.primed($sampler).expect("the sampler takes the first 99 observations");
+                c.bench_function($label, |b| {
+                    b.iter_batched(
+                        || s.clone(),
+                        |s| ::std::hint::black_box(bench.step(s).expect("observe + propose")),
+                        ::criterion::BatchSize::LargeInput,
+                    )
+                });
+            )+
+        }
+
+        ::criterion::criterion_group! {
+            name = benches;
+            config = ::criterion::Criterion::default().sample_size(20);
+            targets = propose
+        }
+        ::criterion::criterion_main!(benches);
+    };
+}

@@ -3,7 +3,7 @@
 
 use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use seebelow_sdk::check::{positive, positive_bounds as bounds};
+use seebelow_sdk::check::{self, positive, positive_bounds as bounds};
 use seebelow_sdk::{
     CellEstimate, GridInfo, GridView, Observation, PluginError, PluginResult, Proposal,
 };
@@ -146,39 +146,13 @@ pub fn validate_threshold(key: &str, value: f64) -> PluginResult<()> {
     }
 }
 
-/// Checks a grid is well formed; with `need_valid`, that it has at least one valid cell.
+/// Checks a grid is well formed; with `need_valid`, that it has at least one valid cell
+/// (`seebelow_sdk::check`'s sampler input checks).
 pub fn validate_grid(grid: &GridView<'_>, need_valid: bool) -> PluginResult<()> {
-    if grid.cells.len() != grid.info.len() {
-        return Err(PluginError::input(format!(
-            "grid has {} cells but its info says {} x {}",
-            grid.cells.len(),
-            grid.info.nu,
-            grid.info.nv
-        )));
-    }
-    let (dx, dy) = (grid.info.dx, grid.info.dy);
-    let spacing_ok = dx.is_finite() && dx > 0.0 && dy.is_finite() && dy > 0.0;
-    if !grid.cells.is_empty() && !spacing_ok {
-        return Err(PluginError::input(format!(
-            "grid spacing must be finite and positive, got {dx} x {dy} m"
-        )));
-    }
-    if need_valid && grid.cells.iter().all(|c| c.valid == 0) {
-        return Err(PluginError::input(
-            "grid has no valid cells to sample (empty grid or everything masked out)",
-        ));
-    }
-    Ok(())
-}
-
-fn validate_observation(o: &Observation) -> PluginResult<()> {
-    if o.is_finite() {
-        Ok(())
+    if need_valid {
+        check::sampler_inputs(grid, &[])
     } else {
-        Err(PluginError::input(format!(
-            "observation at cell {} has non-finite values (stiffness {} N/m)",
-            o.cell, o.stiffness
-        )))
+        check::grid_shape(grid)
     }
 }
 
@@ -294,7 +268,7 @@ impl Tracker {
 
     /// Records an observation.
     pub fn observe(&mut self, o: &Observation) -> PluginResult<()> {
-        validate_observation(o)?;
+        check::observation(o)?;
         if let Some(info) = self.info
             && o.cell as usize >= info.len()
         {
@@ -350,7 +324,7 @@ impl Tracker {
             reset = true;
         }
         for o in &new_obs {
-            validate_observation(o)?;
+            check::observation(o)?;
             if o.cell as usize >= grid.cells.len() {
                 return Err(PluginError::input(format!(
                     "observation at cell {} but the grid has {} cells",

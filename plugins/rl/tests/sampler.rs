@@ -8,27 +8,11 @@ use seebelow_gp::acquisition::{argmax_masked, ln_prob_above};
 use seebelow_gp::sampling::{GpConfig, Surrogate};
 use seebelow_learn::{Feature, Policy, PolicySpec};
 use seebelow_plugin_rl::{RlConfig, RlSampler};
-use seebelow_sdk::testing::check_sampler;
+use seebelow_sdk::testing::{check_sampler, observation as obs};
 use seebelow_sdk::{Context, ErrorKind, Grid, Observation, Plugin, Proposal, Sampler};
 
-fn grid(nu: u32, nv: u32, d: f64) -> Grid {
-    Grid::flat(nu, nv, d, |_, _| true)
-}
-
-fn obs(cell: u32, stiffness: f64) -> Observation {
-    Observation {
-        cell,
-        stiffness,
-        hit: u8::from(stiffness > 325.0),
-        ..Observation::default()
-    }
-}
-
-fn spec(features: &[&str], hidden: usize, linear: Vec<f64>) -> PolicySpec {
-    PolicySpec {
-        hidden,
-        ..PolicySpec::linear(features, linear)
-    }
+fn grid(n: u32) -> Grid {
+    Grid::flat(n, n, 0.001, |_, _| true)
 }
 
 #[test]
@@ -128,7 +112,10 @@ fn weights_file_errors_are_clear() {
     }
     // An inline policy is checked the same way, and named as inline.
     let e = make(RlConfig {
-        policy: Some(spec(&["p_tumor"], 1, vec![1.0])),
+        policy: Some(PolicySpec {
+            hidden: 1,
+            ..PolicySpec::linear(&["p_tumor"], vec![1.0])
+        }),
         ..RlConfig::default()
     })
     .unwrap_err();
@@ -141,7 +128,7 @@ fn weights_file_errors_are_clear() {
     // A bad footprint radius is a config error on its key.
     let e = make(RlConfig {
         footprint_radius: 0.0,
-        policy: Some(spec(&["p_tumor"], 0, vec![1.0])),
+        policy: Some(PolicySpec::linear(&["p_tumor"], vec![1.0])),
         ..RlConfig::default()
     })
     .unwrap_err();
@@ -179,7 +166,7 @@ fn coverage_like_policy_maximises_ln_p_plus_ln_novelty() {
     // The trainer's starting point ranks cells by ln P + ln min(1, d/ρ) (the `coverage`
     // acquisition of Table 1's first version). Check every proposal after the first hit
     // against that argmax, computed on a separate GP surrogate fed the same history.
-    let g = grid(24, 24, 0.001);
+    let g = grid(24);
     let ctx = Context::new(11, 0);
     let rho = 0.004;
     let policy = Policy::coverage_like(&[Feature::PTumor]);
@@ -238,8 +225,8 @@ fn coverage_like_policy_maximises_ln_p_plus_ln_novelty() {
 fn the_policy_argmax_is_the_best_unvisited_cell() {
     // After a hit, a policy on −hit_cover + d_palpated picks the unvisited cell maximising
     // exactly that, computed here from the same features.
-    let g = grid(12, 12, 0.001);
-    let sp = spec(&["hit_cover", "d_palpated"], 0, vec![-1.0, 2.0]);
+    let g = grid(12);
+    let sp = PolicySpec::linear(&["hit_cover", "d_palpated"], vec![-1.0, 2.0]);
     let mut s = RlSampler::new(
         RlConfig {
             policy: Some(sp.clone()),
