@@ -1,7 +1,7 @@
 //! The `surface-grid` plugin through its SDK traits: config parsing, a synthetic scan, errors.
 
 use seebelow_geometry::synth::{DepthCamera, NoiseModel, ScanParams, Surface, scan};
-use seebelow_plugin_registration::{SurfaceGrid, SurfaceGridConfig};
+use seebelow_plugin_surface_grid::{SurfaceGrid, SurfaceGridConfig};
 use seebelow_sdk::{Context, ErrorKind, Plugin, Registration, Vec3, parse_config};
 
 fn cylinder_scan() -> Vec<Vec3> {

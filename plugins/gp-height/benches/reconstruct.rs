@@ -4,7 +4,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use seebelow_plugin_reconstruct_gp::{GpHeightConfig, reconstruct_height};
+use seebelow_plugin_gp_height::{GpHeightConfig, reconstruct_height};
 use seebelow_sdk::{GridInfo, Vec3};
 
 fn cap_points(n: usize) -> Vec<Vec3> {

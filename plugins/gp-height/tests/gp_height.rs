@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use seebelow_geometry::eval::{EvalParams, evaluate};
 use seebelow_geometry::synth::CapScene as Scene;
-use seebelow_plugin_reconstruct_gp::{GpHeight, GpHeightConfig};
+use seebelow_plugin_gp_height::{GpHeight, GpHeightConfig};
 use seebelow_sdk::{
     Context, ErrorKind, GridInfo, Mesh, Plugin, Pose, Reconstructor, Vec3, parse_config,
 };
