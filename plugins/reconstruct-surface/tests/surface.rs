@@ -325,3 +325,16 @@ fn config_defaults_round_trip_and_bad_keys_are_named() {
         assert_eq!(err.key.as_deref(), Some(key), "{text}");
     }
 }
+
+#[test]
+fn surface_passes_the_reconstructor_conformance_kit() {
+    let mesh =
+        seebelow_sdk::testing::check_reconstructor::<Surface25d>(&Surface25dConfig::default(), 3);
+    // The dome's apex (4 mm above the grid plane) is reconstructed, not flattened away.
+    let top = mesh
+        .vertices
+        .iter()
+        .map(|v| v.z)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(top > 0.002, "highest vertex {top} m");
+}
