@@ -52,6 +52,8 @@ fn dist2(a: &GridCell, b: &GridCell) -> f64 {
 
 impl Sampler for FarthestPoint {
     fn propose(&mut self, grid: &GridView<'_>, history: &[Observation]) -> PluginResult<Proposal> {
+        // A grid with nothing to sample and NaN or out-of-grid history are bad input.
+        check::sampler_inputs(grid, history)?;
         let palpated: Vec<&GridCell> = history.iter().filter_map(|o| grid.cell(o.cell)).collect();
         let min2 = self.config.min_spacing_m.powi(2);
         let mut best: Option<(f64, u32)> = None;
@@ -79,9 +81,7 @@ impl Sampler for FarthestPoint {
     }
 
     fn observe(&mut self, observation: &Observation) -> PluginResult<()> {
-        if !observation.stiffness.is_finite() {
-            return Err(PluginError::input("stiffness is not finite"));
-        }
+        check::observation(observation)?;
         self.observed.push(*observation);
         Ok(())
     }

@@ -200,6 +200,7 @@ fn docs_show_the_example_plugin_verbatim() {
     for file in [
         "plugins/farthest-point/src/lib.rs",
         "plugins/farthest-point/Cargo.toml",
+        "plugins/farthest-point/tests/conformance.rs",
     ] {
         let src = read(&root(), file);
         assert!(
