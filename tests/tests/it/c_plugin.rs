@@ -1,7 +1,8 @@
 //! A plugin written in C (`examples/c/grid_sweep_sampler.c`, which includes only the generated
 //! header `core/sdk/include/seebelow_plugin.h`), built here with the system C compiler: listed
 //! by `seebelow plugins --plugin-path`, run in an experiment through the real loader and
-//! runtime, its config read from the flat entries (ABI 4), its errors located and clean.
+//! runtime, its config read from the flat entries (ABI 4), its errors located and clean; and a
+//! force sensor in C (`examples/c/constant_force_sensor.c`) that measures as the Rust mock does.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -24,10 +25,15 @@ fn lib_file(name: &str) -> String {
     )
 }
 
-/// Builds the example with the system C compiler (`CC`, else `cc`) into a fresh directory, as
-/// `libseebelow_plugin_grid_sweep.so`. `None`, with a message, when there is no compiler —
-/// except under CI, where that fails the test.
+/// Builds the C sampler example into a fresh directory, as `libseebelow_plugin_grid_sweep.so`.
 fn build_c_sampler() -> Option<(tempfile::TempDir, PathBuf)> {
+    build_c("examples/c/grid_sweep_sampler.c", LIBRARY)
+}
+
+/// Builds an example with the system C compiler (`CC`, else `cc`) into a fresh directory, as
+/// `lib<library>.so`. `None`, with a message, when there is no compiler — except under CI,
+/// where that fails the test.
+fn build_c(source: &str, library: &str) -> Option<(tempfile::TempDir, PathBuf)> {
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let found = Command::new(&cc)
         .arg("--version")
@@ -45,14 +51,14 @@ fn build_c_sampler() -> Option<(tempfile::TempDir, PathBuf)> {
             "-shared", "-fPIC", "-O2", "-std=c11", "-Wall", "-Werror", "-I",
         ])
         .arg(path("core/sdk/include"))
-        .arg(path("examples/c/grid_sweep_sampler.c"))
+        .arg(path(source))
         .arg("-o")
-        .arg(plugin_dir.join(lib_file(LIBRARY)))
+        .arg(plugin_dir.join(lib_file(library)))
         .output()
         .unwrap();
     assert!(
         out.status.success(),
-        "the C example does not build:\n{}",
+        "{source} does not build:\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
     Some((dir, plugin_dir))
@@ -63,7 +69,12 @@ fn build_c_sampler() -> Option<(tempfile::TempDir, PathBuf)> {
 fn run_mock(plugin_dir: &Path, set: &[&str], out: &Path) -> Result<(), RuntimeError> {
     let mut all = vec!["sampler.plugin=grid-sweep"];
     all.extend_from_slice(set);
-    let exp = load("configs/mock.toml", &all)?;
+    run_mock_with(plugin_dir, &all, out)
+}
+
+/// Runs the mock experiment with `set` overrides, searching `plugin_dir` and the built plugins.
+fn run_mock_with(plugin_dir: &Path, set: &[&str], out: &Path) -> Result<(), RuntimeError> {
+    let exp = load("configs/mock.toml", set)?;
     experiment::run(
         &exp,
         &RunOptions {
@@ -317,4 +328,55 @@ fn a_c_sampler_failing_in_propose_stops_the_run_naming_the_plugin() {
         serde_json::from_str(&read(out.path(), "summary.json")).unwrap();
     assert_eq!(summary["status"], "failed");
     assert_eq!(summary["error"], msg);
+}
+
+#[test]
+fn a_c_force_sensor_reads_its_config_array_and_measures_like_the_rust_mock() {
+    let Some((_dir, plugin_dir)) = build_c(
+        "examples/c/constant_force_sensor.c",
+        "seebelow_plugin_constant_force",
+    ) else {
+        return;
+    };
+    let force = "force_sensor.force_n=[0.3, -0.4, 1.2]";
+    let out = tempfile::tempdir().unwrap();
+    let (c_run, rust_run) = (out.path().join("c"), out.path().join("rust"));
+    run_mock_with(
+        &plugin_dir,
+        &["force_sensor.plugin=constant-force", force],
+        &c_run,
+    )
+    .unwrap();
+    run_mock_with(
+        &plugin_dir,
+        &["force_sensor.plugin=mock-force", force],
+        &rust_run,
+    )
+    .unwrap();
+    // The C sensor is indistinguishable from the Rust one with the same config.
+    for file in ["palpations.csv", "waypoints.csv", "safety.jsonl"] {
+        assert_eq!(read(&c_run, file), read(&rust_run, file), "{file}");
+    }
+    // Every palpation measured the configured force: |(0.3, -0.4, 1.2)| = 1.3 N.
+    let rows = table(&c_run, "palpations.csv");
+    assert_eq!(rows.len(), 12);
+    for row in rows {
+        let f: f64 = row["max_measured_force_n"].parse().unwrap();
+        assert!((f - 1.3).abs() < 1e-9, "{row:?}");
+    }
+
+    // Two components are refused, naming the key.
+    let err = run_mock_with(
+        &plugin_dir,
+        &[
+            "force_sensor.plugin=constant-force",
+            "force_sensor.force_n=[1.0, 2.0]",
+        ],
+        &out.path().join("bad"),
+    )
+    .unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "--set force_sensor.force_n=[1.0, 2.0]: key `force_sensor.force_n`: plugin `constant-force`: force_n must have three components (N)"
+    );
 }

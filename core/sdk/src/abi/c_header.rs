@@ -1044,6 +1044,40 @@ fn c_layouts_equal_rust_layouts() {
 }
 
 #[test]
+fn the_header_compiles_as_cpp_with_the_same_layouts() {
+    let cxx = std::env::var("CXX").unwrap_or_else(|_| "c++".into());
+    let found = std::process::Command::new(&cxx)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        eprintln!("skipped: no C++ compiler `{cxx}`; set CXX");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("seebelow-cpp-header-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("seebelow_plugin.h"), header()).unwrap();
+    let asserts = layout_asserts()
+        .replace("#include <stddef.h>", "#include <cstddef>")
+        .replace("_Static_assert(", "static_assert(")
+        .replace("_Alignof(", "alignof(");
+    std::fs::write(dir.join("layout.cpp"), asserts).unwrap();
+    let out = std::process::Command::new(&cxx)
+        .args(["-std=c++17", "-Wall", "-Wextra", "-Werror", "-fsyntax-only"])
+        .arg("-I")
+        .arg(&dir)
+        .arg(dir.join("layout.cpp"))
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        out.status.success(),
+        "the header does not compile as C++ with Rust's layouts:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
 fn rust_types_have_their_c_spelling() {
     assert_eq!(c_type("*const u8"), "const uint8_t *");
     assert_eq!(c_type("*mut *mut c_void"), "void **");
