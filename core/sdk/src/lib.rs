@@ -17,6 +17,7 @@ pub mod error;
 pub mod export;
 pub mod fs;
 pub mod log;
+pub mod rng;
 pub mod roles;
 pub mod testing;
 pub mod types;
@@ -28,6 +29,10 @@ pub use roles::{
 };
 pub use types::*;
 
+/// Re-exported: [`Vec3::na`] and friends return its types, so plugins use this exact version.
+pub use nalgebra;
+/// Re-exported for [`rng`]'s generator and its distributions (`rand::RngExt`).
+pub use rand;
 /// Re-exported so plugin config structs can derive `Deserialize` without a direct dependency.
 pub use serde;
 /// Re-exported for plugins that build their default config by hand.

@@ -15,6 +15,7 @@ mod hostile;
 mod interrupt;
 mod located;
 mod netft;
+mod out_of_tree;
 mod records;
 mod registration_sim;
 mod rerun;
