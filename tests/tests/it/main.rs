@@ -16,6 +16,7 @@ mod interrupt;
 mod located;
 mod netft;
 mod out_of_tree;
+mod plugin_names;
 mod records;
 mod registration_sim;
 mod rerun;
