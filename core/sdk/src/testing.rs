@@ -13,6 +13,11 @@
 //!   [`Proposal::Exhausted`] once no cell is left; every estimate is finite and one per cell;
 //!   the same seed gives the same proposals (also from the history alone, without `observe`),
 //!   another seed may give others.
+//! * [`check_strategy`]: a non-finite target cell, a zero normal, a non-finite robot pose
+//!   and a non-positive control period are bad input for `begin`; a palpation of a cell with
+//!   nothing under it, against a free-space plant that follows the commands, ends within two
+//!   minutes with finite commands of the declared modes only and a finite no-contact outcome,
+//!   the same commands every time.
 //! * [`check_reconstructor`]: no points give an empty mesh or a bad-input error; non-finite
 //!   points and a degenerate grid frame are bad input; points on a dome give a mesh with
 //!   finite vertices and triangles that index them.
@@ -22,9 +27,10 @@
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-use crate::roles::{Context, Plugin, Reconstructor, Sampler};
+use crate::roles::{Context, PalpationStrategy, Plugin, Reconstructor, Sampler};
 use crate::types::{
-    CellEstimate, Grid, GridInfo, GridView, Mesh, Observation, Proposal, Quat, Vec3,
+    CellEstimate, CommandMode, ControlInput, ForceSample, Grid, GridCell, GridInfo, GridView, Mesh,
+    Observation, Pose, Proposal, Quat, RobotCommand, RobotState, StrategyStatus, Vec3,
 };
 use crate::{ErrorKind, PluginError, PluginResult, parse_config};
 
@@ -448,6 +454,225 @@ fn check_estimates(name: &str, check: &str, est: &[CellEstimate], n: usize) {
     }
 }
 
+/// Control period of [`check_strategy`]'s plant (s): the runtime's 1 kHz.
+const STRATEGY_DT: f64 = 0.001;
+
+/// A tool pointing straight down (its z axis along −z of the base frame).
+fn tool_down() -> Quat {
+    Quat {
+        w: 0.0,
+        x: 1.0,
+        y: 0.0,
+        z: 0.0,
+    }
+}
+
+/// A free-space plant for [`check_strategy`]: a point tool that follows each command (pose and
+/// impedance: towards the target at up to 0.1 m/s; wrench: admittance, 100 N·s/m, the same
+/// speed limit; hold: stays) and never touches anything, so the force reads zero.
+struct FreeSpace {
+    pose: Pose,
+    velocity: Vec3,
+    t: f64,
+}
+
+impl FreeSpace {
+    fn input(&self, dt: f64) -> ControlInput {
+        let mut robot = RobotState {
+            t: self.t,
+            pose: self.pose,
+            ..RobotState::default()
+        };
+        robot.twist.linear = self.velocity;
+        ControlInput {
+            t: self.t,
+            dt,
+            robot,
+            force: ForceSample::without_imu(self.t, Vec3::ZERO, Vec3::ZERO),
+        }
+    }
+    fn apply(&mut self, command: &RobotCommand) {
+        const V_MAX: f64 = 0.1;
+        let p = self.pose.position.na();
+        let desired = match command.mode {
+            CommandMode::Hold => nalgebra::Vector3::zeros(),
+            CommandMode::Pose | CommandMode::Impedance => {
+                (command.target.position.na() - p) / STRATEGY_DT
+            }
+            CommandMode::Wrench => command.wrench.force.na() / 100.0,
+        };
+        let v = desired.cap_magnitude(V_MAX);
+        self.velocity = v.into();
+        self.pose.position = (p + v * STRATEGY_DT).into();
+        if command.mode != CommandMode::Hold {
+            self.pose.orientation = command.target.orientation;
+        }
+        self.t += STRATEGY_DT;
+    }
+}
+
+/// One palpation of `cell` from 50 mm above it against [`FreeSpace`]: the commands until
+/// `Done`, and the outcome.
+fn run_strategy<P: PalpationStrategy>(
+    text: &str,
+    seed: u64,
+    check: &str,
+    cell: &GridCell,
+) -> (Vec<RobotCommand>, Observation) {
+    const ROLE: &str = "palpation strategy";
+    let name = P::NAME;
+    let mut s = create::<P>(ROLE, text, seed, check);
+    let modes = s.modes();
+    let start = Vec3::new(cell.point.x, cell.point.y, cell.point.z + 0.05);
+    let mut plant = FreeSpace {
+        pose: Pose {
+            position: start,
+            orientation: tool_down(),
+        },
+        velocity: Vec3::ZERO,
+        t: 0.0,
+    };
+    let r = guarded(ROLE, name, check, "begin", || {
+        s.begin(cell, &plant.input(STRATEGY_DT))
+    });
+    expect_ok(ROLE, name, check, "begin", r);
+    let mut commands = Vec::new();
+    loop {
+        let r = guarded(ROLE, name, check, "step", || {
+            s.step(&plant.input(STRATEGY_DT))
+        });
+        let step = expect_ok(ROLE, name, check, "step", r);
+        let c = step.command;
+        if !c.is_finite() {
+            fail(
+                ROLE,
+                name,
+                check,
+                format!("tick {}: non-finite command {c:?}", commands.len()),
+            );
+        }
+        if !modes.contains(c.mode) && c.mode != CommandMode::Hold {
+            fail(
+                ROLE,
+                name,
+                check,
+                format!(
+                    "tick {}: {:?} is not among its modes",
+                    commands.len(),
+                    c.mode
+                ),
+            );
+        }
+        if step.emit_waypoint != 0 && !step.waypoint.is_finite() {
+            fail(
+                ROLE,
+                name,
+                check,
+                format!("tick {}: non-finite waypoint", commands.len()),
+            );
+        }
+        commands.push(c);
+        if step.status == StrategyStatus::Done {
+            break;
+        }
+        if plant.t > 120.0 {
+            fail(ROLE, name, check, "still running after 120 s of free space");
+        }
+        plant.apply(&c);
+    }
+    let r = guarded(ROLE, name, check, "outcome", || s.outcome());
+    let outcome = expect_ok(ROLE, name, check, "outcome", r);
+    if !outcome.is_finite() {
+        fail(ROLE, name, check, format!("non-finite outcome {outcome:?}"));
+    }
+    (commands, outcome)
+}
+
+/// The conformance checks every palpation strategy must pass, for `config` and `seed`: bad
+/// `begin` inputs are bad-input errors, not panics; a palpation in free space (nothing under
+/// the cell, [`FreeSpace`]-like plant following the commands at 1 kHz) ends within 120 s,
+/// every command finite and of a mode the strategy declares (or `Hold`), the outcome finite
+/// and not a hit; two runs give the same commands. Returns the outcome. Panics naming the
+/// strategy and the check that failed.
+pub fn check_strategy<P: PalpationStrategy>(config: &P::Config, seed: u64) -> Observation {
+    const ROLE: &str = "palpation strategy";
+    let name = P::NAME;
+    check_config::<P>(ROLE);
+    let text = toml::to_string(config)
+        .unwrap_or_else(|e| fail(ROLE, name, "config", format!("config is not TOML: {e}")));
+    let cell = GridCell {
+        u: 0,
+        v: 0,
+        point: Vec3::new(0.4, 0.0, 0.05),
+        normal: Vec3::Z,
+        valid: 1,
+    };
+    let check = "begin inputs";
+    let mut s = create::<P>(ROLE, &text, seed, check);
+    let good = FreeSpace {
+        pose: Pose {
+            position: Vec3::new(cell.point.x, cell.point.y, cell.point.z + 0.05),
+            orientation: tool_down(),
+        },
+        velocity: Vec3::ZERO,
+        t: 0.0,
+    }
+    .input(STRATEGY_DT);
+    let nan = Vec3::new(f64::NAN, 0.0, 0.0);
+    let mut bad_pose = good;
+    bad_pose.robot.pose.position = nan;
+    for (what, target, input) in [
+        ("a NaN cell point", GridCell { point: nan, ..cell }, good),
+        (
+            "a zero cell normal",
+            GridCell {
+                normal: Vec3::ZERO,
+                ..cell
+            },
+            good,
+        ),
+        ("a NaN robot position", cell, bad_pose),
+        (
+            "a zero control period",
+            cell,
+            ControlInput { dt: 0.0, ..good },
+        ),
+    ] {
+        let r = guarded(ROLE, name, check, "begin", || s.begin(&target, &input));
+        expect_error(ROLE, name, check, what, ErrorKind::Input, r);
+    }
+    let check = "free space";
+    let (commands, outcome) = run_strategy::<P>(&text, seed, check, &cell);
+    if outcome.hit != 0 {
+        fail(
+            ROLE,
+            name,
+            check,
+            format!("a hit with nothing under the cell: {outcome:?}"),
+        );
+    }
+    let check = "determinism";
+    let (again, _) = run_strategy::<P>(&text, seed, check, &cell);
+    if again != commands {
+        let tick = commands
+            .iter()
+            .zip(&again)
+            .position(|(a, b)| a != b)
+            .unwrap_or(commands.len().min(again.len()));
+        fail(
+            ROLE,
+            name,
+            check,
+            format!(
+                "the commands differ from tick {tick} ({} and {} ticks)",
+                commands.len(),
+                again.len()
+            ),
+        );
+    }
+    outcome
+}
+
 /// Points on a dome of radius 10 mm over a 30 × 30 mm patch of `grid`'s plane (z up), the
 /// kind of surface a contour-following run traces.
 pub fn dome_points(grid: &GridInfo) -> Vec<Vec3> {
@@ -691,6 +916,138 @@ mod tests {
             .err()
             .unwrap_or_else(|| panic!("{flaw:?} passed the kit"));
         err.downcast_ref::<String>().cloned().unwrap_or_default()
+    }
+
+    /// How [`ToyStrategy`] misbehaves.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    #[serde(rename_all = "kebab-case")]
+    enum StrategyFlaw {
+        /// None: hold for 100 ticks, then done.
+        #[default]
+        None,
+        /// Never done.
+        NeverDone,
+        /// A NaN command on tick 10.
+        NanCommand,
+        /// Panics on a NaN cell point.
+        PanicsOnNanCell,
+        /// Commands a mode it did not declare.
+        UndeclaredMode,
+    }
+
+    #[derive(Clone, Debug, Default, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct ToyStrategyConfig {
+        flaw: StrategyFlaw,
+        ticks: u32,
+    }
+
+    /// Moves 1 mm per tick down from where it began, with one configurable flaw.
+    struct ToyStrategy {
+        flaw: StrategyFlaw,
+        ticks: u32,
+        tick: u32,
+        start: Vec3,
+    }
+
+    impl Plugin for ToyStrategy {
+        type Config = ToyStrategyConfig;
+        const NAME: &'static str = "toy-strategy";
+        const DESCRIPTION: &'static str = "a strategy with one flaw";
+        fn new(config: ToyStrategyConfig, _ctx: &Context) -> PluginResult<Self> {
+            Ok(ToyStrategy {
+                flaw: config.flaw,
+                ticks: config.ticks.max(100),
+                tick: 0,
+                start: Vec3::ZERO,
+            })
+        }
+    }
+
+    impl PalpationStrategy for ToyStrategy {
+        fn modes(&self) -> crate::types::ModeSet {
+            crate::types::ModeSet::of(&[CommandMode::Pose])
+        }
+        fn begin(&mut self, target: &GridCell, input: &ControlInput) -> PluginResult<()> {
+            if self.flaw == StrategyFlaw::PanicsOnNanCell {
+                assert!(target.point.is_finite(), "NaN cell");
+            }
+            let n = target.normal.norm();
+            let ok = target.point.is_finite()
+                && n.is_finite()
+                && n > 0.5
+                && input.robot.pose.is_finite()
+                && input.dt > 0.0;
+            if !ok {
+                return Err(PluginError::input("bad begin"));
+            }
+            self.start = input.robot.pose.position;
+            self.tick = 0;
+            Ok(())
+        }
+        fn step(&mut self, _input: &ControlInput) -> PluginResult<crate::types::StrategyStep> {
+            self.tick += 1;
+            let s = self.start;
+            let mut target = Pose {
+                position: Vec3::new(s.x, s.y, s.z - 0.001 * self.tick as f64),
+                orientation: tool_down(),
+            };
+            if self.flaw == StrategyFlaw::NanCommand && self.tick == 10 {
+                target.position.z = f64::NAN;
+            }
+            let mut command = RobotCommand::pose(target);
+            if self.flaw == StrategyFlaw::UndeclaredMode {
+                command = RobotCommand::wrench(Vec3::ZERO, tool_down());
+            }
+            let done = self.tick >= self.ticks && self.flaw != StrategyFlaw::NeverDone;
+            Ok(crate::types::StrategyStep {
+                command,
+                status: if done {
+                    StrategyStatus::Done
+                } else {
+                    StrategyStatus::Running
+                },
+                emit_waypoint: 0,
+                waypoint: Vec3::ZERO,
+            })
+        }
+        fn outcome(&mut self) -> PluginResult<Observation> {
+            Ok(Observation::default())
+        }
+    }
+
+    #[test]
+    fn each_strategy_flaw_fails_the_check_that_covers_it() {
+        check_strategy::<ToyStrategy>(&ToyStrategyConfig::default(), 1);
+        for (flaw, check) in [
+            (
+                StrategyFlaw::NeverDone,
+                "`free space`: still running after 120 s",
+            ),
+            (
+                StrategyFlaw::NanCommand,
+                "`free space`: tick 9: non-finite command",
+            ),
+            (
+                StrategyFlaw::PanicsOnNanCell,
+                "`begin inputs`: panicked in `begin`: NaN cell",
+            ),
+            (
+                StrategyFlaw::UndeclaredMode,
+                "`free space`: tick 0: Wrench is not among its modes",
+            ),
+        ] {
+            let config = ToyStrategyConfig { flaw, ticks: 100 };
+            let err = catch_unwind(|| check_strategy::<ToyStrategy>(&config, 1))
+                .err()
+                .unwrap_or_else(|| panic!("{flaw:?} passed the kit"));
+            let msg = err.downcast_ref::<String>().cloned().unwrap_or_default();
+            assert!(
+                msg.starts_with("conformance: palpation strategy `toy-strategy` fails "),
+                "{flaw:?}: {msg}"
+            );
+            assert!(msg.contains(check), "{flaw:?}: {msg}");
+        }
     }
 
     #[test]
