@@ -17,6 +17,7 @@ mod located;
 mod netft;
 mod out_of_tree;
 mod plugin_names;
+mod python;
 mod records;
 mod registration_sim;
 mod rerun;
