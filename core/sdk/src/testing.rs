@@ -999,17 +999,17 @@ mod tests {
             if self.flaw == StrategyFlaw::UndeclaredMode {
                 command = RobotCommand::wrench(Vec3::ZERO, tool_down());
             }
-            let done = self.tick >= self.ticks && self.flaw != StrategyFlaw::NeverDone;
-            Ok(crate::types::StrategyStep {
+            let status = match self.flaw {
+                StrategyFlaw::NeverDone => StrategyStatus::Running,
+                _ if self.tick < self.ticks => StrategyStatus::Running,
+                _ => StrategyStatus::Done,
+            };
+            let step = crate::types::StrategyStep {
                 command,
-                status: if done {
-                    StrategyStatus::Done
-                } else {
-                    StrategyStatus::Running
-                },
-                emit_waypoint: 0,
-                waypoint: Vec3::ZERO,
-            })
+                status,
+                ..Default::default()
+            };
+            Ok(step)
         }
         fn outcome(&mut self) -> PluginResult<Observation> {
             Ok(Observation::default())
