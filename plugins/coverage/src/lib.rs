@@ -1,6 +1,6 @@
-//! Sampler plugin `coverage` (see `docs/samplers.md`): palpations for reconstruction. It starts contour-following traces
-//! where the tumor probably is and no palpation has been yet, so that the traces cover the
-//! whole tumor surface, and stops starting traces once they do.
+//! Sampler plugin `coverage` (see `docs/samplers.md`): palpations for reconstruction. It
+//! starts contour-following traces where the tumor probably is and no palpation has been yet,
+//! so that the traces cover the whole tumor surface, and stops starting traces once they do.
 //!
 //! Rule, over the unvisited valid cells (`docs/samplers.md` has the reasoning and the numbers):
 //! 1. before the first reading above the threshold: greedy maximin search (the cell farthest

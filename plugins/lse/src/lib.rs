@@ -1,6 +1,6 @@
-//! Sampler plugin `lse` (see `docs/samplers.md`): level-set estimation (Gotovos et al., IJCAI 2013) of the region where
-//! stiffness exceeds the tumor threshold. It targets the tumor's boundary rather than its
-//! stiffest point.
+//! Sampler plugin `lse` (see `docs/samplers.md`): level-set estimation (Gotovos et al., IJCAI
+//! 2013) of the region where stiffness exceeds the tumor threshold. It targets the tumor's
+//! boundary rather than its stiffest point.
 //!
 //! Each cell keeps a confidence interval `C_t = C_{t−1} ∩ [μ − √β σ, μ + √β σ]` (N/m; reset
 //! when the hyper-parameters change). A cell is classified above the threshold `h` when
