@@ -5,7 +5,9 @@
  * It sweeps the grid's valid cells boustrophedon-wise (row v = 0 left to right, row 1 right to
  * left, …) and proposes every `stride`-th of them: after n palpations it proposes the
  * (n · stride)-th valid cell of the sweep (0-based); past its end, the grid is exhausted. Deterministic, no model: its
- * estimate is each palpated cell's measured stiffness (N/m) and hit, zero elsewhere.
+ * estimate is each palpated cell's measured stiffness (N/m) and hit, zero elsewhere, and the
+ * one number `model` reports (summary.json's `sampler_model`) is its stride,
+ * `grid_sweep.stride_cells`.
  *
  * Config (read from the flat entries of `SeebelowCreateContext.config`, not from the TOML text):
  *   stride           integer >= 1, default 1
@@ -86,6 +88,7 @@ typedef struct Sweep {
     size_t order_cap;
     SeebelowCellEstimate *estimate;
     size_t estimate_cap;
+    SeebelowAbiModelValue model[1];
 } Sweep;
 
 static int key_is(SeebelowAbiStr key, const char *name) {
@@ -253,12 +256,26 @@ static SeebelowStatus estimate(void *instance, const SeebelowAbiGrid *grid,
     return SEEBELOW_STATUS_OK;
 }
 
+/* The named numbers behind the estimate: the stride, from a buffer inside the instance. */
+static SeebelowStatus model(void *instance, SeebelowAbiSliceAbiModelValue *out) {
+    Sweep *s = instance;
+    if (!s || !out) {
+        return fail(SEEBELOW_ERROR_KIND_INPUT, NULL, "model: null pointer");
+    }
+    SeebelowAbiModelValue stride = {SB_STR("grid_sweep.stride_cells"), (double)s->stride};
+    s->model[0] = stride;
+    out->ptr = s->model;
+    out->len = 1;
+    return SEEBELOW_STATUS_OK;
+}
+
 /* ---- the library ---- */
 
 static const SeebelowSamplerVtable sampler_vtable = {
     .propose = propose,
     .observe = observe,
     .estimate = estimate,
+    .model = model,
 };
 
 static const SeebelowPluginDescriptor plugins[] = {{

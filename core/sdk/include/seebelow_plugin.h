@@ -38,7 +38,8 @@ extern "C" {
  * `StrategyVtable::modes`; `SceneSourceVtable::frame` (`CloudFrame`).
  *
  * Version 4 (C plugins): `CreateContext::config`, the config table as flat typed
- * `ConfigEntry`s; the C header `core/sdk/include/seebelow_plugin.h` mirrors this module.
+ * `ConfigEntry`s; `SamplerVtable::model` (`AbiModelValue`s: the sampler's model); the C
+ * header `core/sdk/include/seebelow_plugin.h` mirrors this module.
  */
 #define SEEBELOW_ABI_VERSION 4u
 /** Symbol of the version function. */
@@ -436,6 +437,25 @@ typedef struct SeebelowAbiSliceCellEstimate {
     size_t len;
 } SeebelowAbiSliceCellEstimate;
 
+/** A `ModelValue` as it crosses: the name as a view into the plugin's buffers. */
+typedef struct SeebelowAbiModelValue {
+    /** Dotted name with the unit as a suffix (`gp.length_scale_m`). */
+    SeebelowAbiStr name;
+    /** The value (finite). */
+    double value;
+} SeebelowAbiModelValue;
+
+/**
+ * A borrowed slice of plain data.
+ * This one is `AbiSlice<AbiModelValue>`.
+ */
+typedef struct SeebelowAbiSliceAbiModelValue {
+    /** First element (may dangle when `len` is 0). */
+    const SeebelowAbiModelValue *ptr;
+    /** Number of elements. */
+    size_t len;
+} SeebelowAbiSliceAbiModelValue;
+
 /** A borrowed triangle mesh. */
 typedef struct SeebelowAbiMesh {
     /** Vertex positions (m). */
@@ -673,6 +693,11 @@ typedef struct SeebelowSamplerVtable {
     SeebelowStatus (*observe)(void *instance, const SeebelowObservation *observation);
     /** Writes a view of the per-cell estimate to `out`. */
     SeebelowStatus (*estimate)(void *instance, const SeebelowAbiGrid *grid, SeebelowAbiSliceCellEstimate *out);
+    /**
+     * Writes a view of the named numbers describing the model behind the last estimate to
+     * `out` (empty for a sampler without a model); the names are views too.
+     */
+    SeebelowStatus (*model)(void *instance, SeebelowAbiSliceAbiModelValue *out);
 } SeebelowSamplerVtable;
 
 /** Functions of a palpation strategy. */

@@ -48,7 +48,8 @@ use crate::types::*;
 /// [`StrategyVtable::modes`]; [`SceneSourceVtable::frame`] ([`CloudFrame`]).
 ///
 /// Version 4 (C plugins): [`CreateContext::config`], the config table as flat typed
-/// [`ConfigEntry`]s; the C header `core/sdk/include/seebelow_plugin.h` mirrors this module.
+/// [`ConfigEntry`]s; [`SamplerVtable::model`] ([`AbiModelValue`]s: the sampler's model); the C
+/// header `core/sdk/include/seebelow_plugin.h` mirrors this module.
 pub const ABI_VERSION: u32 = 4;
 /// Symbol of the version function.
 pub const ABI_VERSION_SYMBOL: &str = "seebelow_abi_version";
@@ -190,6 +191,16 @@ pub struct AbiProposal {
     pub exhausted: u32,
     /// The proposed cell when `exhausted` is 0.
     pub cell: u32,
+}
+
+/// A [`ModelValue`] as it crosses: the name as a view into the plugin's buffers.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct AbiModelValue {
+    /// Dotted name with the unit as a suffix (`gp.length_scale_m`).
+    pub name: AbiStr,
+    /// The value (finite).
+    pub value: f64,
 }
 
 /// A registration result: views into the plugin's buffers.
@@ -487,6 +498,9 @@ pub struct SamplerVtable {
         grid: *const AbiGrid,
         out: *mut AbiSlice<CellEstimate>,
     ) -> Status,
+    /// Writes a view of the named numbers describing the model behind the last estimate to
+    /// `out` (empty for a sampler without a model); the names are views too.
+    pub model: unsafe extern "C" fn(*mut c_void, out: *mut AbiSlice<AbiModelValue>) -> Status,
 }
 
 /// Functions of a palpation strategy.
@@ -597,6 +611,8 @@ layout! {
     AbiSlice<Observation> => 16, 8;
     AbiSlice<CellEstimate> => 16, 8;
     AbiSlice<PluginDescriptor> => 16, 8;
+    AbiModelValue => 24, 8;
+    AbiSlice<AbiModelValue> => 16, 8;
     AbiMesh => 32, 8;
     AbiGrid => 96, 8;
     AbiProposal => 8, 4;
@@ -615,7 +631,7 @@ layout! {
     ForceSensorVtable => 8, 8;
     RobotVtable => 32, 8;
     RegistrationVtable => 8, 8;
-    SamplerVtable => 24, 8;
+    SamplerVtable => 32, 8;
     StrategyVtable => 32, 8;
     ReconstructorVtable => 8, 8;
 }

@@ -63,6 +63,8 @@ struct Scratch {
     points: Vec<Vec3>,
     registration: RegistrationResult,
     estimate: Vec<CellEstimate>,
+    model: Vec<ModelValue>,
+    model_abi: Vec<AbiModelValue>,
     mesh: Mesh,
 }
 
@@ -542,6 +544,24 @@ pub mod sampler {
             })
         }
     }
+    unsafe extern "C" fn model<T: Sampler>(
+        inst: *mut c_void,
+        out: *mut AbiSlice<AbiModelValue>,
+    ) -> Status {
+        // SAFETY: forwarded from the host.
+        unsafe {
+            guard::<T>(inst, "model", |p, s| {
+                s.model_abi.clear();
+                s.model = p.model()?;
+                // The views borrow `s.model`, which stays put until the next call.
+                s.model_abi.extend(s.model.iter().map(|v| AbiModelValue {
+                    name: AbiStr::new(&v.name),
+                    value: v.value,
+                }));
+                write_out(out, AbiSlice::new(&s.model_abi))
+            })
+        }
+    }
 
     /// The descriptor of sampler `T`.
     pub fn descriptor<T: Sampler>(version: &'static str) -> PluginDescriptor {
@@ -554,6 +574,7 @@ pub mod sampler {
                 propose: propose::<T>,
                 observe: observe::<T>,
                 estimate: estimate::<T>,
+                model: model::<T>,
             }),
         )
     }
@@ -825,6 +846,86 @@ mod tests {
             error,
             "the default config panicked: default config exploded"
         );
+    }
+
+    /// A sampler whose model is the number of `model` calls so far.
+    struct Modelled(u32);
+    impl Plugin for Modelled {
+        type Config = Fine;
+        const NAME: &'static str = "modelled";
+        const DESCRIPTION: &'static str = "test sampler with a model";
+        fn new(_: Fine, _: &Context) -> PluginResult<Self> {
+            Ok(Self(0))
+        }
+    }
+    impl Sampler for Modelled {
+        fn propose(&mut self, _: &GridView<'_>, _: &[Observation]) -> PluginResult<Proposal> {
+            Ok(Proposal::Exhausted)
+        }
+        fn observe(&mut self, _: &Observation) -> PluginResult<()> {
+            Ok(())
+        }
+        fn estimate(&mut self, _: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
+            Ok(Vec::new())
+        }
+        fn model(&mut self) -> PluginResult<Vec<ModelValue>> {
+            self.0 += 1;
+            Ok(vec![
+                ModelValue::new("test.calls", f64::from(self.0)),
+                ModelValue::new("test.length_scale_m", 0.004),
+            ])
+        }
+    }
+
+    /// The (name, value) pairs of `descriptor`'s `model`, called `calls` times on one instance.
+    fn model_through_the_abi(descriptor: PluginDescriptor, calls: u32) -> Vec<(String, f64)> {
+        // SAFETY: a sampler descriptor's table is a SamplerVtable.
+        let vt = unsafe { *(descriptor.vtable as *const SamplerVtable) };
+        let mut inst: *mut c_void = std::ptr::null_mut();
+        // SAFETY: valid config, null context (allowed) and out pointer.
+        let st = unsafe { (descriptor.create)(AbiStr::new(""), std::ptr::null(), &mut inst) };
+        assert_eq!(st, STATUS_OK);
+        let mut out = AbiSlice::EMPTY;
+        for _ in 0..calls {
+            // SAFETY: a live instance of this descriptor and a valid out pointer.
+            assert_eq!(unsafe { (vt.model)(inst, &mut out) }, STATUS_OK);
+        }
+        // SAFETY: the views are valid until the next call on the instance; copied at once.
+        let read = unsafe {
+            out.as_slice()
+                .iter()
+                .map(|v| (v.name.as_str().into_owned(), v.value))
+                .collect()
+        };
+        // SAFETY: destroyed once.
+        unsafe { (descriptor.destroy)(inst) };
+        read
+    }
+
+    #[test]
+    fn a_sampler_model_crosses_as_views_of_the_last_call_and_defaults_to_empty() {
+        assert_eq!(
+            model_through_the_abi(sampler::descriptor::<Modelled>("0.0.0"), 2),
+            [
+                ("test.calls".to_string(), 2.0),
+                ("test.length_scale_m".to_string(), 0.004)
+            ]
+        );
+        assert_eq!(
+            model_through_the_abi(sampler::descriptor::<Probe<Fine>>("0.0.0"), 1),
+            []
+        );
+    }
+
+    #[test]
+    fn model_names_are_dotted_ascii_words() {
+        for ok in ["gp.length_scale_m", "a", "x-y.z_2"] {
+            assert!(is_valid_model_name(ok), "{ok}");
+        }
+        let long = "a".repeat(MAX_MODEL_NAME_LEN + 1);
+        for bad in ["", ".gp", "1gp", "gp length", "gp\"", "ℓ", long.as_str()] {
+            assert!(!is_valid_model_name(bad), "{bad}");
+        }
     }
 
     /// A robot that records the last command it was given.

@@ -225,6 +225,12 @@ pub trait Sampler: Plugin {
     fn observe(&mut self, observation: &Observation) -> PluginResult<()>;
     /// The current estimate for every cell of the grid (same length and order as `grid.cells`).
     fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>>;
+    /// Named numbers describing the model behind the last estimate (units in the names, e.g.
+    /// `gp.length_scale_m`), recorded in `summary.json`; empty (the default) for a sampler
+    /// without a model, or before its first estimate.
+    fn model(&mut self) -> PluginResult<Vec<ModelValue>> {
+        Ok(Vec::new())
+    }
 }
 
 /// A step-driven palpation controller.

@@ -10,8 +10,8 @@
 //! * [`check_sampler`]: non-finite observations and out-of-grid or non-finite history are
 //!   [`ErrorKind::Input`] errors, not panics; empty, fully masked and inconsistent grids are
 //!   bad input; masked cells are never proposed, no cell twice, and the sampler reports
-//!   [`Proposal::Exhausted`] once no cell is left; every estimate is finite and one per cell;
-//!   the same seed gives the same proposals (also from the history alone, without `observe`),
+//!   [`Proposal::Exhausted`] once no cell is left; every estimate is finite and one per cell,
+//!   and every `model` has finite values with valid, distinct names; the same seed gives the same proposals (also from the history alone, without `observe`),
 //!   another seed may give others.
 //! * [`check_strategy`]: a non-finite target cell, a zero normal, a non-finite robot pose
 //!   and a non-positive control period are bad input for `begin`; a palpation of a cell with
@@ -30,7 +30,8 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use crate::roles::{Context, PalpationStrategy, Plugin, Reconstructor, Sampler};
 use crate::types::{
     CellEstimate, CommandMode, ControlInput, ForceSample, Grid, GridCell, GridInfo, GridView, Mesh,
-    Observation, Pose, Proposal, Quat, RobotCommand, RobotState, StrategyStatus, Vec3,
+    ModelValue, Observation, Pose, Proposal, Quat, RobotCommand, RobotState, StrategyStatus, Vec3,
+    is_valid_model_name,
 };
 use crate::{ErrorKind, PluginError, PluginResult, parse_config};
 
@@ -231,10 +232,38 @@ pub fn check_sampler<S: Sampler>(config: &S::Config, seed: u64) -> SamplerReport
         .unwrap_or_else(|e| fail(ROLE, name, "config", format!("config is not TOML: {e}")));
     let grid = masked_grid();
     let view = grid.view();
+    // Exhaustion, masks and estimates; the same seed twice, then another seed.
+    let check = "exhaustion";
+    let report = run_sampler::<S>(&text, seed, check, &view);
+    let check = "determinism";
+    let again = run_sampler::<S>(&text, seed, check, &view);
+    if again != report {
+        fail(
+            ROLE,
+            name,
+            check,
+            format!(
+                "seed {seed} gave {:?}, then {:?}",
+                report.proposals, again.proposals
+            ),
+        );
+    }
+    refuses_bad_observations::<S>(&text, seed, &view);
+    refuses_bad_grids::<S>(&text, seed, grid.cells.len());
+    proposes_from_the_history_alone::<S>(&text, seed, &view, &report);
+    // Another seed is allowed to propose other cells, but must pass the same checks.
+    run_sampler::<S>(&text, seed ^ 0x5eed_5eed, "another seed", &view);
+    report
+}
 
+/// Non-finite observations are bad input, not a panic, in `observe` and in the history; so is
+/// an observation of a cell past the grid.
+fn refuses_bad_observations<S: Sampler>(text: &str, seed: u64, view: &GridView<'_>) {
+    const ROLE: &str = "sampler";
+    let name = S::NAME;
     // Non-finite observations are bad input, not a panic, in `observe` and in the history.
     let check = "non-finite observation";
-    let mut s = create::<S>(ROLE, &text, seed, check);
+    let mut s = create::<S>(ROLE, text, seed, check);
     let mut bad = Vec::new();
     for k in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
         bad.push(("stiffness", observation(0, k)));
@@ -267,14 +296,14 @@ pub fn check_sampler<S: Sampler>(config: &S::Config, seed: u64) -> SamplerReport
         expect_error(ROLE, name, check, &what, ErrorKind::Input, r);
     }
     let check = "non-finite history";
-    let mut s = create::<S>(ROLE, &text, seed, check);
+    let mut s = create::<S>(ROLE, text, seed, check);
     let history = [observation(0, f64::NAN)];
-    let r = guarded(ROLE, name, check, "propose", || s.propose(&view, &history));
+    let r = guarded(ROLE, name, check, "propose", || s.propose(view, &history));
     expect_error(ROLE, name, check, "a NaN stiffness", ErrorKind::Input, r);
     let check = "out-of-grid history";
-    let mut s = create::<S>(ROLE, &text, seed, check);
-    let history = [observation(grid.cells.len() as u32 + 7, 200.0)];
-    let r = guarded(ROLE, name, check, "propose", || s.propose(&view, &history));
+    let mut s = create::<S>(ROLE, text, seed, check);
+    let history = [observation(view.cells.len() as u32 + 7, 200.0)];
+    let r = guarded(ROLE, name, check, "propose", || s.propose(view, &history));
     expect_error(
         ROLE,
         name,
@@ -283,10 +312,15 @@ pub fn check_sampler<S: Sampler>(config: &S::Config, seed: u64) -> SamplerReport
         ErrorKind::Input,
         r,
     );
+}
 
+/// Grids with nothing to sample, or that contradict their own geometry, are bad input.
+fn refuses_bad_grids<S: Sampler>(text: &str, seed: u64, _cells: usize) {
+    const ROLE: &str = "sampler";
+    let name = S::NAME;
     // Grids with nothing to sample, or that contradict their own geometry, are bad input.
     let check = "empty grid";
-    let mut s = create::<S>(ROLE, &text, seed, check);
+    let mut s = create::<S>(ROLE, text, seed, check);
     let empty = Grid::flat(0, 0, 0.001, |_, _| true);
     let r = guarded(ROLE, name, check, "propose", || {
         s.propose(&empty.view(), &[])
@@ -303,14 +337,14 @@ pub fn check_sampler<S: Sampler>(config: &S::Config, seed: u64) -> SamplerReport
         );
     }
     let check = "fully masked grid";
-    let mut s = create::<S>(ROLE, &text, seed, check);
+    let mut s = create::<S>(ROLE, text, seed, check);
     let masked = Grid::flat(4, 4, 0.001, |_, _| false);
     let r = guarded(ROLE, name, check, "propose", || {
         s.propose(&masked.view(), &[])
     });
     expect_error(ROLE, name, check, "propose", ErrorKind::Input, r);
     let check = "inconsistent grid";
-    let mut s = create::<S>(ROLE, &text, seed, check);
+    let mut s = create::<S>(ROLE, text, seed, check);
     let mut broken = Grid::flat(4, 4, 0.001, |_, _| true);
     broken.cells.pop();
     let r = guarded(ROLE, name, check, "propose", || {
@@ -324,32 +358,28 @@ pub fn check_sampler<S: Sampler>(config: &S::Config, seed: u64) -> SamplerReport
         ErrorKind::Input,
         r,
     );
+}
 
-    // Exhaustion, masks and estimates; the same seed twice, then another seed.
-    let check = "exhaustion";
-    let report = run_sampler::<S>(&text, seed, check, &view);
+/// The runtime passes the whole history to `propose`: a sampler told nothing through
+/// `observe` must propose the cells of `report`, the run with `observe`.
+fn proposes_from_the_history_alone<S: Sampler>(
+    text: &str,
+    seed: u64,
+    view: &GridView<'_>,
+    report: &SamplerReport,
+) {
+    const ROLE: &str = "sampler";
+    let name = S::NAME;
     let check = "determinism";
-    let again = run_sampler::<S>(&text, seed, check, &view);
-    if again != report {
-        fail(
-            ROLE,
-            name,
-            check,
-            format!(
-                "seed {seed} gave {:?}, then {:?}",
-                report.proposals, again.proposals
-            ),
-        );
-    }
     // The runtime passes the whole history to `propose`; a sampler told nothing through
     // `observe` must propose the same cells.
-    let mut s = create::<S>(ROLE, &text, seed, check);
+    let mut s = create::<S>(ROLE, text, seed, check);
     let mut history = Vec::new();
     for &expected in report.proposals.iter().take(5) {
-        let r = guarded(ROLE, name, check, "propose", || s.propose(&view, &history));
+        let r = guarded(ROLE, name, check, "propose", || s.propose(view, &history));
         match expect_ok(ROLE, name, check, "propose from the history alone", r) {
             Proposal::Cell(c) if c == expected => {
-                history.push(observation(c, quarter_field(&view, c)));
+                history.push(observation(c, quarter_field(view, c)));
             }
             other => fail(
                 ROLE,
@@ -362,9 +392,6 @@ pub fn check_sampler<S: Sampler>(config: &S::Config, seed: u64) -> SamplerReport
             ),
         }
     }
-    // Another seed is allowed to propose other cells, but must pass the same checks.
-    run_sampler::<S>(&text, seed ^ 0x5eed_5eed, "another seed", &view);
-    report
 }
 
 /// One run over `grid` against [`quarter_field`] until `Exhausted`, checking every proposal
@@ -416,6 +443,9 @@ fn run_sampler<S: Sampler>(
         let r = guarded(ROLE, name, check, "estimate", || s.estimate(grid));
         let est = expect_ok(ROLE, name, check, "estimate", r);
         check_estimates(name, check, &est, grid.cells.len());
+        let r = guarded(ROLE, name, check, "model", || s.model());
+        let model = expect_ok(ROLE, name, check, "model", r);
+        check_model(name, check, &model);
     }
     // Exhausted stays exhausted.
     let r = guarded(ROLE, name, check, "propose", || s.propose(grid, &history));
@@ -451,6 +481,28 @@ fn check_estimates(name: &str, check: &str, est: &[CellEstimate], n: usize) {
                 format!("estimate of cell {i}: {e:?}"),
             );
         }
+    }
+}
+
+/// A sampler's model: finite values, valid names ([`is_valid_model_name`]), each given once
+/// (what the host refuses otherwise).
+fn check_model(name: &str, check: &str, model: &[ModelValue]) {
+    for (i, v) in model.iter().enumerate() {
+        let problem = if !is_valid_model_name(&v.name) {
+            "an invalid name"
+        } else if !v.value.is_finite() {
+            "a non-finite value"
+        } else if model[..i].iter().any(|w| w.name == v.name) {
+            "a repeated name"
+        } else {
+            continue;
+        };
+        fail(
+            "sampler",
+            name,
+            check,
+            format!("model value {v:?} has {problem}"),
+        );
     }
 }
 
@@ -815,6 +867,8 @@ mod tests {
         ShortEstimate,
         /// Says `Exhausted` on an empty grid instead of an input error.
         ExhaustedOnEmpty,
+        /// Reports a NaN in its model.
+        NanModel,
     }
 
     #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -907,6 +961,13 @@ mod tests {
                 n -= 1;
             }
             Ok(vec![CellEstimate::default(); n])
+        }
+        fn model(&mut self) -> PluginResult<Vec<ModelValue>> {
+            let value = match self.flaw {
+                Flaw::NanModel => f64::NAN,
+                _ => f64::from(self.stride),
+            };
+            Ok(vec![ModelValue::new("toy.stride_cells", value)])
         }
     }
 
@@ -1082,6 +1143,10 @@ mod tests {
             (
                 Flaw::ExhaustedOnEmpty,
                 "`empty grid`: propose: expected a bad input error, got Ok(Exhausted)",
+            ),
+            (
+                Flaw::NanModel,
+                "`exhaustion`: model value ModelValue { name: \"toy.stride_cells\", value: NaN } has a non-finite value",
             ),
         ] {
             let msg = failure(flaw);

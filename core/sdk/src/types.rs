@@ -706,6 +706,40 @@ pub struct CellEstimate {
     pub p_tumor: f64,
 }
 
+/// One named number describing the model behind a sampler's last estimate (a GP's fitted
+/// hyper-parameters, say), with its unit in the name: `gp.length_scale_m`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelValue {
+    /// Dotted name with the unit as a suffix (`gp.length_scale_m`, `gp.noise_var_normalised`).
+    pub name: String,
+    /// The value (finite).
+    pub value: f64,
+}
+
+impl ModelValue {
+    /// A named value.
+    pub fn new(name: impl Into<String>, value: f64) -> Self {
+        Self {
+            name: name.into(),
+            value,
+        }
+    }
+}
+
+/// Longest [`ModelValue::name`], bytes.
+pub const MAX_MODEL_NAME_LEN: usize = 128;
+
+/// Whether `name` may name a [`ModelValue`]: 1 to [`MAX_MODEL_NAME_LEN`] ASCII letters,
+/// digits, `_`, `-` and `.`, starting with a letter (names become JSON keys and CSV columns).
+pub fn is_valid_model_name(name: &str) -> bool {
+    let b = name.as_bytes();
+    !b.is_empty()
+        && b.len() <= MAX_MODEL_NAME_LEN
+        && b[0].is_ascii_alphabetic()
+        && b.iter()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, b'_' | b'-' | b'.'))
+}
+
 /// What the control loop hands the palpation strategy each tick.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -206,6 +206,8 @@ fn items() -> Vec<Item> {
         Observation => "Observation",
         CellEstimate => "CellEstimate",
     }
+    structs! { items; AbiModelValue { name: AbiStr, value: f64 } }
+    slices! { items; AbiModelValue => "AbiModelValue" }
     structs! { items;
         AbiMesh { vertices: AbiSlice<Vec3>, triangles: AbiSlice<[u32; 3]> }
         AbiGrid { info: GridInfo, cells: AbiSlice<GridCell> }
@@ -319,6 +321,10 @@ fn items() -> Vec<Item> {
                 instance: *mut c_void,
                 grid: *const AbiGrid,
                 out: *mut AbiSlice<CellEstimate>,
+            ) -> Status,
+            model: unsafe extern "C" fn(
+                instance: *mut c_void,
+                out: *mut AbiSlice<AbiModelValue>,
             ) -> Status,
         }
         StrategyVtable {
@@ -1037,7 +1043,7 @@ fn c_layouts_equal_rust_layouts() {
         "_Static_assert(sizeof(SeebelowConfigEntry) == 56, \"sizeof SeebelowConfigEntry\");",
         "_Static_assert(offsetof(SeebelowCreateContext, config) == 64, \"offsetof(SeebelowCreateContext, config)\");",
         "_Static_assert(offsetof(SeebelowObservation, stiffness) == 8, \"offsetof(SeebelowObservation, stiffness)\");",
-        "_Static_assert(sizeof(SeebelowSamplerVtable) == 24, \"sizeof SeebelowSamplerVtable\");",
+        "_Static_assert(sizeof(SeebelowSamplerVtable) == 32, \"sizeof SeebelowSamplerVtable\");",
     ] {
         assert!(asserts.contains(line), "{line}");
     }
