@@ -804,6 +804,19 @@ fn run(
                 e.world.centroid_error_m * 1e3
             );
         }
+        if !t.sampler_model.is_empty() {
+            let values: Vec<String> = t
+                .sampler_model
+                .iter()
+                .map(
+                    |(name, value)| match value.fract() == 0.0 && value.abs() < 1e9 {
+                        true => format!("{name} = {value:.0}"),
+                        false => format!("{name} = {value:.4e}"),
+                    },
+                )
+                .collect();
+            println!("  sampler model: {}", values.join(", "));
+        }
     }
     println!(
         "done in {:.2} s wall; run directory: {}",

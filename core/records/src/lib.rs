@@ -7,6 +7,7 @@
 //! Every JSON file and every JSON line carries `schema_version` ([`SCHEMA_VERSION`]); readers
 //! refuse another version with [`RecordError::Version`]. Units are SI and named in the fields.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use schemars::JsonSchema;
@@ -261,6 +262,11 @@ pub struct TrialRecord {
     /// Scores of the tip-centre surface (the raw waypoints, not located).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub evaluation_tip: Option<Evaluation>,
+    /// The sampler's model behind its final estimate, as named numbers with the unit in the
+    /// name (a GP sampler's fitted hyper-parameters: `gp.length_scale_m` …); absent for a
+    /// sampler without a model.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub sampler_model: BTreeMap<String, f64>,
 }
 
 impl TrialRecord {
@@ -275,6 +281,7 @@ impl TrialRecord {
             counts: None,
             evaluation: None,
             evaluation_tip: None,
+            sampler_model: BTreeMap::new(),
         }
     }
 }

@@ -1,6 +1,6 @@
 //! The stage actors. Each owns one plugin handle and answers at the palpation rate; the trial
 //! driver ([`crate::experiment`]) sends them the messages of one palpation cycle in order:
-//! capture → register → (propose → palpate → observe)* → estimate → reconstruct.
+//! capture → register → (propose → palpate → observe)* → estimate → reconstruct → model.
 
 use std::sync::Arc;
 
@@ -69,6 +69,11 @@ pub struct Observe(pub Observation);
 #[rtype(result = "Result<Vec<CellEstimate>, RuntimeError>")]
 pub struct Estimate;
 
+/// Asks for the named numbers describing the sampler's model.
+#[derive(Message)]
+#[rtype(result = "Result<Vec<ModelValue>, RuntimeError>")]
+pub struct Model;
+
 /// The search stage: the sampler, the grid and the history of observations.
 pub struct SearchActor {
     /// The sampler.
@@ -102,6 +107,13 @@ impl Handler<Estimate> for SearchActor {
     type Result = Result<Vec<CellEstimate>, RuntimeError>;
     fn handle(&mut self, _: Estimate, _: &mut Self::Context) -> Self::Result {
         Ok(self.sampler.estimate(&self.grid.view())?)
+    }
+}
+
+impl Handler<Model> for SearchActor {
+    type Result = Result<Vec<ModelValue>, RuntimeError>;
+    fn handle(&mut self, _: Model, _: &mut Self::Context) -> Self::Result {
+        Ok(self.sampler.model()?)
     }
 }
 

@@ -2,6 +2,7 @@
 //! write its config and provenance, run its trials on the worker pool ([`crate::pool`], one
 //! [`crate::trial`] each), and write `timing.json`. `--resume` keeps the trials that finished.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -67,6 +68,8 @@ pub struct TrialSummary {
     pub evaluation: Option<Evaluation>,
     /// The same for the tip-centre surface.
     pub evaluation_tip: Option<Evaluation>,
+    /// The sampler's model behind its final estimate (name → value, units in the names).
+    pub sampler_model: BTreeMap<String, f64>,
     /// Lateness of every control tick on a wall clock (s), for `timing.json`.
     pub lateness: Vec<f32>,
 }
@@ -81,6 +84,7 @@ impl TrialSummary {
             counts: TrialCounts::default(),
             evaluation: None,
             evaluation_tip: None,
+            sampler_model: BTreeMap::new(),
             lateness: Vec::new(),
         }
     }
@@ -239,6 +243,7 @@ fn finished_trial(dir: &Path) -> Result<Option<TrialSummary>, RuntimeError> {
         counts: record.counts.unwrap_or_default(),
         evaluation: record.evaluation,
         evaluation_tip: record.evaluation_tip,
+        sampler_model: record.sampler_model,
         lateness: Vec::new(),
     }))
 }

@@ -585,6 +585,48 @@ impl SamplerHandle {
         }
         Ok(est)
     }
+    /// The named numbers describing the model behind the last estimate, copied; a non-finite
+    /// value, an invalid name ([`is_valid_model_name`]) or a repeated one is refused.
+    pub fn model(&mut self) -> Result<Vec<ModelValue>, CallError> {
+        let mut out = AbiSlice::EMPTY;
+        // SAFETY: valid instance and out pointer.
+        let st = unsafe { (self.1.model)(self.0.ptr, &mut out) };
+        self.0.check("model", st)?;
+        // SAFETY: the views (the slice and each name) are valid until the next call on this
+        // instance; everything is copied here.
+        let values: Vec<ModelValue> = unsafe { out.as_slice() }
+            .iter()
+            .map(|v| ModelValue {
+                // SAFETY: as above.
+                name: unsafe { v.name.as_str() }.into_owned(),
+                value: v.value,
+            })
+            .collect();
+        check_model(&self.0, &values)?;
+        Ok(values)
+    }
+}
+
+/// Refuses a model with a non-finite value, an invalid name or a name given twice.
+fn check_model(inst: &Instance, values: &[ModelValue]) -> Result<(), CallError> {
+    for (i, v) in values.iter().enumerate() {
+        if !is_valid_model_name(&v.name) {
+            return Err(inst.invalid(
+                "model",
+                format!(
+                    "value {i} has the invalid name {:?} (1 to {MAX_MODEL_NAME_LEN} ASCII letters, digits, `_`, `-` or `.`, starting with a letter)",
+                    v.name
+                ),
+            ));
+        }
+        if !v.value.is_finite() {
+            return Err(inst.non_finite("model", &format!("{} = {}", v.name, v.value)));
+        }
+        if values[..i].iter().any(|w| w.name == v.name) {
+            return Err(inst.invalid("model", format!("{} is given twice", v.name)));
+        }
+    }
+    Ok(())
 }
 
 /// A palpation-strategy instance.

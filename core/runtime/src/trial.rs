@@ -1,6 +1,6 @@
 //! One trial: a short sequence of stages on the trial's own actor system — ground truth →
-//! capture → register → search loop (propose → palpate → observe)* → reconstruct → evaluate —
-//! each recording what it produced as typed [`Record`]s.
+//! capture → register → search loop (propose → palpate → observe)* → estimate → reconstruct →
+//! evaluate → the sampler's model — each recording what it produced as typed [`Record`]s.
 //!
 //! Threads: the driver (this module) runs on the trial's actix system; the recorder and the
 //! search stage (the sampler) each run on an arbiter of their own, and the control loop on its
@@ -83,6 +83,7 @@ fn summary_record(
             record.counts = Some(s.counts.clone());
             record.evaluation = s.evaluation.clone();
             record.evaluation_tip = s.evaluation_tip.clone();
+            record.sampler_model = s.sampler_model.clone();
         }
         Err(e) => {
             record.status = match e {
@@ -196,6 +197,8 @@ impl Trial<'_> {
             if let Some(gt) = &ground_truth {
                 self.summary.evaluation_tip = Some(self.evaluate(&tip_mesh, gt, true).await?);
             }
+            // Last: the reconstruction is on disk whatever `model` does.
+            self.sampler_model(&search.addr).await?;
             Ok(())
         }
         .await;
@@ -482,6 +485,13 @@ impl Trial<'_> {
             history: false,
         })
         .await
+    }
+
+    /// The sampler's model behind the final estimate, for `summary.json`.
+    async fn sampler_model(&mut self, search: &Addr<SearchActor>) -> Result<(), RuntimeError> {
+        let values = ask(search, Model).await?;
+        self.summary.sampler_model = values.into_iter().map(|v| (v.name, v.value)).collect();
+        Ok(())
     }
 
     /// Locate: the hits' contacts moved down to the rigid surface under them (recorded).

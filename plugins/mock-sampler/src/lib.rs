@@ -16,6 +16,10 @@ pub struct ScriptedConfig {
     pub fail_at_propose: u32,
     /// How to fail: `"panic"`, `"error"` or `"nan"` (a NaN estimate).
     pub fail_with: String,
+    /// What `model` reports, as `[name, value]` pairs, passed on unchecked (to test the host's
+    /// checks); empty: no model.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub model: Vec<(String, f64)>,
 }
 
 impl Default for ScriptedConfig {
@@ -25,6 +29,7 @@ impl Default for ScriptedConfig {
             stride: 7,
             fail_at_propose: 0,
             fail_with: "panic".into(),
+            model: Vec::new(),
         }
     }
 }
@@ -108,6 +113,14 @@ impl Sampler for ScriptedSampler {
             }
         }
         Ok(est)
+    }
+    fn model(&mut self) -> PluginResult<Vec<ModelValue>> {
+        Ok(self
+            .cfg
+            .model
+            .iter()
+            .map(|(name, value)| ModelValue::new(name.clone(), *value))
+            .collect())
     }
 }
 

@@ -235,6 +235,12 @@ fn the_c_sampler_runs_an_experiment_and_the_run_directory_shows_its_sweep() {
     assert_eq!(events(&run).iter().filter(|e| *e == "propose").count(), 8);
     let summary: serde_json::Value = serde_json::from_str(&read(&run, "summary.json")).unwrap();
     assert_eq!(summary["status"], "ok", "{summary}");
+    // Its `model` reports the configured stride, recorded as the sampler's model.
+    assert_eq!(
+        summary["sampler_model"],
+        serde_json::json!({"grid_sweep.stride_cells": 3.0}),
+        "{summary}"
+    );
     // The estimate is the C sampler's: each palpated cell's measured stiffness, 0 elsewhere.
     let stiffness: HashMap<u32, String> = table(&run, "palpations.csv")
         .iter()

@@ -34,6 +34,51 @@ fn a_panicking_sampler_stops_the_run_cleanly() {
 }
 
 #[test]
+fn a_bad_sampler_model_fails_the_trial_after_the_reconstruction_is_on_disk() {
+    let good = tempfile::tempdir().unwrap();
+    let set = [r#"sampler.model=[["mock.stride_cells", 5.0], ["mock.x-y", -0.5]]"#];
+    run_into("configs/mock.toml", &set, good.path()).unwrap();
+    assert_eq!(
+        summary(good.path())["sampler_model"],
+        serde_json::json!({"mock.stride_cells": 5.0, "mock.x-y": -0.5})
+    );
+    let prefix = "plugin `mock-sampler` (sampler) failed in `model`: returned ";
+    for (model, why) in [
+        (r#"[["mock.k", nan]]"#, "a non-finite value: mock.k = NaN"),
+        (r#"[["mock.k", inf]]"#, "a non-finite value: mock.k = inf"),
+        (
+            r#"[["", 1.0]]"#,
+            r#"an invalid value: value 0 has the invalid name """#,
+        ),
+        (
+            r#"[["mock.k", 1.0], ["gp length", 2.0]]"#,
+            r#"an invalid value: value 1 has the invalid name "gp length""#,
+        ),
+        (
+            r#"[["mock.k", 1.0], ["mock.k", 2.0]]"#,
+            "an invalid value: mock.k is given twice",
+        ),
+    ] {
+        let out = tempfile::tempdir().unwrap();
+        let set = format!("sampler.model={model}");
+        let err = run_into("configs/mock.toml", &[set.as_str()], out.path()).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.starts_with(&format!("{prefix}{why}")), "{model}: {msg}");
+        // Asked last: the reconstruction and the final estimate were recorded before.
+        let s = summary(out.path());
+        assert_eq!(s["status"], "failed", "{model}");
+        assert_eq!(s["error"], msg);
+        assert!(s.get("sampler_model").is_none(), "{s}");
+        assert!(out.path().join("reconstruction.ply").exists(), "{model}");
+        assert_eq!(csv_rows(out.path(), "palpations.csv").len(), 12, "{model}");
+        assert!(
+            events(out.path()).iter().any(|e| e == "reconstruct"),
+            "{model}"
+        );
+    }
+}
+
+#[test]
 fn a_nan_outcome_is_reported_with_plugin_and_call() {
     let out = tempfile::tempdir().unwrap();
     let err = run_into("tests/configs/nan-outcome.toml", &[], out.path()).unwrap_err();
