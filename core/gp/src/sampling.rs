@@ -5,13 +5,13 @@ use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use seebelow_sdk::check::{self, positive, positive_bounds as bounds};
 use seebelow_sdk::{
-    CellEstimate, GridInfo, GridView, Observation, PluginError, PluginResult, Proposal,
+    CellEstimate, GridInfo, GridView, ModelValue, Observation, PluginError, PluginResult, Proposal,
 };
 use serde::{Deserialize, Serialize};
 
 use crate::acquisition::prob_above;
-use crate::fit::{FitOptions, HyperBounds};
-use crate::gp::{Candidates, Gp, Posterior, PriorMean, TargetScale};
+use crate::fit::{FitOptions, HyperBounds, log_marginal_likelihood};
+use crate::gp::{Candidates, Gp, Normalisation, Posterior, PriorMean, TargetScale};
 use crate::kernel::{Hyper, KernelKind};
 
 /// Default stiffness threshold between healthy tissue and tumor (N/m): the middle of the gap
@@ -360,6 +360,70 @@ impl Tracker {
     }
 }
 
+/// The model behind an estimate: its kernel, hyper-parameters, data and target normalisation
+/// (a copy of the inputs and targets, O(n), so that its likelihood is computed only when
+/// asked for).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EstimateModel {
+    /// The kernel family.
+    pub kind: KernelKind,
+    /// The hyper-parameters (σf², σn² in normalised units², ℓ in m).
+    pub hyper: Hyper,
+    /// The raw ↔ normalised stiffness map (N/m).
+    pub normalisation: Normalisation,
+    /// The observation inputs (plane coordinates, m).
+    pub inputs: Vec<[f64; 2]>,
+    /// The normalised targets, one per input.
+    pub targets: Vec<f64>,
+}
+
+impl EstimateModel {
+    /// What `gp` is: its kernel, hyper-parameters, data and normalisation.
+    pub fn of(gp: &Gp) -> Self {
+        let kernel = gp.kernel();
+        EstimateModel {
+            kind: kernel.kind,
+            hyper: kernel.hyper,
+            normalisation: gp.normalisation(),
+            inputs: gp.inputs().to_vec(),
+            targets: gp.normalised_targets(),
+        }
+    }
+    /// Observations the model holds.
+    pub fn observations(&self) -> usize {
+        self.inputs.len()
+    }
+    /// Log marginal likelihood of the normalised targets at the hyper-parameters (O(n³));
+    /// `None` when the covariance cannot be factored without jitter.
+    pub fn log_marginal_likelihood(&self) -> Option<f64> {
+        log_marginal_likelihood(self.kind, self.hyper, &self.inputs, &self.targets)
+            .map(|(l, _)| l)
+            .filter(|l| l.is_finite())
+    }
+    /// As a sampler's [`ModelValue`]s (`gp.length_scale_m` …, units in the names); values
+    /// that are not finite are left out.
+    pub fn values(&self) -> Vec<ModelValue> {
+        let h = self.hyper;
+        let nm = self.normalisation;
+        let mut out = vec![
+            ModelValue::new("gp.signal_var_normalised", h.signal_var),
+            ModelValue::new("gp.length_scale_m", h.length_scale),
+            ModelValue::new("gp.noise_var_normalised", h.noise_var),
+        ];
+        if let Some(l) = self.log_marginal_likelihood() {
+            out.push(ModelValue::new("gp.log_marginal_likelihood", l));
+        }
+        out.push(ModelValue::new(
+            "gp.observations",
+            self.observations() as f64,
+        ));
+        out.push(ModelValue::new("gp.target_mean_n_per_m", nm.mean));
+        out.push(ModelValue::new("gp.target_scale_n_per_m", nm.scale));
+        out.retain(|v| v.value.is_finite());
+        out
+    }
+}
+
 /// A GP surrogate of stiffness (N/m) over a surface grid, kept in step with the observations.
 #[derive(Clone, Debug)]
 pub struct Surrogate {
@@ -371,6 +435,7 @@ pub struct Surrogate {
     hyper: Hyper,
     last_fit_n: usize,
     generation: u64,
+    estimate_model: Option<EstimateModel>,
 }
 
 impl Surrogate {
@@ -388,6 +453,7 @@ impl Surrogate {
             hyper,
             last_fit_n: 0,
             generation: 0,
+            estimate_model: None,
         })
     }
     /// The config.
@@ -413,6 +479,11 @@ impl Surrogate {
     /// Changes whenever the model is rebuilt or its hyper-parameters change.
     pub fn generation(&self) -> u64 {
         self.generation
+    }
+    /// The model the last [`Self::estimate`] used (the refitted copy when there was one, else
+    /// the search's model); `None` before the first estimate, or when it had no grid cells.
+    pub fn estimate_model(&self) -> Option<&EstimateModel> {
+        self.estimate_model.as_ref()
     }
 
     fn gp_error(e: crate::error::GpError) -> PluginError {
@@ -552,13 +623,15 @@ impl Surrogate {
 
     /// Per-cell estimate: posterior mean and std (N/m) and `P(k > threshold)`, from the model
     /// refitted on every observation so far ([`Self::refitted`]) when observations arrived
-    /// since the last fit.
+    /// since the last fit; remembers that model ([`Self::estimate_model`]).
     pub fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
         self.sync(grid, &[])?;
-        let post = match self.refitted() {
-            Some(gp) => gp.posterior(),
-            None => self.posterior(),
+        let (post, model) = match (self.refitted(), &self.gp) {
+            (Some(gp), _) => (gp.posterior(), Some(EstimateModel::of(&gp))),
+            (None, Some(gp)) => (gp.posterior(), Some(EstimateModel::of(gp))),
+            (None, None) => (Posterior::default(), None),
         };
+        self.estimate_model = model;
         Ok(estimates_from(&post, self.threshold, grid.cells.len()))
     }
 
@@ -635,6 +708,15 @@ impl GpSamplerCore {
     /// Per-cell estimates (N/m, `P(k > threshold)`).
     pub fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
         self.surrogate.estimate(grid)
+    }
+
+    /// The model behind the last estimate as a sampler's [`ModelValue`]s
+    /// ([`EstimateModel::values`]); empty before the first estimate.
+    pub fn model(&self) -> Vec<ModelValue> {
+        self.surrogate
+            .estimate_model()
+            .map(|m| m.values())
+            .unwrap_or_default()
     }
 
     /// The next cell: random during the initial design; then, with the search phase on and

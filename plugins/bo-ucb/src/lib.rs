@@ -7,7 +7,8 @@ use seebelow_gp::acquisition::upper_confidence_bound;
 use seebelow_gp::sampling::GpSamplerCore;
 use seebelow_sdk::check::non_negative;
 use seebelow_sdk::{
-    CellEstimate, Context, GridView, Observation, Plugin, PluginResult, Proposal, Sampler,
+    CellEstimate, Context, GridView, ModelValue, Observation, Plugin, PluginResult, Proposal,
+    Sampler,
 };
 
 seebelow_gp::gp_sampler_config! {
@@ -55,6 +56,9 @@ impl Sampler for BoUcbSampler {
     }
     fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
         self.core.estimate(grid)
+    }
+    fn model(&mut self) -> PluginResult<Vec<ModelValue>> {
+        Ok(self.core.model())
     }
 }
 

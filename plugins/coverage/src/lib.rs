@@ -18,7 +18,8 @@ use seebelow_gp::acquisition::{argmax_masked, prob_above};
 use seebelow_gp::sampling::{GpSamplerCore, Tracker};
 use seebelow_sdk::check::{positive, probability};
 use seebelow_sdk::{
-    CellEstimate, Context, GridInfo, GridView, Observation, Plugin, PluginResult, Proposal, Sampler,
+    CellEstimate, Context, GridInfo, GridView, ModelValue, Observation, Plugin, PluginResult,
+    Proposal, Sampler,
 };
 
 seebelow_gp::gp_sampler_config! {
@@ -106,6 +107,9 @@ impl Sampler for CoverageSampler {
     }
     fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
         self.core.estimate(grid)
+    }
+    fn model(&mut self) -> PluginResult<Vec<ModelValue>> {
+        Ok(self.core.model())
     }
 }
 

@@ -13,7 +13,8 @@ use seebelow_gp::acquisition::{LevelClass, argmax_masked, lse_ambiguity, lse_cla
 use seebelow_gp::sampling::{GpSamplerCore, Surrogate};
 use seebelow_sdk::check::non_negative;
 use seebelow_sdk::{
-    CellEstimate, Context, GridView, Observation, Plugin, PluginResult, Proposal, Sampler,
+    CellEstimate, Context, GridView, ModelValue, Observation, Plugin, PluginResult, Proposal,
+    Sampler,
 };
 
 seebelow_gp::gp_sampler_config! {
@@ -115,6 +116,9 @@ impl Sampler for LseSampler {
     }
     fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
         self.core.estimate(grid)
+    }
+    fn model(&mut self) -> PluginResult<Vec<ModelValue>> {
+        Ok(self.core.model())
     }
 }
 

@@ -13,8 +13,8 @@ use seebelow_learn::features::from_surrogate;
 use seebelow_learn::{Policy, PolicySpec};
 use seebelow_sdk::check::positive;
 use seebelow_sdk::{
-    CellEstimate, Context, GridView, Observation, Plugin, PluginError, PluginResult, Proposal,
-    Sampler,
+    CellEstimate, Context, GridView, ModelValue, Observation, Plugin, PluginError, PluginResult,
+    Proposal, Sampler,
 };
 
 /// The shipped weights file, relative to the working directory (the repository root).
@@ -117,6 +117,9 @@ impl Sampler for RlSampler {
     }
     fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
         self.core.estimate(grid)
+    }
+    fn model(&mut self) -> PluginResult<Vec<ModelValue>> {
+        Ok(self.core.model())
     }
 }
 

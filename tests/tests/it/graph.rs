@@ -113,6 +113,12 @@ fn a_config_line_swaps_the_sampler_without_rebuilding_core() {
     let f = cells(farthest.path());
     assert_eq!(f[0], "60");
     assert!(["0", "10", "110", "120"].contains(&f[1].as_str()), "{f:?}");
+    // Neither sampler has a model: their summaries have no `sampler_model`.
+    for d in [scripted.path(), farthest.path()] {
+        let summary: serde_json::Value = serde_json::from_str(&read(d, "summary.json")).unwrap();
+        assert_eq!(summary["status"], "ok", "{summary}");
+        assert!(summary.get("sampler_model").is_none(), "{summary}");
+    }
     let prov = read(farthest.path(), "provenance.json");
     assert!(prov.contains("\"plugin\": \"farthest-point\""), "{prov}");
     // Each library's hash is the sha256 of the file that was loaded.
@@ -433,4 +439,78 @@ fn emitted_slurm_jobs_run_the_shards_then_merge_into_the_unsharded_summary() {
     ]);
     assert!(!bad.status.success());
     assert!(!tmp.path().join("bad").exists());
+}
+
+#[test]
+fn a_gp_sampler_records_the_model_behind_its_final_estimate_in_the_summary() {
+    let out = tempfile::tempdir().unwrap();
+    // bo-ei on the mock graph, with length-scale bounds of its own and a refit every 3
+    // palpations, so the fitted ℓ must land inside [2, 20] mm.
+    let set = [
+        "sampler.plugin=bo-ei",
+        "sampler.n_initial=4",
+        "sampler.gp.refit_every=3",
+        "sampler.gp.length_scale_bounds=[0.002, 0.02]",
+        "experiment.palpations=16",
+    ];
+    let run = run_into("configs/mock.toml", &set, out.path()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&read(out.path(), "summary.json")).unwrap();
+    eprintln!("sampler_model: {}", summary["sampler_model"]);
+    assert_eq!(summary["status"], "ok", "{summary}");
+    let model = summary["sampler_model"]
+        .as_object()
+        .expect("a sampler_model");
+    let value = |name: &str| {
+        model
+            .get(name)
+            .and_then(|v| v.as_f64())
+            .unwrap_or_else(|| panic!("no finite {name} in {model:?}"))
+    };
+    let mut names: Vec<&str> = model.keys().map(String::as_str).collect();
+    names.sort_unstable();
+    assert_eq!(
+        names,
+        [
+            "gp.length_scale_m",
+            "gp.log_marginal_likelihood",
+            "gp.noise_var_normalised",
+            "gp.observations",
+            "gp.signal_var_normalised",
+            "gp.target_mean_n_per_m",
+            "gp.target_scale_n_per_m",
+        ]
+    );
+    for name in &names {
+        assert!(value(name).is_finite(), "{name}");
+    }
+    let l = value("gp.length_scale_m");
+    assert!((0.002..=0.02).contains(&l), "ℓ = {l} m");
+    // The defaults' bounds of the other two, and every palpation in the model.
+    assert!((0.1..=10.0).contains(&value("gp.signal_var_normalised")));
+    assert!((1e-4..=0.5).contains(&value("gp.noise_var_normalised")));
+    let palpations = run.trials[0].counts.palpations;
+    assert_eq!(value("gp.observations"), f64::from(palpations));
+    // The mean of the targets is the mean stiffness of palpations.csv (N/m).
+    let rows = csv_rows(out.path(), "palpations.csv");
+    let text = read(out.path(), "palpations.csv");
+    let col = text
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .split(',')
+        .position(|h| h == "stiffness_n_per_m")
+        .expect("a stiffness column");
+    let k: Vec<f64> = rows.iter().map(|r| r[col].parse().unwrap()).collect();
+    assert_eq!(k.len() as u32, palpations);
+    let mean = k.iter().sum::<f64>() / k.len() as f64;
+    let m = value("gp.target_mean_n_per_m");
+    assert!(
+        (m - mean).abs() <= 1e-6 * mean.abs().max(1.0),
+        "{m} vs {mean}"
+    );
+    // The run's summary carries the same values, and so does the record read back.
+    let record = seebelow_runtime::records::read_trial(out.path()).unwrap();
+    assert_eq!(record.sampler_model, run.trials[0].sampler_model);
+    assert_eq!(record.sampler_model.get("gp.length_scale_m"), Some(&l));
 }

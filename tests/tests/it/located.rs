@@ -36,6 +36,13 @@ fn located_hemisphere_sits_on_the_tumor_not_above_it() {
     };
     assert_parseable(&trial);
     let summary: TrialRecord = records::read_trial(&trial).unwrap();
+    // bo-ei reports the GP behind its final estimate: ℓ inside the default bounds [1, 30] mm,
+    // every palpation in the model, every value finite.
+    let model = &summary.sampler_model;
+    assert!(model.values().all(|v| v.is_finite()), "{model:?}");
+    let l = model.get("gp.length_scale_m").copied();
+    assert!(l.is_some_and(|l| (0.001..=0.03).contains(&l)), "{model:?}");
+    assert_eq!(model.get("gp.observations"), Some(&20.0), "{model:?}");
     let located = summary.evaluation.expect("located scores");
     let tip = summary.evaluation_tip.expect("tip-centre scores");
     eprintln!("located {:?}\ntip {:?}", located.world, tip.world);

@@ -4,6 +4,7 @@
 
 use seebelow_gp::fixtures::DiscField;
 use seebelow_gp::sampling::{GpConfig, GpSamplerCore, Surrogate};
+use seebelow_gp::{Candidates, Gp, PriorMean, TargetScale};
 use seebelow_sdk::testing::{check_sampler, config_error, observation, quarter_field};
 use seebelow_sdk::{
     CellEstimate, Context, ErrorKind, Grid, GridView, Observation, Plugin, PluginResult, Proposal,
@@ -171,4 +172,95 @@ fn the_estimate_is_refitted_on_every_observation_without_changing_the_search() {
     // After an explicit refit there is nothing new: the estimate uses the search's model.
     refit.refit().unwrap();
     assert!(refit.refitted().is_none());
+}
+
+#[test]
+fn the_reported_model_is_the_refitted_one_the_estimate_used() {
+    const N: u32 = 40;
+    let g = Grid::flat(N, N, 0.001, |_, _| true);
+    let view = g.view();
+    let mut field = DiscField::new(3, (N - 1) as f64 * 0.001);
+    // The search never refits here: its model keeps the configured, now stale, values.
+    let cfg = GpConfig {
+        refit_every: 1000,
+        ..GpConfig::default()
+    };
+    let mut core = GpSamplerCore::new(cfg.clone(), 325.0, 2, true, 1).unwrap();
+    assert!(core.model().is_empty(), "nothing before the first estimate");
+    let mut history = Vec::new();
+    for i in 0..40u32 {
+        let o = field.palpate(&view, (i * 37) % (N * N));
+        core.observe(&o).unwrap();
+        history.push(o);
+    }
+    core.surrogate.sync(&view, &history).unwrap();
+    assert!(core.model().is_empty(), "observations alone report nothing");
+    core.estimate(&view).unwrap();
+    let model: std::collections::BTreeMap<String, f64> = core
+        .model()
+        .into_iter()
+        .map(|v| (v.name, v.value))
+        .collect();
+
+    // Independently: a fresh GP on the same data, fitted with the same options.
+    let mut fresh = Gp::new(
+        cfg.kernel,
+        cfg.hyper(),
+        Candidates::Lattice {
+            nu: N as usize,
+            nv: N as usize,
+            dx: 0.001,
+            dy: 0.001,
+        },
+        PriorMean::SampleMean,
+        TargetScale::SampleStd { min: cfg.min_scale },
+    )
+    .unwrap();
+    for o in &history {
+        fresh.push_candidate(o.cell as usize, o.stiffness).unwrap();
+    }
+    let report = fresh.fit(&cfg.fit_options()).unwrap();
+    let stale = cfg.hyper();
+    assert_ne!(report.hyper, stale, "the stale values are not the optimum");
+    let close = |name: &str, want: f64| {
+        let got = model[name];
+        assert!(
+            (got - want).abs() <= 1e-9 * want.abs().max(1.0),
+            "{name}: {got} vs {want}"
+        );
+    };
+    close("gp.signal_var_normalised", report.hyper.signal_var);
+    close("gp.length_scale_m", report.hyper.length_scale);
+    close("gp.noise_var_normalised", report.hyper.noise_var);
+    close("gp.log_marginal_likelihood", report.log_likelihood);
+    close("gp.observations", history.len() as f64);
+    // The normalisation: sample mean, population std floored at `min_scale` (N/m).
+    let k: Vec<f64> = history.iter().map(|o| o.stiffness).collect();
+    let mean = k.iter().sum::<f64>() / k.len() as f64;
+    let std = (k.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / k.len() as f64).sqrt();
+    close("gp.target_mean_n_per_m", mean);
+    close("gp.target_scale_n_per_m", std.max(cfg.min_scale));
+    assert_eq!(model.len(), 7, "{model:?}");
+    // The refit's likelihood is at least the stale hyper-parameters' on the same data.
+    let (xs, y) = (fresh.inputs().to_vec(), fresh.normalised_targets());
+    let stale_ll = seebelow_gp::log_marginal_likelihood(cfg.kernel, stale, &xs, &y)
+        .unwrap()
+        .0;
+    assert!(
+        model["gp.log_marginal_likelihood"] >= stale_ll - 1e-9,
+        "{} < {stale_ll}",
+        model["gp.log_marginal_likelihood"]
+    );
+    // After an explicit refit nothing is new: the estimate, and the report, use the search's
+    // model as it stands.
+    core.surrogate.refit().unwrap();
+    core.estimate(&view).unwrap();
+    let searched = core.surrogate.hyper();
+    let after: std::collections::BTreeMap<String, f64> = core
+        .model()
+        .into_iter()
+        .map(|v| (v.name, v.value))
+        .collect();
+    assert_eq!(after["gp.length_scale_m"], searched.length_scale);
+    assert_eq!(after["gp.signal_var_normalised"], searched.signal_var);
 }
