@@ -143,3 +143,40 @@ fn tissue_calibration_recovers_the_strain_limit() {
     let wrong = seebelow_runtime::calibrate::calibrate_tissue(&exp, &opts, 0.005);
     assert!(wrong.is_err());
 }
+
+#[test]
+fn the_shape_benches_check_and_the_peanut_is_a_closed_non_convex_mesh() {
+    for config in [
+        "configs/sim-ellipsoid.toml",
+        "configs/sim-blob.toml",
+        "configs/sim-peanut.toml",
+    ] {
+        let out = cli(&["check", config]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{config}: {stderr}");
+    }
+    // The peanut's plan outline is not convex. It is symmetric under x → −x, so were it
+    // convex, the chord between any rim point (x, y) and its mirror (−x, y) would lie inside
+    // and its half-width at x = 0 would be at least every rim point's |y|. Read the rim (the
+    // vertices at z = 0) from the file: its waist at x = 0 is narrower.
+    let text = read(&root().join("configs/meshes"), "peanut.ply");
+    let body = text.split("end_header\n").nth(1).unwrap();
+    let rim: Vec<(f64, f64)> = body
+        .lines()
+        .filter_map(|l| {
+            let v: Vec<f64> = l.split(' ').filter_map(|x| x.parse().ok()).collect();
+            (v.len() == 3 && v[2] == 0.0).then(|| (v[0], v[1]))
+        })
+        .collect();
+    assert!(rim.len() >= 64, "{} rim vertices", rim.len());
+    let waist = rim
+        .iter()
+        .filter(|p| p.0.abs() < 0.5)
+        .map(|p| p.1.abs())
+        .fold(f64::INFINITY, f64::min);
+    let hull_half_width = rim.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
+    assert!(
+        waist < 0.95 * hull_half_width,
+        "waist {waist} mm, hull {hull_half_width} mm"
+    );
+}
