@@ -232,6 +232,9 @@ pub fn check_sampler<S: Sampler>(config: &S::Config, seed: u64) -> SamplerReport
         .unwrap_or_else(|e| fail(ROLE, name, "config", format!("config is not TOML: {e}")));
     let grid = masked_grid();
     let view = grid.view();
+    refuses_bad_observations::<S>(&text, seed, &view);
+    refuses_bad_grids::<S>(&text, seed);
+
     // Exhaustion, masks and estimates; the same seed twice, then another seed.
     let check = "exhaustion";
     let report = run_sampler::<S>(&text, seed, check, &view);
@@ -248,8 +251,6 @@ pub fn check_sampler<S: Sampler>(config: &S::Config, seed: u64) -> SamplerReport
             ),
         );
     }
-    refuses_bad_observations::<S>(&text, seed, &view);
-    refuses_bad_grids::<S>(&text, seed, grid.cells.len());
     proposes_from_the_history_alone::<S>(&text, seed, &view, &report);
     // Another seed is allowed to propose other cells, but must pass the same checks.
     run_sampler::<S>(&text, seed ^ 0x5eed_5eed, "another seed", &view);
@@ -315,7 +316,7 @@ fn refuses_bad_observations<S: Sampler>(text: &str, seed: u64, view: &GridView<'
 }
 
 /// Grids with nothing to sample, or that contradict their own geometry, are bad input.
-fn refuses_bad_grids<S: Sampler>(text: &str, seed: u64, _cells: usize) {
+fn refuses_bad_grids<S: Sampler>(text: &str, seed: u64) {
     const ROLE: &str = "sampler";
     let name = S::NAME;
     // Grids with nothing to sample, or that contradict their own geometry, are bad input.
