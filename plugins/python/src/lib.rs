@@ -60,36 +60,19 @@ fn is_identifier(s: &str) -> bool {
         && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
 }
 
-/// The grid last handed to Python, so an unchanged grid is not rebuilt at every call.
-struct GridCache {
-    bytes: Vec<u8>,
-    info: GridInfo,
-    object: Py<PyAny>,
-}
-
-/// The sampler: a Python object and what the plugin needs to call and describe it.
-pub struct PythonSampler {
-    object: Py<PyAny>,
-    bridge: &'static Bridge,
-    /// `Class` as the config names it, for messages.
-    class: String,
-    /// Directories whose frames count as the user's code in a traceback.
+/// The user's module and the directories Python searches, from the config.
+struct Paths {
+    /// The module file.
+    module: PathBuf,
+    /// `sys.path` entries: the module's directory, then `python_path`.
+    sys_path: Vec<String>,
+    /// The directories whose frames count as the user's code in a traceback.
     roots: Vec<String>,
-    has_observe: bool,
-    has_estimate: bool,
-    grid: Option<GridCache>,
 }
 
-/// Distinguishes the modules of several instances (each trial imports the file afresh).
-static MODULES: AtomicU64 = AtomicU64::new(0);
-
-impl Plugin for PythonSampler {
-    type Config = PythonConfig;
-    const NAME: &'static str = "python";
-    const DESCRIPTION: &'static str =
-        "A sampler class written in Python (NumPy arrays), run in an embedded CPython";
-
-    fn new(config: Self::Config, ctx: &Context) -> PluginResult<Self> {
+impl Paths {
+    /// Checks `module`, `class` and `python_path` and resolves them.
+    fn of(config: &PythonConfig) -> PluginResult<Self> {
         if config.module.is_empty() {
             return Err(PluginError::config(
                 "module",
@@ -131,6 +114,79 @@ impl Plugin for PythonSampler {
         roots.extend(paths.iter().cloned());
         // The module's directory first, as for a script, so that it imports its siblings.
         paths.insert(0, module_dir);
+        Ok(Paths {
+            module,
+            sys_path: paths,
+            roots,
+        })
+    }
+}
+
+/// The site-packages of `venv` for the embedded Python `version`; with `named` (the config's
+/// `venv`, not `$VIRTUAL_ENV`) a venv of another version is a config error, else a warning.
+fn site_packages(
+    venv: Option<&std::path::Path>,
+    named: bool,
+    version: &str,
+) -> PluginResult<Vec<String>> {
+    let mut site_dirs = Vec::new();
+    if let Some(venv) = venv {
+        let site = venv.join(format!("lib/python{version}/site-packages"));
+        if site.is_dir() {
+            site_dirs.push(site.to_string_lossy().into_owned());
+        } else if named {
+            return Err(PluginError::config(
+                "venv",
+                format!(
+                    "{} has no lib/python{version}/site-packages: not a virtual environment of Python {version}, which this plugin embeds",
+                    venv.display()
+                ),
+            ));
+        } else {
+            warn!(
+                "python: VIRTUAL_ENV={} has no lib/python{version}/site-packages (the plugin embeds Python {version}); ignored",
+                venv.display()
+            );
+        }
+    }
+    Ok(site_dirs)
+}
+
+/// The grid last handed to Python, so an unchanged grid is not rebuilt at every call.
+struct GridCache {
+    bytes: Vec<u8>,
+    info: GridInfo,
+    object: Py<PyAny>,
+}
+
+/// The sampler: a Python object and what the plugin needs to call and describe it.
+pub struct PythonSampler {
+    object: Py<PyAny>,
+    bridge: &'static Bridge,
+    /// `Class` as the config names it, for messages.
+    class: String,
+    /// Directories whose frames count as the user's code in a traceback.
+    roots: Vec<String>,
+    has_observe: bool,
+    has_estimate: bool,
+    grid: Option<GridCache>,
+}
+
+/// Distinguishes the modules of several instances (each trial imports the file afresh).
+static MODULES: AtomicU64 = AtomicU64::new(0);
+
+impl Plugin for PythonSampler {
+    type Config = PythonConfig;
+    const NAME: &'static str = "python";
+    const DESCRIPTION: &'static str =
+        "A sampler class written in Python (NumPy arrays), run in an embedded CPython";
+
+    fn new(config: Self::Config, ctx: &Context) -> PluginResult<Self> {
+        let Paths {
+            module,
+            sys_path: paths,
+            roots,
+        } = Paths::of(&config)?;
         let (venv, venv_key) = match config.venv.as_str() {
             "" => (std::env::var_os("VIRTUAL_ENV").map(PathBuf::from), false),
             v => (Some(resolve(v)), true),
@@ -144,26 +200,7 @@ impl Plugin for PythonSampler {
                 .call0(py)
                 .and_then(|v| v.extract(py))
                 .map_err(|e| PluginError::new(raised(&e).to_string()))?;
-            let mut site_dirs = Vec::new();
-            if let Some(venv) = &venv {
-                let site = venv.join(format!("lib/python{version}/site-packages"));
-                if site.is_dir() {
-                    site_dirs.push(site.to_string_lossy().into_owned());
-                } else if venv_key {
-                    return Err(PluginError::config(
-                        "venv",
-                        format!(
-                            "{} has no lib/python{version}/site-packages: not a virtual environment of Python {version}, which this plugin embeds",
-                            venv.display()
-                        ),
-                    ));
-                } else {
-                    warn!(
-                        "python: VIRTUAL_ENV={} has no lib/python{version}/site-packages (the plugin embeds Python {version}); ignored",
-                        venv.display()
-                    );
-                }
-            }
+            let site_dirs = site_packages(venv.as_deref(), venv_key, &version)?;
             let numpy: String = bridge
                 .setup
                 .call1(py, (paths, site_dirs))
