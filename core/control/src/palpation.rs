@@ -178,6 +178,10 @@ pub struct ContourConfig {
     pub rim_aware: bool,
     /// Consecutive off-tumor waypoint slots that end the trace (`rim_aware`).
     pub rim_waypoints: u32,
+    /// Reverse the sense in which the tip circles (the y oscillation leads instead of lags,
+    /// `1 − phase_y`) on every other palpation: a trace drifts across the tumor with the sense
+    /// of its circling, so one fixed sense covers one side of the tumor better than the other.
+    pub alternate_rotation: bool,
 }
 
 impl Default for ContourConfig {
@@ -196,6 +200,7 @@ impl Default for ContourConfig {
             max_press_speed_m_s: 0.015,
             rim_aware: true,
             rim_waypoints: 8,
+            alternate_rotation: true,
         }
     }
 }
@@ -363,6 +368,7 @@ pub struct Palpation {
     loading: Vec<(f64, f64)>,
     fit: Option<LoadingFit>,
     off_tumor: u32,
+    begun: u64,
 }
 
 impl Palpation {
@@ -401,6 +407,7 @@ impl Palpation {
             loading: Vec::new(),
             fit: None,
             off_tumor: 0,
+            begun: 0,
         })
     }
 
@@ -468,6 +475,7 @@ impl Palpation {
             )));
         }
         let (ax, ay) = tangent_axes(&n);
+        self.begun += 1;
         self.normal = n;
         self.axis_x = ax;
         self.axis_y = ay;
@@ -569,7 +577,7 @@ impl Palpation {
                 let tc = t - self.t_phase;
                 if t + 1e-9 >= self.next_update {
                     let dx = self.osc(&cfg).offset(tc);
-                    let dy = self.osc(&cfg).offset(tc + cfg.phase_y * cfg.period_s);
+                    let dy = self.osc(&cfg).offset(tc + self.lag_y(&cfg) * cfg.period_s);
                     self.desired =
                         p + self.axis_x * dx + self.axis_y * dy - self.normal * cfg.push_m;
                     self.next_update += 1.0 / cfg.update_hz;
@@ -592,7 +600,9 @@ impl Palpation {
                     }
                 }
                 let vx = self.osc(&cfg).velocity(tc);
-                let vy = self.osc(&cfg).velocity(tc + cfg.phase_y * cfg.period_s);
+                let vy = self
+                    .osc(&cfg)
+                    .velocity(tc + self.lag_y(&cfg) * cfg.period_s);
                 let v_d = self.axis_x * vx + self.axis_y * vy;
                 let end = if d > self.probe.depth_threshold_m && f_z < self.probe.force_threshold_n
                 {
@@ -738,6 +748,15 @@ impl Palpation {
             .unwrap_or_else(|| DEFAULT.get_or_init(ContourConfig::default))
     }
 
+    /// The y oscillation's lag behind x (fraction of the period): `phase_y`, or `1 − phase_y`
+    /// (the other sense of circling) on every second palpation with `alternate_rotation`.
+    fn lag_y(&self, cfg: &ContourConfig) -> f64 {
+        match cfg.alternate_rotation && self.begun.is_multiple_of(2) {
+            true => (1.0 - cfg.phase_y).rem_euclid(1.0),
+            false => cfg.phase_y,
+        }
+    }
+
     fn osc(&self, cfg: &ContourConfig) -> Oscillation {
         Oscillation {
             amplitude: cfg.amplitude_m,
@@ -878,6 +897,45 @@ pub fn tool_orientation(current: &UnitQuaternion<f64>, n: &Vector3<f64>) -> Unit
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_second_palpation_circles_the_other_way() {
+        let cfg = ContourConfig::default();
+        let mut p = Palpation::new(ProbeConfig::default(), Some(cfg.clone())).unwrap();
+        // The signed area the (Δx, Δy) path sweeps over one period: its sign is the sense.
+        let sense = |p: &Palpation| {
+            let osc = p.osc(&cfg);
+            let lag = p.lag_y(&cfg) * cfg.period_s;
+            let n = 1000;
+            let pt = |k: usize| {
+                let t = cfg.period_s * k as f64 / n as f64;
+                (osc.offset(t), osc.offset(t + lag))
+            };
+            (0..n)
+                .map(|k| {
+                    let (a, b) = (pt(k), pt(k + 1));
+                    a.0 * b.1 - b.0 * a.1
+                })
+                .sum::<f64>()
+        };
+        p.begun = 1;
+        let first = sense(&p);
+        p.begun = 2;
+        let second = sense(&p);
+        p.begun = 3;
+        assert!(first.abs() > 1e-7, "{first}");
+        assert!(
+            (first + second).abs() < 1e-9 * first.abs().max(1.0),
+            "{first} {second}"
+        );
+        assert_eq!(sense(&p), first);
+        let fixed = ContourConfig {
+            alternate_rotation: false,
+            ..cfg.clone()
+        };
+        p.begun = 2;
+        assert_eq!(p.lag_y(&fixed), fixed.phase_y);
+    }
 
     #[test]
     fn tool_orientation_points_the_probe_into_the_surface() {
