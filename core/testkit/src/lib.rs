@@ -99,21 +99,27 @@ pub fn build_plugin() -> Result<PathBuf, TestkitError> {
         Some(profile) => args.extend(["--profile".to_string(), profile.to_string()]),
         None => {}
     }
-    let out = Command::new(&cargo)
-        .args(&args[1..])
+    run_command(&cargo, args)?;
+    Ok(out_dir)
+}
+
+/// Runs `program` with `line[1..]` (`line[0]` names it in errors); its stdout on success.
+fn run_command(program: &Path, line: Vec<String>) -> Result<String, TestkitError> {
+    let out = Command::new(program)
+        .args(&line[1..])
         .output()
         .map_err(|source| TestkitError::Spawn {
-            binary: cargo.clone(),
+            binary: program.to_path_buf(),
             source,
         })?;
     if !out.status.success() {
         return Err(TestkitError::Failed {
-            args,
+            args: line,
             status: out.status,
             stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
         });
     }
-    Ok(out_dir)
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
 /// The cargo output directory (`target/<profile>`) of the running test binary.
@@ -194,23 +200,9 @@ impl Experiment {
             Some(b) => b.clone(),
             None => seebelow_binary()?,
         };
-        let out = Command::new(&binary)
-            .args(&args)
-            .output()
-            .map_err(|source| TestkitError::Spawn {
-                binary: binary.clone(),
-                source,
-            })?;
-        if !out.status.success() {
-            let mut args = args;
-            args.insert(0, binary.display().to_string());
-            return Err(TestkitError::Failed {
-                args,
-                status: out.status,
-                stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-            });
-        }
-        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+        let mut line = vec![binary.display().to_string()];
+        line.extend(args);
+        run_command(&binary, line)
     }
 }
 

@@ -29,12 +29,7 @@ fn workspace() -> PathBuf {
 
 /// The built plugin library `name` beside the bench binary (target/release/deps/..).
 fn library(name: &str) -> Arc<Library> {
-    let exe = std::env::current_exe().unwrap_or_default();
-    let dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .map(Path::to_path_buf)
-        .unwrap_or_default();
+    let dir = seebelow_testkit::cargo_output_dir().unwrap_or_default();
     let path = dir.join(format!(
         "{}{name}{}",
         std::env::consts::DLL_PREFIX,
