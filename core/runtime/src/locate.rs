@@ -10,7 +10,12 @@
 //! the cell corners): indentation `δ = (skin − tip)·n + a`, force `F = f·n`; the column's
 //! capacity is `A = δ·(B + F)/F`, the tissue left under the tip `A/ε_m − δ`, and the located
 //! point `tip − (a + A/ε_m − δ)·n`. `ε_m`
-//! (`compressible_fraction`) is measured once by `seebelow calibrate-tissue`. Units: SI.
+//! (`compressible_fraction`) is measured once by `seebelow calibrate-tissue`.
+//!
+//! Past the rim: along one trace, the felt slope `|f − (f·n)n| / f·n` (the reaction's tilt
+//! off the skin normal) rises down the tumor's flank and collapses where the tip leaves the
+//! wall for the deep tissue beyond; the contacts after the steepest one that have lost most of
+//! that slope and lie over a deeper column are left out ([`rim_cut`]). Units: SI.
 
 use nalgebra::{UnitQuaternion, Vector3};
 use schemars::JsonSchema;
@@ -37,6 +42,13 @@ pub struct LocationSection {
     /// Largest root-mean-square residual of a loading-curve fit that is used (m): a curve the
     /// law does not describe (a slip, a second contact) is left out.
     pub max_fit_rms_m: f64,
+    /// A trace's contacts after its steepest felt slope (lateral over normal force) whose
+    /// slope fell below this fraction of it, over a deeper column, are past the rim and left
+    /// out; in [0, 1), 0 keeps every contact.
+    pub rim_slope_drop: f64,
+    /// A trace whose steepest felt slope stays under this never reached a wall: nothing of it
+    /// is cut (dimensionless, lateral over normal force).
+    pub rim_min_slope: f64,
 }
 
 impl Default for LocationSection {
@@ -47,6 +59,8 @@ impl Default for LocationSection {
             fit_min_force_n: 1.0,
             min_force_n: 1.0,
             max_fit_rms_m: 2e-4,
+            rim_slope_drop: 0.5,
+            rim_min_slope: 0.5,
         }
     }
 }
@@ -65,7 +79,22 @@ impl Validate for LocationSection {
         }
         positive_up_to("fit_min_force_n", self.fit_min_force_n, 1000.0, "N")?;
         positive_up_to("min_force_n", self.min_force_n, 1000.0, "N")?;
-        positive_up_to("max_fit_rms_m", self.max_fit_rms_m, 0.01, "m")
+        positive_up_to("max_fit_rms_m", self.max_fit_rms_m, 0.01, "m")?;
+        if !(self.rim_slope_drop >= 0.0 && self.rim_slope_drop < 1.0) {
+            return Err(Invalid {
+                key: "rim_slope_drop",
+                message: format!(
+                    "`rim_slope_drop` = {} must be in [0, 1)",
+                    show(self.rim_slope_drop)
+                ),
+            });
+        }
+        positive_up_to(
+            "rim_min_slope",
+            self.rim_min_slope,
+            100.0,
+            "(lateral over normal force)",
+        )
     }
 }
 
@@ -210,6 +239,9 @@ pub struct LocationRecord {
     pub low_force: usize,
     /// Contacts left out for lying above the skin or off the grid.
     pub off_skin: usize,
+    /// Contacts left out as past the tumor's rim (`rim_slope_drop`).
+    #[serde(default)]
+    pub past_rim: usize,
     /// Mean tissue left under the tip over the located contacts (m).
     pub mean_residual_m: f64,
 }
@@ -228,6 +260,13 @@ pub struct HitFit {
     /// At the hit's peak force, located like every contact (`null` when it could not be):
     /// the indentation from the skin (m), the force (N) and the capacity `A` (m).
     pub peak: Option<Peak>,
+    /// The steepest felt slope over the hit's located contacts (lateral over normal force;
+    /// `null` without any).
+    #[serde(default)]
+    pub max_slope: Option<f64>,
+    /// Of the hit's contacts, those left out as past the rim.
+    #[serde(default)]
+    pub past_rim: usize,
 }
 
 /// One contact as the locator saw it.
@@ -241,6 +280,9 @@ pub struct Peak {
     pub capacity_m: f64,
     /// Tissue left under the tip, `A/ε_m − δ` (m).
     pub residual_m: f64,
+    /// Felt slope: the force's part across the skin normal over its part along it.
+    #[serde(default)]
+    pub slope: f64,
 }
 
 /// The located points and what was done.
@@ -277,6 +319,28 @@ fn indentation(
     Ok((delta, force, n))
 }
 
+/// The contacts of one trace (in order, as `(capacity A, felt slope)`) that lie past the
+/// tumor's rim: after the steepest, with a slope below `drop` times it and a larger capacity.
+/// Nothing when the steepest slope is below `min_slope` or `drop` is 0.
+pub fn rim_cut(trace: &[(f64, f64)], drop: f64, min_slope: f64) -> Vec<bool> {
+    let mut past = vec![false; trace.len()];
+    let steepest = trace
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.1.is_finite() && c.0.is_finite())
+        .max_by(|a, b| a.1.1.total_cmp(&b.1.1));
+    let Some((i, &(a_peak, s_peak))) = steepest else {
+        return past;
+    };
+    if drop <= 0.0 || s_peak < min_slope {
+        return past;
+    }
+    for (j, &(a, s)) in trace.iter().enumerate().skip(i + 1) {
+        past[j] = s < drop * s_peak && a > a_peak;
+    }
+    past
+}
+
 /// One contact located: the point on the rigid surface under it and what led there.
 fn seen(
     skin: &Skin,
@@ -287,11 +351,13 @@ fn seen(
     let (delta, force, n) = indentation(skin, sec, c)?;
     let a = capacity_m(delta, force, half_force_n).ok_or(Skip::OffSkin)?;
     let residual = (a / sec.compressible_fraction - delta).max(0.0);
+    let across = (c.force.na() - n * force).norm();
     let peak = Peak {
         indentation_m: delta,
         force_n: force,
         capacity_m: a,
         residual_m: residual,
+        slope: across / force,
     };
     Ok((c.tip.na() - n * (sec.tip_radius_m + residual), peak))
 }
@@ -313,6 +379,8 @@ pub fn locate(hits: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
                 v: h.cell.v,
                 fit: h.fit,
                 peak: None,
+                max_slope: None,
+                past_rim: 0,
             })
             .collect(),
         half_force_n,
@@ -329,16 +397,28 @@ pub fn locate(hits: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
                 .map(|s| s.1);
         }
     }
-    for c in hits.iter().flat_map(|h| &h.contacts) {
-        record.contacts += 1;
+    for (h, r) in hits.iter().zip(&mut record.hits) {
+        record.contacts += h.contacts.len();
         let Some(b) = half_force_n else { continue };
-        match seen(&skin, b, sec, c) {
-            Ok((point, peak)) => {
+        let mut trace = Vec::with_capacity(h.contacts.len());
+        for c in &h.contacts {
+            match seen(&skin, b, sec, c) {
+                Ok(s) => trace.push(s),
+                Err(Skip::LowForce) => record.low_force += 1,
+                Err(Skip::OffSkin) => record.off_skin += 1,
+            }
+        }
+        let shape: Vec<(f64, f64)> = trace.iter().map(|s| (s.1.capacity_m, s.1.slope)).collect();
+        r.max_slope = shape.iter().map(|s| s.1).reduce(f64::max);
+        let past = rim_cut(&shape, sec.rim_slope_drop, sec.rim_min_slope);
+        for ((point, peak), past) in trace.into_iter().zip(past) {
+            if past {
+                r.past_rim += 1;
+                record.past_rim += 1;
+            } else {
                 residual_sum += peak.residual_m;
                 points.push(Vec3::from(point));
             }
-            Err(Skip::LowForce) => record.low_force += 1,
-            Err(Skip::OffSkin) => record.off_skin += 1,
         }
     }
     record.located = points.len();
@@ -351,6 +431,50 @@ pub fn locate(hits: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn contacts_past_the_steepest_slope_over_a_deeper_column_are_past_the_rim() {
+        // Down a flank (slope rising, column deepening), off the wall into deep tissue.
+        let trace = [
+            (0.008, 0.1),
+            (0.010, 0.3),
+            (0.017, 1.4),
+            (0.019, 0.9), // still on the wall: more than half the steepest slope
+            (0.021, 0.5), // past the rim
+            (0.016, 0.3), // back on a shallower column: kept
+            (0.022, 0.2), // past the rim
+        ];
+        let past = rim_cut(&trace, 0.5, 0.5);
+        assert_eq!(past, [false, false, false, false, true, false, true]);
+        // Off, or a trace that never met a wall (slope under the minimum): nothing cut.
+        assert!(rim_cut(&trace, 0.0, 0.5).iter().all(|p| !p));
+        let flat: Vec<(f64, f64)> = trace.iter().map(|&(a, s)| (a, s * 0.3)).collect();
+        assert!(rim_cut(&flat, 0.5, 0.5).iter().all(|p| !p));
+        // Non-finite entries are never the steepest and never cut; empty is empty.
+        let odd = [(0.01, f64::NAN), (0.017, 1.0), (f64::NAN, 0.1), (0.02, 0.2)];
+        assert_eq!(rim_cut(&odd, 0.5, 0.5), [false, false, false, true]);
+        assert!(rim_cut(&[], 0.5, 0.5).is_empty());
+    }
+
+    #[test]
+    fn rim_keys_are_range_checked() {
+        for (drop, min) in [
+            (1.0, 0.5),
+            (-0.1, 0.5),
+            (f64::NAN, 0.5),
+            (0.5, 0.0),
+            (0.5, f64::INFINITY),
+        ] {
+            let sec = LocationSection {
+                rim_slope_drop: drop,
+                rim_min_slope: min,
+                ..Default::default()
+            };
+            let err = sec.validate().unwrap_err();
+            assert!(err.key.starts_with("rim_"), "{}", err.key);
+        }
+        assert!(LocationSection::default().validate().is_ok());
+    }
 
     #[test]
     fn skin_is_interpolated_on_a_tilted_plane() {

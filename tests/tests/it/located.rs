@@ -58,7 +58,11 @@ fn located_hemisphere_sits_on_the_tumor_not_above_it() {
     assert!(b > 0.1 && b < 10.0, "{b}");
     assert_eq!(
         location.located,
-        location.contacts - location.low_force - location.off_skin
+        location.contacts - location.low_force - location.off_skin - location.past_rim
+    );
+    assert_eq!(
+        location.past_rim,
+        location.hits.iter().map(|h| h.past_rim).sum::<usize>()
     );
 
     // Every located point lies on the rigid surface under its contact: near the apex (tip
@@ -84,6 +88,20 @@ fn located_hemisphere_sits_on_the_tumor_not_above_it() {
     for p in &points {
         assert!(p.z < -0.004 && p.z > -0.029, "{p:?}");
     }
+    // Past the rim (the wall's felt slope collapsing over deep tissue) is left out: almost
+    // every point lies within the 3 mm radius of the analytic cap (its rim circle for points
+    // below the muscle's top). Without the cut, 7-14 % of the points lie farther.
+    let off_cap = |p: &seebelow_sdk::Vec3| match p.z < CENTRE[2] {
+        true => (radial(p) - RADIUS).hypot(p.z - CENTRE[2]),
+        false => (from_centre(p) - RADIUS).abs(),
+    };
+    let far = points.iter().filter(|p| off_cap(p) > 0.003).count();
+    assert!(location.past_rim > 0, "nothing cut");
+    assert!(
+        far * 20 < points.len(),
+        "{far} of {} points farther than 3 mm from the cap",
+        points.len()
+    );
 
     // The located mesh is one height field over the grid plane: every face up (+z), no
     // directed edge twice (consistently wound), no edge in more than two faces.
