@@ -182,6 +182,31 @@ pub struct ContourConfig {
     /// `1 − phase_y`) on every other palpation: a trace drifts across the tumor with the sense
     /// of its circling, so one fixed sense covers one side of the tumor better than the other.
     pub alternate_rotation: bool,
+    /// Once the tip has slid off the tumor's wall, follow the rim around the tumor for this
+    /// long (s) instead of ending the trace; 0 ends it there as the paper does. Off the wall
+    /// the felt slope (lateral over normal reaction) has fallen below `rim_slope_drop` of the
+    /// trace's steepest, which reached at least `rim_min_slope`.
+    pub follow_rim_s: f64,
+    /// Fraction of the trace's steepest felt slope under which the tip is off the wall, in
+    /// (0, 1).
+    pub rim_slope_drop: f64,
+    /// Smallest steepest felt slope that counts as a wall (lateral over normal force).
+    pub rim_min_slope: f64,
+    /// Following the rim: the tip steers up the wall while its felt slope is below this
+    /// fraction of the trace's steepest, in [`rim_slope_drop`](Self::rim_slope_drop), 1).
+    pub rim_hold: f64,
+    /// Following the rim: the angle (rad) toward the tumor (up the felt slope) by which the
+    /// tip steers off the rim's tangent while it is low on the wall, in (0, π/2].
+    pub rim_steer_rad: f64,
+    /// Following the rim: speed of the desired position along it (m/s).
+    pub rim_speed_m_s: f64,
+    /// Following the rim: how long the tip may be off the wall (or too lightly in touch)
+    /// before the trace ends (s): it lost the tumor.
+    pub rim_lost_s: f64,
+    /// Following the rim: the desired position's offset across the normal (m). With `push_m`
+    /// along it, it sets the clamped law's split: a reach of 2·push pushes twice as hard
+    /// across as into the tissue, enough to climb back up the wall.
+    pub rim_reach_m: f64,
 }
 
 impl Default for ContourConfig {
@@ -201,6 +226,14 @@ impl Default for ContourConfig {
             rim_aware: true,
             rim_waypoints: 8,
             alternate_rotation: true,
+            follow_rim_s: 2.0,
+            rim_slope_drop: 0.5,
+            rim_min_slope: 0.5,
+            rim_hold: 0.9,
+            rim_steer_rad: std::f64::consts::FRAC_PI_4,
+            rim_speed_m_s: 0.01,
+            rim_reach_m: 0.006,
+            rim_lost_s: 0.2,
         }
     }
 }
@@ -230,6 +263,29 @@ impl ContourConfig {
                 "rim_waypoints must be at least 1",
             ));
         }
+        check_nonneg("contour.follow_rim_s", self.follow_rim_s)?;
+        if !(self.rim_slope_drop > 0.0 && self.rim_slope_drop < 1.0) {
+            return Err(ControlError::config(
+                "contour.rim_slope_drop",
+                "rim_slope_drop must be in (0, 1)",
+            ));
+        }
+        check_pos("contour.rim_min_slope", self.rim_min_slope)?;
+        if !(self.rim_hold >= self.rim_slope_drop && self.rim_hold < 1.0) {
+            return Err(ControlError::config(
+                "contour.rim_hold",
+                "rim_hold must be in [rim_slope_drop, 1)",
+            ));
+        }
+        if !(self.rim_steer_rad > 0.0 && self.rim_steer_rad <= std::f64::consts::FRAC_PI_2) {
+            return Err(ControlError::config(
+                "contour.rim_steer_rad",
+                "rim_steer_rad must be in (0, π/2]",
+            ));
+        }
+        check_pos("contour.rim_speed_m_s", self.rim_speed_m_s)?;
+        check_pos("contour.rim_reach_m", self.rim_reach_m)?;
+        check_pos("contour.rim_lost_s", self.rim_lost_s)?;
         Ok(())
     }
 
@@ -276,8 +332,10 @@ pub enum ContourEnd {
     Boundary,
     /// The timeout.
     Timeout,
-    /// The tip left the tumor (`rim_aware`).
+    /// The tip left the tumor (`rim_aware`), or lost the wall while following the rim.
     Rim,
+    /// The rim was followed for `follow_rim_s`.
+    Followed,
 }
 
 /// How a palpation hands its control laws to the robot (`[strategy] command_mode`).
@@ -369,6 +427,29 @@ pub struct Palpation {
     fit: Option<LoadingFit>,
     off_tumor: u32,
     begun: u64,
+    wall: Wall,
+}
+
+/// What a trace has felt of the tumor's wall: the steepest felt slope so far, the last
+/// direction up the slope, and since when it follows the rim.
+#[derive(Clone, Copy, Debug, Default)]
+struct Wall {
+    steepest: f64,
+    uphill: Option<Vector3<f64>>,
+    rim_since: Option<f64>,
+    /// Following the rim: since when the tip has been off the wall.
+    lost_since: Option<f64>,
+}
+
+/// What one tick felt of the wall (all false for too light a touch).
+#[derive(Clone, Copy, Debug, Default)]
+struct Felt {
+    /// The force along the normal reached `RIM_FIT_FLOOR · f_thres`.
+    touch: bool,
+    /// Slope under `rim_hold` of the steepest: low on the wall.
+    low: bool,
+    /// Slope under `rim_slope_drop` of the steepest: off the wall.
+    off: bool,
 }
 
 impl Palpation {
@@ -408,6 +489,7 @@ impl Palpation {
             fit: None,
             off_tumor: 0,
             begun: 0,
+            wall: Wall::default(),
         })
     }
 
@@ -504,6 +586,7 @@ impl Palpation {
         self.loading.clear();
         self.fit = None;
         self.off_tumor = 0;
+        self.wall = Wall::default();
         self.set_point = p;
         self.phase = Phase::Approach;
         Ok(())
@@ -575,22 +658,42 @@ impl Palpation {
             Phase::Contour => {
                 let cfg = self.contour_cfg().clone();
                 let tc = t - self.t_phase;
+                let reaction = input.robot.pose.orientation.na() * input.force.force.na();
+                let felt = self.feel_wall(&reaction, t, &cfg);
+                let rim = self.rim_direction(felt.low, &cfg);
                 if t + 1e-9 >= self.next_update {
-                    let dx = self.osc(&cfg).offset(tc);
-                    let dy = self.osc(&cfg).offset(tc + self.lag_y(&cfg) * cfg.period_s);
-                    self.desired =
-                        p + self.axis_x * dx + self.axis_y * dy - self.normal * cfg.push_m;
+                    let lateral = match rim {
+                        Some(dir) => dir * cfg.rim_reach_m,
+                        None => {
+                            let dx = self.osc(&cfg).offset(tc);
+                            let dy = self.osc(&cfg).offset(tc + self.lag_y(&cfg) * cfg.period_s);
+                            self.axis_x * dx + self.axis_y * dy
+                        }
+                    };
+                    self.desired = p + lateral - self.normal * cfg.push_m;
                     self.next_update += 1.0 / cfg.update_hz;
                 }
                 let d = self.ind.update(&p, f_z);
                 let mut left = false;
                 if t + 1e-9 >= self.next_waypoint {
                     self.next_waypoint += 1.0 / cfg.waypoint_hz;
-                    match self.on_tumor(d, f_z, &cfg) {
+                    // Following the rim, the wall itself is the test: a slot is on it unless
+                    // the touch is too light or the felt slope has collapsed (off the wall).
+                    let verdict = match self.wall.rim_since {
+                        Some(_) => Some(felt.touch && !felt.off),
+                        None => self.on_tumor(d, f_z, &cfg),
+                    };
+                    let following = self.wall.rim_since.is_some();
+                    match verdict {
                         Some(true) => {
                             waypoint = Some(p);
                             self.waypoints += 1;
                             self.off_tumor = 0;
+                            self.wall.lost_since = None;
+                        }
+                        Some(false) if following => {
+                            let since = *self.wall.lost_since.get_or_insert(t);
+                            left = t - since >= cfg.rim_lost_s;
                         }
                         Some(false) => {
                             self.off_tumor += 1;
@@ -598,23 +701,39 @@ impl Palpation {
                         }
                         None => {}
                     }
+                    // A trace the tumor criterion sees leave (a deep tumor's wall fails it
+                    // early) follows the rim instead, once it has felt a wall.
+                    if left && self.wall.rim_since.is_none() && self.start_rim(t, &cfg) {
+                        left = false;
+                        self.off_tumor = 0;
+                    }
                 }
-                let vx = self.osc(&cfg).velocity(tc);
-                let vy = self
-                    .osc(&cfg)
-                    .velocity(tc + self.lag_y(&cfg) * cfg.period_s);
-                let v_d = self.axis_x * vx + self.axis_y * vy;
+                let v_d = match rim {
+                    Some(dir) => dir * cfg.rim_speed_m_s,
+                    None => {
+                        let vx = self.osc(&cfg).velocity(tc);
+                        let vy = self
+                            .osc(&cfg)
+                            .velocity(tc + self.lag_y(&cfg) * cfg.period_s);
+                        self.axis_x * vx + self.axis_y * vy
+                    }
+                };
+                let followed = self
+                    .wall
+                    .rim_since
+                    .is_some_and(|t0| t - t0 >= cfg.follow_rim_s);
                 let end = if d > self.probe.depth_threshold_m && f_z < self.probe.force_threshold_n
                 {
                     Some(ContourEnd::Boundary)
                 } else if left {
                     Some(ContourEnd::Rim)
+                } else if followed {
+                    Some(ContourEnd::Followed)
                 } else if tc >= cfg.timeout_s {
                     Some(ContourEnd::Timeout)
                 } else {
                     None
                 };
-                let reaction = input.robot.pose.orientation.na() * input.force.force.na();
                 let law = Law::Contour(ContourLaw {
                     p_d: self.desired,
                     v_d,
@@ -782,6 +901,64 @@ impl Palpation {
         Some(at + fit.offset_m < self.probe.depth_threshold_m)
     }
 
+    /// Updates what the trace felt of the wall from the reaction (base frame): the felt slope
+    /// `|f − (f·n)n| / f·n` against the steepest so far (a wall once that reached
+    /// `rim_min_slope`). Starts following the rim once the tip is off the wall.
+    fn feel_wall(&mut self, reaction: &Vector3<f64>, t: f64, cfg: &ContourConfig) -> Felt {
+        let along = reaction.dot(&self.normal);
+        let none = Felt::default();
+        if along.is_nan() || along < RIM_FIT_FLOOR * self.probe.force_threshold_n {
+            return none;
+        }
+        let across = reaction - self.normal * along;
+        let slope = across.norm() / along;
+        if !slope.is_finite() {
+            return none;
+        }
+        if let Some(up) = (-across).try_normalize(1e-3 * along) {
+            self.wall.uphill = Some(up);
+        }
+        self.wall.steepest = self.wall.steepest.max(slope);
+        let wall = self.wall.steepest >= cfg.rim_min_slope;
+        let felt = Felt {
+            touch: true,
+            low: wall && slope < cfg.rim_hold * self.wall.steepest,
+            off: wall && slope < cfg.rim_slope_drop * self.wall.steepest,
+        };
+        if felt.off {
+            self.start_rim(t, cfg);
+        }
+        felt
+    }
+
+    /// Starts following the rim at `t` when it is enabled, not started yet and the trace has
+    /// felt a wall; whether it is following now.
+    fn start_rim(&mut self, t: f64, cfg: &ContourConfig) -> bool {
+        let can = cfg.follow_rim_s > 0.0 && self.wall.steepest >= cfg.rim_min_slope;
+        if can && self.wall.rim_since.is_none() {
+            self.wall.rim_since = Some(t);
+        }
+        self.wall.rim_since.is_some()
+    }
+
+    /// While following the rim, the unit direction of the desired motion: along the rim
+    /// (`n × up`, in the palpation's sense of circling), turned by `rim_steer_rad` up the felt
+    /// slope while the tip is off the wall. `None` before the rim is reached.
+    fn rim_direction(&self, low: bool, cfg: &ContourConfig) -> Option<Vector3<f64>> {
+        self.wall.rim_since?;
+        let up = self.wall.uphill?;
+        let sense = match cfg.alternate_rotation && self.begun.is_multiple_of(2) {
+            true => -1.0,
+            false => 1.0,
+        };
+        let along = self.normal.cross(&up) * sense;
+        let dir = match low {
+            true => along * cfg.rim_steer_rad.cos() + up * cfg.rim_steer_rad.sin(),
+            false => along,
+        };
+        dir.try_normalize(1e-9)
+    }
+
     fn enter(&mut self, phase: Phase, t: f64) {
         self.phase = phase;
         self.t_phase = t;
@@ -938,6 +1115,74 @@ mod tests {
     }
 
     #[test]
+    fn the_rim_is_followed_once_the_felt_slope_collapses_and_steered_up_while_low() {
+        let cfg = ContourConfig::default();
+        let mut p = Palpation::new(ProbeConfig::default(), Some(cfg.clone())).unwrap();
+        p.begun = 1;
+        // The tumor lies toward −x: the reaction leans +x (down the slope), |across| / along
+        // is the felt slope.
+        let reaction = |slope: f64| Vector3::new(4.0 * slope, 0.0, 4.0);
+        let top = p.feel_wall(&reaction(0.1), 0.0, &cfg);
+        assert!(
+            top.touch && !top.low && !top.off,
+            "the top: no wall felt yet"
+        );
+        assert!(p.rim_direction(false, &cfg).is_none(), "no rim yet");
+        let steep = p.feel_wall(&reaction(1.2), 0.1, &cfg);
+        assert!(!steep.low && !steep.off);
+        // Under rim_hold (0.9) of the steepest: low on the wall, not yet off it.
+        let low = p.feel_wall(&reaction(0.8), 0.2, &cfg);
+        assert!(low.low && !low.off);
+        assert!(p.wall.rim_since.is_none());
+        // Under rim_slope_drop (0.5): off; following starts.
+        assert!(p.feel_wall(&reaction(0.4), 0.3, &cfg).off);
+        assert_eq!(p.wall.rim_since, Some(0.3));
+        let up = -Vector3::x();
+        assert!((p.wall.uphill.unwrap() - up).norm() < 1e-12);
+        // On the wall: along the rim (n × up). Low: turned up by rim_steer_rad.
+        let along = p.rim_direction(false, &cfg).unwrap();
+        assert!(
+            (along - Vector3::z().cross(&up)).norm() < 1e-12,
+            "{along:?}"
+        );
+        let turned = p.rim_direction(true, &cfg).unwrap();
+        assert!(
+            (turned.dot(&up) - cfg.rim_steer_rad.sin()).abs() < 1e-12,
+            "{turned:?}"
+        );
+        assert!((turned.dot(&along) - cfg.rim_steer_rad.cos()).abs() < 1e-12);
+        // The other sense on every second palpation.
+        p.begun = 2;
+        assert!((p.rim_direction(false, &cfg).unwrap() + along).norm() < 1e-12);
+        // A light touch (under 0.2·f_thres) feels nothing and keeps the last direction up.
+        let light = p.feel_wall(&Vector3::new(0.0, 0.5, 0.5), 0.4, &cfg);
+        assert!(!light.touch && !light.low && !light.off);
+        assert!((p.wall.uphill.unwrap() - up).norm() < 1e-12);
+        // follow_rim_s = 0: the slope is felt, the rim never followed (the paper's trace).
+        let off = ContourConfig {
+            follow_rim_s: 0.0,
+            ..cfg.clone()
+        };
+        let mut q = Palpation::new(ProbeConfig::default(), Some(off.clone())).unwrap();
+        for (k, s) in [0.1, 1.2, 0.3].into_iter().enumerate() {
+            q.feel_wall(&reaction(s), k as f64, &off);
+        }
+        assert!(!q.start_rim(3.0, &off));
+        assert!(q.wall.rim_since.is_none() && q.rim_direction(true, &off).is_none());
+        // A trace that never met a wall (steepest under rim_min_slope) is never low or off,
+        // and the tumor criterion's end does not turn into following the rim.
+        let mut r = Palpation::new(ProbeConfig::default(), Some(cfg.clone())).unwrap();
+        r.feel_wall(&reaction(0.4), 0.0, &cfg);
+        let flat = r.feel_wall(&reaction(0.1), 0.1, &cfg);
+        assert!(!flat.low && !flat.off);
+        assert!(!r.start_rim(0.2, &cfg));
+        // Once a wall was felt, it does.
+        r.feel_wall(&reaction(0.9), 0.3, &cfg);
+        assert!(r.start_rim(0.4, &cfg));
+        assert_eq!(r.wall.rim_since, Some(0.4));
+    }
+
+    #[test]
     fn tool_orientation_points_the_probe_into_the_surface() {
         let q0 = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
         for n in [
@@ -991,6 +1236,61 @@ mod tests {
         };
         let e = Palpation::new(ProbeConfig::default(), Some(c)).unwrap_err();
         assert!(e.to_string().contains("contour.e_thres_m"), "{e}");
+        let bad = [
+            (
+                "contour.follow_rim_s",
+                ContourConfig {
+                    follow_rim_s: -1.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "contour.rim_slope_drop",
+                ContourConfig {
+                    rim_slope_drop: 1.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "contour.rim_min_slope",
+                ContourConfig {
+                    rim_min_slope: 0.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "contour.rim_hold",
+                ContourConfig {
+                    rim_hold: 0.3,
+                    ..Default::default()
+                },
+            ),
+            (
+                "contour.rim_steer_rad",
+                ContourConfig {
+                    rim_steer_rad: 2.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "contour.rim_speed_m_s",
+                ContourConfig {
+                    rim_speed_m_s: f64::NAN,
+                    ..Default::default()
+                },
+            ),
+            (
+                "contour.rim_reach_m",
+                ContourConfig {
+                    rim_reach_m: 0.0,
+                    ..Default::default()
+                },
+            ),
+        ];
+        for (key, c) in bad {
+            let e = Palpation::new(ProbeConfig::default(), Some(c)).unwrap_err();
+            assert!(e.to_string().contains(key), "{key}: {e}");
+        }
     }
 
     #[test]

@@ -14,8 +14,8 @@
 //!
 //! Past the rim: along one trace, the felt slope `|f − (f·n)n| / f·n` (the reaction's tilt
 //! off the skin normal) rises down the tumor's flank and collapses where the tip leaves the
-//! wall for the deep tissue beyond; the contacts after the steepest one that have lost most of
-//! that slope and lie over a deeper column are left out ([`rim_cut`]). Units: SI.
+//! wall for the deep tissue beyond; the contacts that have lost most of the trace's steepest
+//! slope over a deeper column than the steepest contact's are left out ([`rim_cut`]). Units: SI.
 
 use nalgebra::{UnitQuaternion, Vector3};
 use schemars::JsonSchema;
@@ -42,9 +42,9 @@ pub struct LocationSection {
     /// Largest root-mean-square residual of a loading-curve fit that is used (m): a curve the
     /// law does not describe (a slip, a second contact) is left out.
     pub max_fit_rms_m: f64,
-    /// A trace's contacts after its steepest felt slope (lateral over normal force) whose
-    /// slope fell below this fraction of it, over a deeper column, are past the rim and left
-    /// out; in [0, 1), 0 keeps every contact.
+    /// A trace's contacts whose felt slope (lateral over normal force) is below this fraction
+    /// of the trace's steepest, over a deeper column than the steepest contact's, are past the
+    /// rim and left out; in [0, 1), 0 keeps every contact.
     pub rim_slope_drop: f64,
     /// A trace whose steepest felt slope stays under this never reached a wall: nothing of it
     /// is cut (dimensionless, lateral over normal force).
@@ -319,26 +319,21 @@ fn indentation(
     Ok((delta, force, n))
 }
 
-/// The contacts of one trace (in order, as `(capacity A, felt slope)`) that lie past the
-/// tumor's rim: after the steepest, with a slope below `drop` times it and a larger capacity.
-/// Nothing when the steepest slope is below `min_slope` or `drop` is 0.
+/// The contacts of one trace (as `(capacity A, felt slope)`) that lie past the tumor's rim:
+/// a slope below `drop` times the trace's steepest over a larger capacity than the steepest
+/// contact's. Nothing when the steepest slope is below `min_slope` or `drop` is 0.
 pub fn rim_cut(trace: &[(f64, f64)], drop: f64, min_slope: f64) -> Vec<bool> {
-    let mut past = vec![false; trace.len()];
     let steepest = trace
         .iter()
-        .enumerate()
-        .filter(|(_, c)| c.1.is_finite() && c.0.is_finite())
-        .max_by(|a, b| a.1.1.total_cmp(&b.1.1));
-    let Some((i, &(a_peak, s_peak))) = steepest else {
-        return past;
-    };
-    if drop <= 0.0 || s_peak < min_slope {
-        return past;
+        .filter(|c| c.1.is_finite() && c.0.is_finite())
+        .max_by(|a, b| a.1.total_cmp(&b.1));
+    match steepest {
+        Some(&(a_peak, s_peak)) if drop > 0.0 && s_peak >= min_slope => trace
+            .iter()
+            .map(|&(a, s)| s < drop * s_peak && a > a_peak)
+            .collect(),
+        _ => vec![false; trace.len()],
     }
-    for (j, &(a, s)) in trace.iter().enumerate().skip(i + 1) {
-        past[j] = s < drop * s_peak && a > a_peak;
-    }
-    past
 }
 
 /// One contact located: the point on the rigid surface under it and what led there.
@@ -434,8 +429,10 @@ mod tests {
 
     #[test]
     fn contacts_past_the_steepest_slope_over_a_deeper_column_are_past_the_rim() {
-        // Down a flank (slope rising, column deepening), off the wall into deep tissue.
+        // Down a flank (slope rising, column deepening), off the wall into deep tissue; the
+        // order does not matter (a trace that follows the rim meets the steepest late).
         let trace = [
+            (0.020, 0.2), // past the rim
             (0.008, 0.1),
             (0.010, 0.3),
             (0.017, 1.4),
@@ -445,7 +442,7 @@ mod tests {
             (0.022, 0.2), // past the rim
         ];
         let past = rim_cut(&trace, 0.5, 0.5);
-        assert_eq!(past, [false, false, false, false, true, false, true]);
+        assert_eq!(past, [true, false, false, false, false, true, false, true]);
         // Off, or a trace that never met a wall (slope under the minimum): nothing cut.
         assert!(rim_cut(&trace, 0.0, 0.5).iter().all(|p| !p));
         let flat: Vec<(f64, f64)> = trace.iter().map(|&(a, s)| (a, s * 0.3)).collect();
@@ -453,6 +450,8 @@ mod tests {
         // Non-finite entries are never the steepest and never cut; empty is empty.
         let odd = [(0.01, f64::NAN), (0.017, 1.0), (f64::NAN, 0.1), (0.02, 0.2)];
         assert_eq!(rim_cut(&odd, 0.5, 0.5), [false, false, false, true]);
+        let all_odd = [(f64::NAN, 1.0), (0.01, f64::INFINITY)];
+        assert_eq!(rim_cut(&all_odd, 0.5, 0.5), [false, false]);
         assert!(rim_cut(&[], 0.5, 0.5).is_empty());
     }
 
