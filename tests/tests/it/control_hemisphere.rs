@@ -128,8 +128,10 @@ fn contour_following_ends_at_the_tumor_muscle_boundary_and_traces_the_surface() 
             &list,
             &n,
             "experiment.trials=3",
-            // The paper's end of the trace, d_z > d_thres and f_z < f_thres: not the rim test.
+            // The paper's end of the trace, d_z > d_thres and f_z < f_thres: not the rim test,
+            // and no following of the rim after it.
             "strategy.contour.rim_aware=false",
+            "strategy.contour.follow_rim_s=0",
         ],
         out.path(),
     )

@@ -50,7 +50,11 @@ fn located_hemisphere_sits_on_the_tumor_not_above_it() {
     assert!(tip.world.fscore < 0.3, "{:?}", tip.world);
     assert!(located.world.fscore > 0.6, "{:?}", located.world);
     assert!(located.world.fscore > tip.world.fscore + 0.4);
-    assert!(located.world.precision > 0.85, "{:?}", located.world);
+    // Rim-following traces go round the tumor and the rim cut drops what lies past it: both
+    // precision and recall of the located surface reach 0.95 (without following the rim,
+    // 0.83 recall here; without the cut, 0.92 precision at 30 palpations).
+    assert!(located.world.precision > 0.95, "{:?}", located.world);
+    assert!(located.world.recall > 0.95, "{:?}", located.world);
     assert!(located.world.centroid_error_m < tip.world.centroid_error_m);
 
     let location: LocationRecord = records::read_json(&trial.join("location.json")).unwrap();
