@@ -357,10 +357,24 @@ fn seen(
     Ok((c.tip.na() - n * (sec.tip_radius_m + residual), peak))
 }
 
+/// Half forces a usable fit may have, as fractions of the largest force it was fitted to: a
+/// curve whose half force lies far beyond its forces barely stiffens (a straight line: no layer
+/// densifying over a rigid body), one at a thousandth of them is a step, not a layer.
+pub const HALF_FORCE_RANGE: (f64, f64) = (0.02, 2.0);
+
+/// Whether a hit's fit goes into the trial's half force: a small residual and a half force
+/// within [`HALF_FORCE_RANGE`] of its largest force. (Measured over 5096 hits' fits in the
+/// simulator: median 0.35, 95 % under 0.97; a wild one, B = 1578 N at 5 N, made the median of two
+/// fits 790 N and put a located point 5 m deep.)
+pub fn usable(fit: &LoadingFit, sec: &LocationSection) -> bool {
+    let ratio = fit.half_force_n / fit.max_force_n;
+    fit.rms_m <= sec.max_fit_rms_m && ratio >= HALF_FORCE_RANGE.0 && ratio <= HALF_FORCE_RANGE.1
+}
+
 /// Locates every hit's contacts on the rigid surface under them.
 pub fn locate(hits: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
     let skin = Skin::new(grid);
-    let good = |h: &Hit| h.fit.filter(|f| f.rms_m <= sec.max_fit_rms_m);
+    let good = |h: &Hit| h.fit.filter(|f| usable(f, sec));
     let fits_used = hits.iter().filter_map(good).count();
     let half_force_n = median(hits.iter().filter_map(good).map(|f| f.half_force_n));
     let mut record = LocationRecord {
@@ -453,6 +467,31 @@ mod tests {
         let all_odd = [(f64::NAN, 1.0), (0.01, f64::INFINITY)];
         assert_eq!(rim_cut(&all_odd, 0.5, 0.5), [false, false]);
         assert!(rim_cut(&[], 0.5, 0.5).is_empty());
+    }
+
+    #[test]
+    fn a_fit_that_barely_stiffens_or_steps_is_not_used() {
+        let sec = LocationSection::default();
+        let fit = |b: f64| LoadingFit {
+            offset_m: 0.0,
+            capacity_m: 0.009,
+            half_force_n: b,
+            rms_m: 1e-5,
+            samples: 100,
+            max_force_n: 5.0,
+        };
+        assert!(usable(&fit(1.6), &sec));
+        assert!(usable(&fit(10.0), &sec) && !usable(&fit(10.01), &sec));
+        assert!(usable(&fit(0.1), &sec) && !usable(&fit(0.099), &sec));
+        assert!(!usable(&fit(1578.0), &sec) && !usable(&fit(0.005), &sec));
+        assert!(!usable(
+            &LoadingFit {
+                rms_m: 1e-3,
+                ..fit(1.6)
+            },
+            &sec
+        ));
+        assert!(!usable(&fit(f64::NAN), &sec));
     }
 
     #[test]
