@@ -204,8 +204,8 @@ pub struct ContourConfig {
     /// before the trace ends (s): it lost the tumor.
     pub rim_lost_s: f64,
     /// Following the rim: the desired position's offset across the normal (m). With `push_m`
-    /// along it, it sets the clamped law's split: a reach of 2·push pushes twice as hard
-    /// across as into the tissue, enough to climb back up the wall.
+    /// along it, it sets how the clamped law's force splits: 6 mm against 2 mm puts 95 % of it
+    /// across the normal, enough to climb back up the wall.
     pub rim_reach_m: f64,
 }
 
