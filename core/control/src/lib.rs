@@ -66,6 +66,17 @@ pub(crate) fn check_pos(key: &str, value: f64) -> Result<(), ControlError> {
     }
 }
 
+/// Fails unless `ok` (the range test on `value`), naming `key` and the range, e.g. `(0, 1)`.
+pub(crate) fn check_in(key: &str, value: f64, ok: bool, range: &str) -> Result<(), ControlError> {
+    match ok && value.is_finite() {
+        true => Ok(()),
+        false => Err(ControlError::config(
+            key,
+            format!("must be in {range}, got {value}"),
+        )),
+    }
+}
+
 /// Fails unless `value` is finite and not negative.
 pub(crate) fn check_nonneg(key: &str, value: f64) -> Result<(), ControlError> {
     if value.is_finite() && value >= 0.0 {

@@ -31,7 +31,7 @@ use crate::impedance::{CartesianPd, ClampedImpedance, clamp_norm};
 use crate::minjerk::{Move, Oscillation};
 use crate::probe::{Indentation, is_tumor, stiffness};
 use crate::tissue::{LoadingFit, fit_loading, indentation_at};
-use crate::{ControlError, check_nonneg, check_pos};
+use crate::{ControlError, check_in, check_nonneg, check_pos};
 
 /// Probing parameters (`[strategy.probe]`), shared by both strategies.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -264,25 +264,20 @@ impl ContourConfig {
             ));
         }
         check_nonneg("contour.follow_rim_s", self.follow_rim_s)?;
-        if !(self.rim_slope_drop > 0.0 && self.rim_slope_drop < 1.0) {
-            return Err(ControlError::config(
-                "contour.rim_slope_drop",
-                "rim_slope_drop must be in (0, 1)",
-            ));
-        }
+        let drop = self.rim_slope_drop;
+        check_in(
+            "contour.rim_slope_drop",
+            drop,
+            drop > 0.0 && drop < 1.0,
+            "(0, 1)",
+        )?;
         check_pos("contour.rim_min_slope", self.rim_min_slope)?;
-        if !(self.rim_hold >= self.rim_slope_drop && self.rim_hold < 1.0) {
-            return Err(ControlError::config(
-                "contour.rim_hold",
-                "rim_hold must be in [rim_slope_drop, 1)",
-            ));
-        }
-        if !(self.rim_steer_rad > 0.0 && self.rim_steer_rad <= std::f64::consts::FRAC_PI_2) {
-            return Err(ControlError::config(
-                "contour.rim_steer_rad",
-                "rim_steer_rad must be in (0, π/2]",
-            ));
-        }
+        let hold = self.rim_hold;
+        let ok = hold >= drop && hold < 1.0;
+        check_in("contour.rim_hold", hold, ok, "[rim_slope_drop, 1)")?;
+        let steer = self.rim_steer_rad;
+        let ok = steer > 0.0 && steer <= std::f64::consts::FRAC_PI_2;
+        check_in("contour.rim_steer_rad", steer, ok, "(0, π/2]")?;
         check_pos("contour.rim_speed_m_s", self.rim_speed_m_s)?;
         check_pos("contour.rim_reach_m", self.rim_reach_m)?;
         check_pos("contour.rim_lost_s", self.rim_lost_s)?;
@@ -1236,56 +1231,23 @@ mod tests {
         };
         let e = Palpation::new(ProbeConfig::default(), Some(c)).unwrap_err();
         assert!(e.to_string().contains("contour.e_thres_m"), "{e}");
+        let with = |set: fn(&mut ContourConfig)| {
+            let mut c = ContourConfig::default();
+            set(&mut c);
+            c
+        };
         let bad = [
-            (
-                "contour.follow_rim_s",
-                ContourConfig {
-                    follow_rim_s: -1.0,
-                    ..Default::default()
-                },
-            ),
-            (
-                "contour.rim_slope_drop",
-                ContourConfig {
-                    rim_slope_drop: 1.0,
-                    ..Default::default()
-                },
-            ),
-            (
-                "contour.rim_min_slope",
-                ContourConfig {
-                    rim_min_slope: 0.0,
-                    ..Default::default()
-                },
-            ),
-            (
-                "contour.rim_hold",
-                ContourConfig {
-                    rim_hold: 0.3,
-                    ..Default::default()
-                },
-            ),
-            (
-                "contour.rim_steer_rad",
-                ContourConfig {
-                    rim_steer_rad: 2.0,
-                    ..Default::default()
-                },
-            ),
+            ("contour.follow_rim_s", with(|c| c.follow_rim_s = -1.0)),
+            ("contour.rim_slope_drop", with(|c| c.rim_slope_drop = 1.0)),
+            ("contour.rim_min_slope", with(|c| c.rim_min_slope = 0.0)),
+            ("contour.rim_hold", with(|c| c.rim_hold = 0.3)),
+            ("contour.rim_steer_rad", with(|c| c.rim_steer_rad = 2.0)),
             (
                 "contour.rim_speed_m_s",
-                ContourConfig {
-                    rim_speed_m_s: f64::NAN,
-                    ..Default::default()
-                },
+                with(|c| c.rim_speed_m_s = f64::NAN),
             ),
-            (
-                "contour.rim_reach_m",
-                ContourConfig {
-                    rim_reach_m: 0.0,
-                    ..Default::default()
-                },
-            ),
+            ("contour.rim_reach_m", with(|c| c.rim_reach_m = 0.0)),
+            ("contour.rim_lost_s", with(|c| c.rim_lost_s = 0.0)),
         ];
         for (key, c) in bad {
             let e = Palpation::new(ProbeConfig::default(), Some(c)).unwrap_err();
