@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 use crate::impedance::{CartesianPd, ClampedImpedance, clamp_norm};
 use crate::minjerk::{Move, Oscillation};
 use crate::probe::{Indentation, is_tumor, stiffness};
-use crate::tissue::{LoadingFit, fit_loading, indentation_at};
+use crate::tissue::{LoadingFit, felt_slope, fit_loading, indentation_at};
 use crate::{ControlError, check_in, check_nonneg, check_pos};
 
 /// Probing parameters (`[strategy.probe]`), shared by both strategies.
@@ -906,7 +906,7 @@ impl Palpation {
             return none;
         }
         let across = reaction - self.normal * along;
-        let slope = across.norm() / along;
+        let slope = felt_slope(reaction, &self.normal);
         if !slope.is_finite() {
             return none;
         }

@@ -177,6 +177,15 @@ pub fn indentation_at(
     (target_n > 0.0).then(|| a * target_n / (half_force_n + target_n))
 }
 
+/// The felt slope of a contact: the force's part across the unit normal `n` over its part
+/// along it, `|f − (f·n)n| / f·n` (dimensionless; not finite unless `f·n > 0`). Pressed into a
+/// thinly covered slope, the tissue pushes the tip down the slope: this rises on a rigid wall
+/// and collapses off it.
+pub fn felt_slope(force: &nalgebra::Vector3<f64>, n: &nalgebra::Vector3<f64>) -> f64 {
+    let along = force.dot(n);
+    (force - n * along).norm() / along
+}
+
 /// The median of finite values; `None` for none.
 pub fn median(values: impl IntoIterator<Item = f64>) -> Option<f64> {
     let mut v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
@@ -201,6 +210,15 @@ mod tests {
         let em = 0.9;
         let layer = |t: f64, k: f64| t * f / (k + f / em);
         layer(0.004, 3.1) + layer(0.005, 1.18)
+    }
+
+    #[test]
+    fn the_felt_slope_is_the_tangent_of_the_force_tilt() {
+        let n = nalgebra::Vector3::z();
+        let tilted = nalgebra::Vector3::new(3.0, 4.0, 10.0);
+        assert!((felt_slope(&tilted, &n) - 0.5).abs() < 1e-12);
+        assert_eq!(felt_slope(&(n * 2.0), &n), 0.0);
+        assert!(!felt_slope(&nalgebra::Vector3::x(), &n).is_finite());
     }
 
     #[test]

@@ -19,7 +19,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use schemars::JsonSchema;
-use seebelow_control::tissue::{LoadingFit, capacity_m, fit_loading, median};
+use seebelow_control::tissue::{LoadingFit, capacity_m, felt_slope, fit_loading, median};
 use seebelow_sdk::{Grid, GridCell, Vec3};
 use serde::{Deserialize, Serialize};
 
@@ -346,13 +346,12 @@ fn seen(
     let (delta, force, n) = indentation(skin, sec, c)?;
     let a = capacity_m(delta, force, half_force_n).ok_or(Skip::OffSkin)?;
     let residual = (a / sec.compressible_fraction - delta).max(0.0);
-    let across = (c.force.na() - n * force).norm();
     let peak = Peak {
         indentation_m: delta,
         force_n: force,
         capacity_m: a,
         residual_m: residual,
-        slope: across / force,
+        slope: felt_slope(&c.force.na(), &n),
     };
     Ok((c.tip.na() - n * (sec.tip_radius_m + residual), peak))
 }
