@@ -125,17 +125,26 @@ enum Command {
         #[arg(long, default_value_t = 0.6)]
         tilt_rad: f64,
     },
-    /// Measure the tissue's compressible fraction (`[location] compressible_fraction`) by
-    /// discrete probes over a reference phantom whose rigid inclusion lies at a known depth
-    /// below the skin at every probed cell; prints (or writes) the `[location]` table. The
-    /// run directory keeps every probe.
+    /// Measure the tissue's constants for `[location]` (compressible fraction; with two or more
+    /// reference depths also the cover layer over the bulk) by discrete probes over reference
+    /// phantoms whose rigid inclusion lies at a known depth below the skin at every probed
+    /// cell; prints (or writes) the `[location]` table. The run directory keeps every probe.
     CalibrateTissue {
-        #[command(flatten)]
-        exp: ExperimentArgs,
-        /// Depth of the inclusion's rigid surface below the skin at the probed cells (m).
-        #[arg(long)]
-        inclusion_depth_m: f64,
-        /// Run directory (default `runs/<name>`).
+        /// The reference phantoms' experiment files.
+        #[arg(required = true)]
+        configs: Vec<PathBuf>,
+        /// Override a config key in every file (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Extra plugin directory (repeatable).
+        #[arg(long = "plugin-path", value_name = "DIR")]
+        plugin_path: Vec<PathBuf>,
+        /// Depth of each file's rigid surface below the skin at the probed cells (m), in the
+        /// files' order, comma-separated.
+        #[arg(long, required = true, value_delimiter = ',')]
+        inclusion_depth_m: Vec<f64>,
+        /// Run directory (default `runs/<first file's name>`; with several files, one
+        /// sub-directory `<i>-<name>` each).
         #[arg(long)]
         run_dir: Option<PathBuf>,
         /// Also write the `[location]` snippet to this file.
@@ -345,27 +354,37 @@ fn real_main() -> Result<()> {
             emit_snippet(&snippet, out.as_deref())
         }
         Command::CalibrateTissue {
-            exp:
-                ExperimentArgs {
-                    config,
-                    set,
-                    plugin_path,
-                },
+            configs,
+            set,
+            plugin_path,
             inclusion_depth_m,
             run_dir,
             out,
         } => {
-            let exp = Experiment::load(&config, &set)?;
+            if configs.len() != inclusion_depth_m.len() {
+                anyhow::bail!(
+                    "{} experiment files but {} --inclusion-depth-m values: give one depth per file, in order",
+                    configs.len(),
+                    inclusion_depth_m.len()
+                );
+            }
+            let mut references = Vec::new();
+            for (config, depth) in configs.iter().zip(&inclusion_depth_m) {
+                references.push(seebelow_runtime::calibrate::Reference {
+                    experiment: Experiment::load(config, &set)?,
+                    inclusion_depth_m: *depth,
+                });
+            }
+            let first = &references[0].experiment.experiment.name;
             let opts = RunOptions {
-                out_dir: run_dir
-                    .unwrap_or_else(|| PathBuf::from("runs").join(&exp.experiment.name)),
+                out_dir: run_dir.unwrap_or_else(|| PathBuf::from("runs").join(first)),
                 plugin_dirs: plugin_path,
                 existing: Existing::Replace,
                 ..Default::default()
             };
-            let found =
-                seebelow_runtime::calibrate::calibrate_tissue(&exp, &opts, inclusion_depth_m)?;
-            let snippet = found.toml_snippet(&config.display().to_string());
+            let found = seebelow_runtime::calibrate::calibrate_tissue(&references, &opts)?;
+            let names: Vec<String> = configs.iter().map(|c| c.display().to_string()).collect();
+            let snippet = found.toml_snippet(&names.join(" "));
             emit_snippet(&snippet, out.as_deref())
         }
         Command::Plugins {

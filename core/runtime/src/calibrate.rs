@@ -239,10 +239,20 @@ pub fn calibrate_sensor(
 // ---------------------------------------------------------------------------------------------
 // calibrate-tissue
 
-/// What `seebelow calibrate-tissue` measured on a reference phantom.
+/// A reference phantom for `seebelow calibrate-tissue`: its experiment (discrete probes over
+/// it) and the depth of its rigid surface below the skin at every probed cell (m).
+#[derive(Clone, Debug)]
+pub struct Reference {
+    /// The experiment that probes it.
+    pub experiment: Experiment,
+    /// Depth of the rigid surface below the skin at the probed cells (m).
+    pub inclusion_depth_m: f64,
+}
+
+/// What `seebelow calibrate-tissue` measured on its reference phantoms.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct TissueCalibration {
-    /// ε_m: the median over the probes of capacity / known depth.
+    /// ε_m: the median over the probes of the compressible fraction their peak gives.
     pub compressible_fraction: f64,
     /// Smallest and largest per-probe value.
     pub range: (f64, f64),
@@ -250,79 +260,155 @@ pub struct TissueCalibration {
     pub probes: usize,
     /// Palpations run.
     pub palpations: u32,
-    /// The known depth of the rigid surface below the skin (m).
-    pub inclusion_depth_m: f64,
-    /// The trial's median half force (N).
+    /// The known depths of the references' rigid surfaces below the skin (m).
+    pub depths_m: Vec<f64>,
+    /// The cover over the bulk, from two or more depths (`None` from one: one layer).
+    pub layers: Option<seebelow_control::tissue::LayerFit>,
+    /// The one-layer half force: the first reference's median (N).
     pub half_force_n: Option<f64>,
 }
 
 impl TissueCalibration {
     /// The `[location]` lines to paste into an experiment file.
     pub fn toml_snippet(&self, source: &str) -> String {
-        format!(
-            "# From `seebelow calibrate-tissue {source} --inclusion-depth-m {}`: {} of {} probes, per-probe {:.4}..{:.4}, half force {} N.\n\
-             [location]\n\
-             compressible_fraction = {:.4}\n",
-            self.inclusion_depth_m,
+        let depths: Vec<String> = self.depths_m.iter().map(|d| format!("{d}")).collect();
+        let mut out = format!(
+            "# From `seebelow calibrate-tissue {source} --inclusion-depth-m {}`: {} of {} probes, per-probe {:.4}..{:.4}",
+            depths.join(","),
             self.probes,
             self.palpations,
             self.range.0,
             self.range.1,
-            self.half_force_n
-                .map_or("–".to_string(), |b| format!("{b:.3}")),
-            self.compressible_fraction,
-        )
+        );
+        match &self.layers {
+            Some(l) => out += &format!(
+                ", cover {:.3} N over bulk {:.3} N, fit RMS {:.1} µm over {} samples.\n\
+                 [location]\n\
+                 compressible_fraction = {:.4}\n\
+                 cover_thickness_m = {:.5}\n\
+                 cover_half_force_ratio = {:.4}\n",
+                l.cover_half_force_n,
+                l.bulk_half_force_n,
+                l.rms_m * 1e6,
+                l.samples,
+                self.compressible_fraction,
+                l.cover_thickness_m,
+                l.cover_half_force_n / l.bulk_half_force_n,
+            ),
+            None => out += &format!(
+                ", half force {} N.\n[location]\ncompressible_fraction = {:.4}\ncover_thickness_m = 0.0\n",
+                self.half_force_n.map_or("–".to_string(), |b| format!("{b:.3}")),
+                self.compressible_fraction,
+            ),
+        }
+        out
     }
 }
 
-/// Runs `exp` (discrete probes over a reference phantom whose rigid surface lies
-/// `inclusion_depth_m` below the skin at every probed cell) into `opts.out_dir` and measures
-/// the compressible fraction ε_m the locator needs: each hit's capacity from the skin `A`
-/// (located as every contact is, with ε_m = 1) over the known depth; the median over the hits.
+/// One reference probe's record: its depth, loading curve and located peak.
+struct Probe {
+    depth_m: f64,
+    curve: Vec<(f64, f64)>,
+    peak: crate::locate::Peak,
+}
+
+/// Runs every reference (discrete probes over a phantom whose rigid surface lies at a known
+/// depth below the skin at every probed cell) and measures the tissue's constants for
+/// `[location]`: with two or more depths, the cover over the bulk (thickness, half-force
+/// ratio: [`seebelow_control::tissue::fit_layers`] on the recorded loading curves) and ε_m
+/// from each probe's peak under that law; with one depth, ε_m alone (one layer: capacity /
+/// depth). The median over the probes. One reference runs into `opts.out_dir`, several into
+/// its sub-directories `<i>-<name>`.
 pub fn calibrate_tissue(
-    exp: &Experiment,
+    references: &[Reference],
     opts: &crate::experiment::RunOptions,
-    inclusion_depth_m: f64,
 ) -> Result<TissueCalibration, RuntimeError> {
-    if !(inclusion_depth_m > 0.0 && inclusion_depth_m < 0.2) {
-        return Err(RuntimeError::Internal(format!(
-            "--inclusion-depth-m {inclusion_depth_m} must be in (0, 0.2) m"
-        )));
+    let err = |m: String| RuntimeError::Internal(m);
+    if references.is_empty() {
+        return Err(err("calibrate-tissue needs a reference phantom".into()));
     }
-    let mut exp = exp.clone();
-    exp.location.compressible_fraction = 1.0;
-    let summary = crate::experiment::run(&exp, opts)?;
-    let mut values = Vec::new();
-    let mut palpations = 0;
-    let mut half_force_n = None;
-    for t in &summary.trials {
-        palpations += t.counts.palpations;
-        let path = t.dir.join("location.json");
-        let record: crate::locate::LocationRecord =
-            crate::records::read_json(&path).map_err(|e| RuntimeError::Internal(e.to_string()))?;
-        half_force_n = half_force_n.or(record.half_force_n);
-        values.extend(
-            record
-                .hits
+    let mut probes = Vec::new();
+    let (mut palpations, mut half_force_n, mut min_force) = (0, None, f64::INFINITY);
+    for (i, r) in references.iter().enumerate() {
+        let depth = r.inclusion_depth_m;
+        if !(depth > 0.0 && depth < 0.2) {
+            return Err(err(format!(
+                "--inclusion-depth-m {depth} must be in (0, 0.2) m"
+            )));
+        }
+        let mut exp = r.experiment.clone();
+        exp.location.compressible_fraction = 1.0;
+        exp.location.cover_thickness_m = 0.0;
+        exp.location.record_curves = true;
+        min_force = f64::min(min_force, exp.location.fit_min_force_n);
+        let mut o = opts.clone();
+        if references.len() > 1 {
+            o.out_dir = opts.out_dir.join(format!("{i}-{}", exp.experiment.name));
+        }
+        let summary = crate::experiment::run(&exp, &o)?;
+        for t in &summary.trials {
+            palpations += t.counts.palpations;
+            let record: crate::locate::LocationRecord =
+                crate::records::read_json(&t.dir.join("location.json"))
+                    .map_err(|e| err(e.to_string()))?;
+            half_force_n = half_force_n.or(record.half_force_n);
+            probes.extend(record.hits.iter().filter_map(|h| {
+                Some(Probe {
+                    depth_m: depth,
+                    curve: h.curve.iter().map(|p| (p[0], p[1])).collect(),
+                    peak: h.peak?,
+                })
+            }));
+        }
+    }
+    if probes.is_empty() {
+        return Err(err("no probe of the reference phantoms was a hit with a fitted loading curve: probe over the inclusion (the ROI), with a discrete strategy whose thresholds classify it as tumor".into()));
+    }
+    let mut depths_m: Vec<f64> = references.iter().map(|r| r.inclusion_depth_m).collect();
+    depths_m.sort_by(f64::total_cmp);
+    depths_m.dedup();
+    let layers = match depths_m.len() > 1 {
+        false => None,
+        true => {
+            let curves: Vec<(f64, &[(f64, f64)])> = probes
                 .iter()
-                .filter_map(|h| h.peak)
-                .map(|p| p.capacity_m / inclusion_depth_m),
-        );
-    }
+                .map(|p| (p.depth_m, p.curve.as_slice()))
+                .collect();
+            let fit = seebelow_control::tissue::fit_layers(&curves, min_force).ok_or_else(|| {
+                err(format!(
+                    "the reference curves give no physical cover over a bulk (a cover thinner than the shallowest depth, ε_m in (0, 1]): are the depths {depths_m:?} m right, and do they differ by 1 mm or more?"
+                ))
+            })?;
+            Some(fit)
+        }
+    };
+    // ε_m from each probe's peak: the one that puts its column's floor at the known depth.
+    let values: Vec<f64> = probes
+        .iter()
+        .map(|p| {
+            let (d, f) = (p.peak.indentation_m, p.peak.force_n);
+            match &layers {
+                // The located capacity with ε_m = 1 is the column's thickness at ε_m = 1.
+                None => p.peak.capacity_m / p.depth_m,
+                Some(l) => {
+                    let t_c = l.cover_thickness_m;
+                    let (bc, bb) = (l.cover_half_force_n, l.bulk_half_force_n);
+                    d / (t_c * f / (bc + f) + (p.depth_m - t_c) * f / (bb + f))
+                }
+            }
+        })
+        .filter(|v| v.is_finite())
+        .collect();
     let compressible_fraction = seebelow_control::tissue::median(values.iter().copied())
-        .ok_or_else(|| {
-            RuntimeError::Internal(
-                "no probe of the reference phantom was a hit with a fitted loading curve: probe over the inclusion (the ROI), with a discrete strategy whose thresholds classify it as tumor".into(),
-            )
-        })?;
+        .ok_or_else(|| err("no reference probe gave a compressible fraction".into()))?;
     let range = values
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
             (lo.min(v), hi.max(v))
         });
     if !(compressible_fraction > 0.0 && compressible_fraction <= 1.0) {
-        return Err(RuntimeError::Internal(format!(
-            "the probes give a compressible fraction of {compressible_fraction:.3}, outside (0, 1]: is the inclusion depth right ({inclusion_depth_m} m below the skin)?"
+        return Err(err(format!(
+            "the probes give a compressible fraction of {compressible_fraction:.3}, outside (0, 1]: are the inclusion depths right ({depths_m:?} m below the skin)?"
         )));
     }
     Ok(TissueCalibration {
@@ -330,7 +416,8 @@ pub fn calibrate_tissue(
         range,
         probes: values.len(),
         palpations,
-        inclusion_depth_m,
+        depths_m,
+        layers,
         half_force_n,
     })
 }

@@ -19,7 +19,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use schemars::JsonSchema;
-use seebelow_control::tissue::{LoadingFit, capacity_m, felt_slope, fit_loading, median};
+use seebelow_control::tissue::{Cover, LoadingFit, column_m, felt_slope, fit_covered, median};
 use seebelow_sdk::{Grid, GridCell, Vec3};
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +35,12 @@ pub struct LocationSection {
     /// ε_m: the fraction of the tissue's thickness that can compress at all, in (0, 1]
     /// (`seebelow calibrate-tissue` measures it; 1 when not calibrated).
     pub compressible_fraction: f64,
+    /// Thickness of the cover layer (skin) over the bulk of the tissue (m); 0 fits one layer
+    /// (`seebelow calibrate-tissue` with two reference depths measures it).
+    pub cover_thickness_m: f64,
+    /// The cover's half force over the bulk's (dimensionless, > 0; from `calibrate-tissue`):
+    /// the trial fits the bulk's, the cover's follows.
+    pub cover_half_force_ratio: f64,
     /// Smallest force of the loading-curve samples fitted (N).
     pub fit_min_force_n: f64,
     /// Smallest force along the normal at which a contact is located (N).
@@ -49,6 +55,9 @@ pub struct LocationSection {
     /// A trace whose steepest felt slope stays under this never reached a wall: nothing of it
     /// is cut (dimensionless, lateral over normal force).
     pub rim_min_slope: f64,
+    /// Record every hit's fitted loading curve in `location.json` (`curve`: travel m, force N);
+    /// `seebelow calibrate-tissue` turns it on to fit the layers.
+    pub record_curves: bool,
 }
 
 impl Default for LocationSection {
@@ -56,11 +65,24 @@ impl Default for LocationSection {
         Self {
             tip_radius_m: 0.0025,
             compressible_fraction: 1.0,
+            cover_thickness_m: 0.0,
+            cover_half_force_ratio: 1.0,
             fit_min_force_n: 1.0,
             min_force_n: 1.0,
             max_fit_rms_m: 2e-4,
             rim_slope_drop: 0.5,
             rim_min_slope: 0.5,
+            record_curves: false,
+        }
+    }
+}
+
+impl LocationSection {
+    /// The cover layer the contact law has (none when `cover_thickness_m` is 0).
+    pub fn cover(&self) -> Cover {
+        Cover {
+            capacity_m: self.compressible_fraction * self.cover_thickness_m,
+            half_force_ratio: self.cover_half_force_ratio,
         }
     }
 }
@@ -77,6 +99,21 @@ impl Validate for LocationSection {
                 ),
             });
         }
+        if !(self.cover_thickness_m >= 0.0 && self.cover_thickness_m <= 0.1) {
+            return Err(Invalid {
+                key: "cover_thickness_m",
+                message: format!(
+                    "`cover_thickness_m` = {} must be in [0, 0.1] m",
+                    show(self.cover_thickness_m)
+                ),
+            });
+        }
+        positive_up_to(
+            "cover_half_force_ratio",
+            self.cover_half_force_ratio,
+            1000.0,
+            "(cover over bulk)",
+        )?;
         positive_up_to("fit_min_force_n", self.fit_min_force_n, 1000.0, "N")?;
         positive_up_to("min_force_n", self.min_force_n, 1000.0, "N")?;
         positive_up_to("max_fit_rms_m", self.max_fit_rms_m, 0.01, "m")?;
@@ -111,6 +148,9 @@ pub struct Hit {
     pub contacts: Vec<Contact>,
     /// The contact at the loading curve's peak force.
     pub peak: Option<Contact>,
+    /// The loading curve's final rise as fitted: travel along the cell's normal from the cell
+    /// point (m) and force along it (N), samples at or above `fit_min_force_n`.
+    pub curve: Vec<(f64, f64)>,
 }
 
 impl Hit {
@@ -134,13 +174,16 @@ impl Hit {
             .filter(|(_, p)| p.1.is_finite())
             .max_by(|a, b| a.1.1.total_cmp(&b.1.1))
             .map(|(i, _)| i);
-        let fit = peak.and_then(|peak| {
+        let rise: Vec<(f64, f64)> = peak.map_or_else(Vec::new, |peak| {
             let start = curve[..peak]
                 .iter()
                 .rposition(|p| p.1.is_nan() || p.1 < sec.fit_min_force_n)
                 .map_or(0, |i| i + 1);
-            let (s, f): (Vec<f64>, Vec<f64>) = curve[start..=peak].iter().copied().unzip();
-            fit_loading(&s, &f, sec.fit_min_force_n)
+            curve[start..=peak].to_vec()
+        });
+        let fit = peak.and_then(|_| {
+            let (s, f): (Vec<f64>, Vec<f64>) = rise.iter().copied().unzip();
+            fit_covered(&s, &f, sec.fit_min_force_n, sec.cover())
         });
         let peak = peak.map(|i| report.loading[i]);
         let contacts = match report.waypoints.is_empty() {
@@ -153,6 +196,7 @@ impl Hit {
             fit,
             contacts,
             peak,
+            curve: rise,
         }
     }
 }
@@ -267,6 +311,9 @@ pub struct HitFit {
     /// Of the hit's contacts, those left out as past the rim.
     #[serde(default)]
     pub past_rim: usize,
+    /// The fitted loading curve, `[travel m, force N]` (only with `record_curves`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub curve: Vec<[f64; 2]>,
 }
 
 /// One contact as the locator saw it.
@@ -344,12 +391,13 @@ fn seen(
     c: &Contact,
 ) -> Result<(Vector3<f64>, Peak), Skip> {
     let (delta, force, n) = indentation(skin, sec, c)?;
-    let a = capacity_m(delta, force, half_force_n).ok_or(Skip::OffSkin)?;
-    let residual = (a / sec.compressible_fraction - delta).max(0.0);
+    let em = sec.compressible_fraction;
+    let column = column_m(delta, force, half_force_n, em, sec.cover()).ok_or(Skip::OffSkin)?;
+    let residual = (column - delta).max(0.0);
     let peak = Peak {
         indentation_m: delta,
         force_n: force,
-        capacity_m: a,
+        capacity_m: em * column,
         residual_m: residual,
         slope: felt_slope(&c.force.na(), &n),
     };
@@ -389,6 +437,10 @@ pub fn locate(hits: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
                 peak: None,
                 max_slope: None,
                 past_rim: 0,
+                curve: match sec.record_curves {
+                    true => h.curve.iter().map(|&(s, f)| [s, f]).collect(),
+                    false => Vec::new(),
+                },
             })
             .collect(),
         half_force_n,
@@ -511,6 +563,28 @@ mod tests {
             assert!(err.key.starts_with("rim_"), "{}", err.key);
         }
         assert!(LocationSection::default().validate().is_ok());
+    }
+
+    #[test]
+    fn cover_keys_are_range_checked_and_zero_is_one_layer() {
+        for (t, r) in [(-1e-3, 2.0), (0.2, 2.0), (f64::NAN, 2.0), (0.004, 0.0), (0.004, f64::NAN)] {
+            let sec = LocationSection {
+                cover_thickness_m: t,
+                cover_half_force_ratio: r,
+                ..Default::default()
+            };
+            let err = sec.validate().unwrap_err();
+            assert!(err.key.starts_with("cover_"), "{}", err.key);
+        }
+        assert_eq!(LocationSection::default().cover().capacity_m, 0.0);
+        let sec = LocationSection {
+            compressible_fraction: 0.9,
+            cover_thickness_m: 0.004,
+            cover_half_force_ratio: 2.5,
+            ..Default::default()
+        };
+        assert!(sec.validate().is_ok());
+        assert!((sec.cover().capacity_m - 0.0036).abs() < 1e-15);
     }
 
     #[test]

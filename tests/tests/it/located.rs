@@ -1,6 +1,7 @@
 //! The located reconstruction on the simulator: the hits' contacts moved from the tip centre
 //! down to the rigid surface, scored against the hemisphere's analytic geometry, and the
-//! tissue calibration on the flat reference phantom against the simulator's strain limit.
+//! tissue calibration on the flat reference phantoms against the simulator's strain limit and
+//! skin.
 
 use std::collections::HashSet;
 
@@ -56,6 +57,14 @@ fn located_hemisphere_sits_on_the_tumor_not_above_it() {
     assert!(located.world.precision > 0.95, "{:?}", located.world);
     assert!(located.world.recall > 0.95, "{:?}", located.world);
     assert!(located.world.centroid_error_m < tip.world.centroid_error_m);
+    // The skin over the fat (the calibrated cover) puts the lap's lightly pressed contacts on
+    // the tumor, not below it: the located surface's centroid within 0.6 mm of the analytic
+    // cap's (measured 0.19 mm here; 1.26 mm with one layer, `cover_thickness_m = 0`).
+    assert!(
+        located.world.centroid_error_m < 6e-4,
+        "centroid {:?}",
+        located.world
+    );
 
     let location: LocationRecord = records::read_json(&trial.join("location.json")).unwrap();
     let b = location.half_force_n.expect("a half force");
@@ -135,35 +144,55 @@ fn located_hemisphere_sits_on_the_tumor_not_above_it() {
 }
 
 #[test]
-fn tissue_calibration_recovers_the_strain_limit() {
-    // The simulator's layers densify at strain 0.9 (`strain_limit`, docs/simulator.md): the
-    // reference phantom's inclusion lies 12 mm below the skin.
+fn tissue_calibration_recovers_the_strain_limit_and_the_skin() {
+    // The simulator's layers densify at strain 0.9 (`strain_limit`) and its skin is 4 mm
+    // thick with k = E·π·r² = 40 kPa·π·(5 mm)² = 3.14 N over fat of 1.18 N (15 kPa), so
+    // B = 0.9·k: a half-force ratio of 40/15 (docs/simulator.md). The reference phantoms'
+    // inclusions lie 12 mm and 16 mm below the skin.
     let dir = tempfile::tempdir().unwrap();
-    let exp = load(
-        "configs/calibrate-tissue-sim.toml",
-        &["experiment.palpations=5", "recorder.plots=false"],
-    )
-    .unwrap();
+    let reference = |config: &str, depth: f64| seebelow_runtime::calibrate::Reference {
+        experiment: load(config, &["experiment.palpations=5", "recorder.plots=false"]).unwrap(),
+        inclusion_depth_m: depth,
+    };
     let opts = RunOptions {
         out_dir: dir.path().to_path_buf(),
         plugin_dirs: vec![artifacts()],
         ..Default::default()
     };
-    let found = seebelow_runtime::calibrate::calibrate_tissue(&exp, &opts, 0.012).unwrap();
-    eprintln!("{found:?}");
-    assert_eq!(found.probes, 5);
-    assert!(
-        (found.compressible_fraction - 0.9).abs() < 0.02,
-        "{found:?}"
-    );
-    assert!(
-        found
-            .toml_snippet("x")
-            .contains("compressible_fraction = 0.")
-    );
-    // A wrong depth is refused, not turned into a fraction above 1.
-    let wrong = seebelow_runtime::calibrate::calibrate_tissue(&exp, &opts, 0.005);
-    assert!(wrong.is_err());
+    let shallow = reference("configs/calibrate-tissue-sim.toml", 0.012);
+    let deep = reference("configs/calibrate-tissue-sim-deep.toml", 0.016);
+    let calibrate = seebelow_runtime::calibrate::calibrate_tissue;
+    // One depth: ε_m alone, under one layer.
+    let one = calibrate(std::slice::from_ref(&shallow), &opts).unwrap();
+    eprintln!("{one:?}");
+    assert_eq!(one.probes, 5);
+    assert!(one.layers.is_none());
+    assert!((one.compressible_fraction - 0.9).abs() < 0.02, "{one:?}");
+    assert!(one.toml_snippet("x").contains("compressible_fraction = 0."));
+    // Two depths: the skin over the fat as well.
+    let two = calibrate(&[shallow.clone(), deep], &opts).unwrap();
+    eprintln!("{two:?}");
+    let layers = two.layers.unwrap();
+    assert!((two.compressible_fraction - 0.9).abs() < 0.02, "{two:?}");
+    assert!((layers.cover_thickness_m - 0.004).abs() < 4e-4, "{layers:?}");
+    let ratio = layers.cover_half_force_n / layers.bulk_half_force_n;
+    assert!((ratio - 40.0 / 15.0).abs() < 0.3, "{layers:?}");
+    assert!((layers.bulk_half_force_n - 0.9 * 1.178).abs() < 0.1, "{layers:?}");
+    assert!(dir.path().join("1-calibrate-tissue-sim-deep").is_dir());
+    let snippet = two.toml_snippet("x");
+    assert!(snippet.contains("cover_thickness_m = 0.00") && snippet.contains("cover_half_force_ratio"));
+    // A wrong depth is refused, not turned into a fraction above 1; so are two depths that
+    // are one.
+    let wrong = seebelow_runtime::calibrate::Reference {
+        inclusion_depth_m: 0.005,
+        ..shallow.clone()
+    };
+    assert!(calibrate(&[wrong], &opts).is_err());
+    let same = seebelow_runtime::calibrate::Reference {
+        inclusion_depth_m: 0.0125,
+        ..shallow.clone()
+    };
+    assert!(calibrate(&[shallow, same], &opts).is_err());
 }
 
 #[test]
