@@ -14,9 +14,16 @@
 //!   so the tissue left under it is [`residual_m`] `= δ·((B + F)/(ε_m·F) − 1)`, and it would
 //!   reach force `f` at [`indentation_at`] `= A·f/(B + f)`.
 //!
+//! One law bends the wrong way where the column's make-up differs from the hits' it was fitted
+//! on (a deep column past a tumor's flank is mostly the softer bulk). A [`Cover`] (the skin, of
+//! known thickness and with a half force a fixed ratio of the bulk's) over the bulk fixes that:
+//! [`fit_covered`] fits the bulk under it, [`column_m`] inverts a contact to its column's
+//! thickness, and [`fit_layers`] measures the cover on reference curves at two or more known
+//! depths.
+//!
 //! `B` comes from the trial's own curves; `ε_m` (the compressible fraction of the tissue's
-//! thickness, 1 when all of it can compress) is the one material parameter the curves cannot
-//! give, measured once on a reference phantom of known inclusion depth (`seebelow
+//! thickness, 1 when all of it can compress) and the cover are what the curves of one trial
+//! cannot give, measured once on reference phantoms of known inclusion depth (`seebelow
 //! calibrate-tissue`). Units: m, N.
 
 /// A force–indentation curve fitted by `s = s₀ + A·F/(B + F)`.
@@ -283,7 +290,11 @@ pub fn fit_layers(curves: &[(f64, &[(f64, f64)])], min_force_n: f64) -> Option<L
     if curves.is_empty() || deepest - shallowest < 1e-3 {
         return None;
     }
-    let f_max = median(curves.iter().map(|c| c.1.iter().map(|p| p.1).fold(0.0, f64::max)))?;
+    let f_max = median(
+        curves
+            .iter()
+            .map(|c| c.1.iter().map(|p| p.1).fold(0.0, f64::max)),
+    )?;
     // For fixed (B_c, B_b): centred least squares in (u = ε·t_c, w = ε).
     let solve = |bc: f64, bb: f64| -> Option<(f64, f64, f64)> {
         let (mut s11, mut s12, mut s22, mut s1y, mut s2y, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
@@ -307,7 +318,7 @@ pub fn fit_layers(curves: &[(f64, &[(f64, f64)])], min_force_n: f64) -> Option<L
             }
         }
         let det = s11 * s22 - s12 * s12;
-        if !(det > 1e-12 * s11 * s22) {
+        if det.is_nan() || det <= 1e-12 * s11 * s22 {
             return None;
         }
         let u = (s1y * s22 - s2y * s12) / det;
@@ -458,11 +469,15 @@ mod tests {
         }
     }
 
+    /// The simulator's layer stiffnesses `k = E·π·r²` (N): skin 40 kPa, fat 15 kPa, r 5 mm.
+    const K_SKIN: f64 = 40e3 * std::f64::consts::PI * 0.005 * 0.005;
+    const K_FAT: f64 = 15e3 * std::f64::consts::PI * 0.005 * 0.005;
+
     /// The simulator's skin-over-fat column (`εᵢ = F/(kᵢ + F/ε_m)`, docs/simulator.md) at
-    /// depth `d` below the skin: skin 4 mm (k 3.14 N), the rest fat (k 1.18 N), ε_m 0.9.
+    /// depth `d` below the skin: skin 4 mm, the rest fat, ε_m 0.9.
     fn skin_over_fat(d: f64, f: f64) -> f64 {
         let em = 0.9;
-        0.004 * f / (3.14 + f / em) + (d - 0.004) * f / (1.18 + f / em)
+        0.004 * f / (K_SKIN + f / em) + (d - 0.004) * f / (K_FAT + f / em)
     }
 
     #[test]
@@ -472,12 +487,26 @@ mod tests {
         let curve = |d: f64, s0: f64| -> Vec<(f64, f64)> {
             f.iter().map(|&f| (s0 + skin_over_fat(d, f), f)).collect()
         };
-        let (a, b, c) = (curve(0.012, -0.0024), curve(0.016, -0.0021), curve(0.014, 0.001));
-        let curves = [(0.012, a.as_slice()), (0.016, b.as_slice()), (0.014, c.as_slice())];
+        let (a, b, c) = (
+            curve(0.012, -0.0024),
+            curve(0.016, -0.0021),
+            curve(0.014, 0.001),
+        );
+        let curves = [
+            (0.012, a.as_slice()),
+            (0.016, b.as_slice()),
+            (0.014, c.as_slice()),
+        ];
         let fit = fit_layers(&curves, 1.0).unwrap();
         assert!((fit.cover_thickness_m - 0.004).abs() < 2e-5, "{fit:?}");
-        assert!((fit.cover_half_force_n - 0.9 * 3.14).abs() < 0.01, "{fit:?}");
-        assert!((fit.bulk_half_force_n - 0.9 * 1.18).abs() < 0.005, "{fit:?}");
+        assert!(
+            (fit.cover_half_force_n - 0.9 * K_SKIN).abs() < 0.01,
+            "{fit:?}"
+        );
+        assert!(
+            (fit.bulk_half_force_n - 0.9 * K_FAT).abs() < 0.005,
+            "{fit:?}"
+        );
         assert!((fit.compressible_fraction - 0.9).abs() < 1e-3, "{fit:?}");
         assert!(fit.rms_m < 1e-7, "{fit:?}");
         // One depth does not separate the layers; samples under the floor are not fitted.
@@ -489,15 +518,15 @@ mod tests {
     fn a_covered_column_is_inverted_to_its_thickness() {
         let cover = Cover {
             capacity_m: 0.9 * 0.004,
-            half_force_ratio: 3.14 / 1.18,
+            half_force_ratio: K_SKIN / K_FAT,
         };
-        let bulk_b = 0.9 * 1.18;
+        let bulk_b = 0.9 * K_FAT;
         for (d, f) in [(0.009, 5.0), (0.013, 2.0), (0.024, 1.5), (0.006, 8.0)] {
             let t = column_m(skin_over_fat(d, f), f, bulk_b, 0.9, cover).unwrap();
             assert!((t - d).abs() < 1e-12, "{d} m at {f} N: {t}");
         }
         // A column thinner than the cover is all cover: 3 mm of skin over the rigid body.
-        let skin = |f: f64| 0.003 * f / (3.14 + f / 0.9);
+        let skin = |f: f64| 0.003 * f / (K_SKIN + f / 0.9);
         let t = column_m(skin(4.0), 4.0, bulk_b, 0.9, cover).unwrap();
         assert!((t - 0.003).abs() < 1e-12, "{t}");
         // With no cover it is the one-layer law: A/ε_m.

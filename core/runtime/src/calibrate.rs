@@ -281,25 +281,30 @@ impl TissueCalibration {
             self.range.1,
         );
         match &self.layers {
-            Some(l) => out += &format!(
-                ", cover {:.3} N over bulk {:.3} N, fit RMS {:.1} µm over {} samples.\n\
+            Some(l) => {
+                out += &format!(
+                    ", cover {:.3} N over bulk {:.3} N, fit RMS {:.1} µm over {} samples.\n\
                  [location]\n\
                  compressible_fraction = {:.4}\n\
                  cover_thickness_m = {:.5}\n\
                  cover_half_force_ratio = {:.4}\n",
-                l.cover_half_force_n,
-                l.bulk_half_force_n,
-                l.rms_m * 1e6,
-                l.samples,
-                self.compressible_fraction,
-                l.cover_thickness_m,
-                l.cover_half_force_n / l.bulk_half_force_n,
-            ),
-            None => out += &format!(
-                ", half force {} N.\n[location]\ncompressible_fraction = {:.4}\ncover_thickness_m = 0.0\n",
-                self.half_force_n.map_or("–".to_string(), |b| format!("{b:.3}")),
-                self.compressible_fraction,
-            ),
+                    l.cover_half_force_n,
+                    l.bulk_half_force_n,
+                    l.rms_m * 1e6,
+                    l.samples,
+                    self.compressible_fraction,
+                    l.cover_thickness_m,
+                    l.cover_half_force_n / l.bulk_half_force_n,
+                )
+            }
+            None => {
+                out += &format!(
+                    ", half force {} N.\n[location]\ncompressible_fraction = {:.4}\ncover_thickness_m = 0.0\n",
+                    self.half_force_n
+                        .map_or("–".to_string(), |b| format!("{b:.3}")),
+                    self.compressible_fraction,
+                )
+            }
         }
         out
     }

@@ -3,14 +3,17 @@
 //! centre down to the rigid surface it presses on, using only what the trial measured.
 //!
 //! Per hit, the loading curve (travel along the cell's normal against the force along it, from
-//! the runtime's own ticks) is fitted by the densifying-layer law ([`seebelow_control::tissue`]):
-//! capacity `A` and half force `B`; the trial's `B` is the median over its hits' good fits
-//! (it depends on the tissue and the tip, not on the thickness). At each contact, with the
-//! undeformed skin under the tip from the registered grid (point and normal, bilinear over
-//! the cell corners): indentation `δ = (skin − tip)·n + a`, force `F = f·n`; the column's
-//! capacity is `A = δ·(B + F)/F`, the tissue left under the tip `A/ε_m − δ`, and the located
-//! point `tip − (a + A/ε_m − δ)·n`. `ε_m`
-//! (`compressible_fraction`) is measured once by `seebelow calibrate-tissue`.
+//! the runtime's own ticks) is fitted by the densifying-layer law ([`seebelow_control::tissue`])
+//! under the calibrated cover (the skin, `cover_thickness_m`, with half force
+//! `cover_half_force_ratio` times the bulk's): the bulk's capacity `A` and half force `B`; the
+//! trial's `B` is the median over its hits' good fits (it depends on the tissue and the tip,
+//! not on the thickness). At each contact, with the undeformed skin under the tip from the
+//! registered grid (point and normal, bilinear over the cell corners): indentation
+//! `δ = (skin − tip)·n + a`, force `F = f·n`; the column's thickness `t` is what the law needs
+//! to compress by `δ` under `F` ([`seebelow_control::tissue::column_m`]), the tissue left under
+//! the tip `t − δ`, and the located point `tip − (a + t − δ)·n`. `ε_m`
+//! (`compressible_fraction`) and the cover are measured once by `seebelow calibrate-tissue`;
+//! with no cover (`cover_thickness_m = 0`) the law is one layer, `t = δ·(B + F)/(ε_m·F)`.
 //!
 //! Past the rim: along one trace, the felt slope `|f − (f·n)n| / f·n` (the reaction's tilt
 //! off the skin normal) rises down the tumor's flank and collapses where the tip leaves the
@@ -270,8 +273,9 @@ pub struct LocationRecord {
     pub section: Option<LocationSection>,
     /// Each hit's loading-curve fit (`null` where the curve did not stiffen).
     pub hits: Vec<HitFit>,
-    /// The half force B used for every contact: the median over the hits' good fits (N;
-    /// `null` without any: nothing located).
+    /// The bulk's half force B used for every contact (the cover's is
+    /// `cover_half_force_ratio` times it): the median over the hits' good fits (N; `null`
+    /// without any: nothing located).
     pub half_force_n: Option<f64>,
     /// Hits whose fit went into it.
     pub fits_used: usize,
@@ -323,9 +327,10 @@ pub struct Peak {
     pub indentation_m: f64,
     /// Force along the skin normal (N).
     pub force_n: f64,
-    /// Capacity `A` solved from the two and the half-force relation (m).
+    /// What of the column can compress, `ε_m·t`, with `t` its thickness under the contact
+    /// law (m).
     pub capacity_m: f64,
-    /// Tissue left under the tip, `A/ε_m − δ` (m).
+    /// Tissue left under the tip, `t − δ` (m).
     pub residual_m: f64,
     /// Felt slope: the force's part across the skin normal over its part along it.
     #[serde(default)]
@@ -567,7 +572,13 @@ mod tests {
 
     #[test]
     fn cover_keys_are_range_checked_and_zero_is_one_layer() {
-        for (t, r) in [(-1e-3, 2.0), (0.2, 2.0), (f64::NAN, 2.0), (0.004, 0.0), (0.004, f64::NAN)] {
+        for (t, r) in [
+            (-1e-3, 2.0),
+            (0.2, 2.0),
+            (f64::NAN, 2.0),
+            (0.004, 0.0),
+            (0.004, f64::NAN),
+        ] {
             let sec = LocationSection {
                 cover_thickness_m: t,
                 cover_half_force_ratio: r,

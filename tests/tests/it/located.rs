@@ -174,13 +174,21 @@ fn tissue_calibration_recovers_the_strain_limit_and_the_skin() {
     eprintln!("{two:?}");
     let layers = two.layers.unwrap();
     assert!((two.compressible_fraction - 0.9).abs() < 0.02, "{two:?}");
-    assert!((layers.cover_thickness_m - 0.004).abs() < 4e-4, "{layers:?}");
+    assert!(
+        (layers.cover_thickness_m - 0.004).abs() < 4e-4,
+        "{layers:?}"
+    );
     let ratio = layers.cover_half_force_n / layers.bulk_half_force_n;
     assert!((ratio - 40.0 / 15.0).abs() < 0.3, "{layers:?}");
-    assert!((layers.bulk_half_force_n - 0.9 * 1.178).abs() < 0.1, "{layers:?}");
+    assert!(
+        (layers.bulk_half_force_n - 0.9 * 1.178).abs() < 0.1,
+        "{layers:?}"
+    );
     assert!(dir.path().join("1-calibrate-tissue-sim-deep").is_dir());
     let snippet = two.toml_snippet("x");
-    assert!(snippet.contains("cover_thickness_m = 0.00") && snippet.contains("cover_half_force_ratio"));
+    assert!(
+        snippet.contains("cover_thickness_m = 0.00") && snippet.contains("cover_half_force_ratio")
+    );
     // A wrong depth is refused, not turned into a fraction above 1; so are two depths that
     // are one.
     let wrong = seebelow_runtime::calibrate::Reference {
