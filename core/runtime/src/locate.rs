@@ -551,42 +551,31 @@ mod tests {
     }
 
     #[test]
-    fn rim_keys_are_range_checked() {
-        for (drop, min) in [
-            (1.0, 0.5),
-            (-0.1, 0.5),
-            (f64::NAN, 0.5),
-            (0.5, 0.0),
-            (0.5, f64::INFINITY),
+    fn rim_and_cover_keys_are_range_checked() {
+        let d = LocationSection::default;
+        let bad = |drop, min, t, r| LocationSection {
+            rim_slope_drop: drop,
+            rim_min_slope: min,
+            cover_thickness_m: t,
+            cover_half_force_ratio: r,
+            ..d()
+        };
+        let nan = f64::NAN;
+        for (sec, key) in [
+            (bad(1.0, 0.5, 0.0, 1.0), "rim_slope_drop"),
+            (bad(-0.1, 0.5, 0.0, 1.0), "rim_slope_drop"),
+            (bad(nan, 0.5, 0.0, 1.0), "rim_slope_drop"),
+            (bad(0.5, 0.0, 0.0, 1.0), "rim_min_slope"),
+            (bad(0.5, f64::INFINITY, 0.0, 1.0), "rim_min_slope"),
+            (bad(0.5, 0.5, -1e-3, 2.0), "cover_thickness_m"),
+            (bad(0.5, 0.5, 0.2, 2.0), "cover_thickness_m"),
+            (bad(0.5, 0.5, nan, 2.0), "cover_thickness_m"),
+            (bad(0.5, 0.5, 0.004, 0.0), "cover_half_force_ratio"),
+            (bad(0.5, 0.5, 0.004, nan), "cover_half_force_ratio"),
         ] {
-            let sec = LocationSection {
-                rim_slope_drop: drop,
-                rim_min_slope: min,
-                ..Default::default()
-            };
-            let err = sec.validate().unwrap_err();
-            assert!(err.key.starts_with("rim_"), "{}", err.key);
+            assert_eq!(sec.validate().unwrap_err().key, key);
         }
-        assert!(LocationSection::default().validate().is_ok());
-    }
-
-    #[test]
-    fn cover_keys_are_range_checked_and_zero_is_one_layer() {
-        for (t, r) in [
-            (-1e-3, 2.0),
-            (0.2, 2.0),
-            (f64::NAN, 2.0),
-            (0.004, 0.0),
-            (0.004, f64::NAN),
-        ] {
-            let sec = LocationSection {
-                cover_thickness_m: t,
-                cover_half_force_ratio: r,
-                ..Default::default()
-            };
-            let err = sec.validate().unwrap_err();
-            assert!(err.key.starts_with("cover_"), "{}", err.key);
-        }
+        assert!(d().validate().is_ok());
         assert_eq!(LocationSection::default().cover().capacity_m, 0.0);
         let sec = LocationSection {
             compressible_fraction: 0.9,
