@@ -22,7 +22,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use schemars::JsonSchema;
-use seebelow_control::tissue::{Cover, LoadingFit, column_m, felt_slope, fit_covered, median};
+use seebelow_control::tissue::{Cover, LoadingFit, column_m, felt_slope, fit_covered, quantile};
 use seebelow_sdk::{Grid, GridCell, Vec3};
 use serde::{Deserialize, Serialize};
 
@@ -58,6 +58,11 @@ pub struct LocationSection {
     /// A trace whose steepest felt slope stays under this never reached a wall: nothing of it
     /// is cut (dimensionless, lateral over normal force).
     pub rim_min_slope: f64,
+    /// A hit whose contacts never met a wall (felt slope under `rim_min_slope`) and whose
+    /// peak column is within this of the trial's deepest (hits and misses) is healthy tissue
+    /// and left out, in a trial where some hit lies twice this shallower (m, ≥ 0; 0 keeps
+    /// every hit).
+    pub healthy_margin_m: f64,
     /// Record every hit's fitted loading curve in `location.json` (`curve`: travel m, force N);
     /// `seebelow calibrate-tissue` turns it on to fit the layers.
     pub record_curves: bool,
@@ -75,6 +80,7 @@ impl Default for LocationSection {
             max_fit_rms_m: 2e-4,
             rim_slope_drop: 0.5,
             rim_min_slope: 0.5,
+            healthy_margin_m: 0.002,
             record_curves: false,
         }
     }
@@ -117,6 +123,15 @@ impl Validate for LocationSection {
             1000.0,
             "(cover over bulk)",
         )?;
+        if !(self.healthy_margin_m >= 0.0 && self.healthy_margin_m <= 0.05) {
+            return Err(Invalid {
+                key: "healthy_margin_m",
+                message: format!(
+                    "`healthy_margin_m` = {} must be in [0, 0.05] m",
+                    show(self.healthy_margin_m)
+                ),
+            });
+        }
         positive_up_to("fit_min_force_n", self.fit_min_force_n, 1000.0, "N")?;
         positive_up_to("min_force_n", self.min_force_n, 1000.0, "N")?;
         positive_up_to("max_fit_rms_m", self.max_fit_rms_m, 0.01, "m")?;
@@ -138,11 +153,14 @@ impl Validate for LocationSection {
     }
 }
 
-/// One hit: its loading-curve fit and the contacts to locate.
+/// One palpation (a hit, or a miss that only tells how deep healthy tissue is): its
+/// loading-curve fit and the contacts to locate.
 #[derive(Clone, Debug)]
 pub struct Hit {
     /// Palpation number.
     pub palpation: u32,
+    /// Whether the strategy's tumor test called it a hit.
+    pub hit: bool,
     /// The palpated cell.
     pub cell: GridCell,
     /// The loading curve's fit, when it stiffens.
@@ -195,6 +213,7 @@ impl Hit {
         };
         Self {
             palpation,
+            hit: report.observation.hit != 0,
             cell: *cell,
             fit,
             contacts,
@@ -290,6 +309,16 @@ pub struct LocationRecord {
     /// Contacts left out as past the tumor's rim (`rim_slope_drop`).
     #[serde(default)]
     pub past_rim: usize,
+    /// The deepest column under any palpation's peak, hits and misses (m; `null` without a
+    /// half force): healthy tissue's floor.
+    #[serde(default)]
+    pub healthy_depth_m: Option<f64>,
+    /// Hits told apart as healthy tissue (`healthy_margin_m`), left out whole.
+    #[serde(default)]
+    pub healthy: usize,
+    /// Their contacts.
+    #[serde(default)]
+    pub healthy_contacts: usize,
     /// Mean tissue left under the tip over the located contacts (m).
     pub mean_residual_m: f64,
 }
@@ -315,6 +344,9 @@ pub struct HitFit {
     /// Of the hit's contacts, those left out as past the rim.
     #[serde(default)]
     pub past_rim: usize,
+    /// Told apart as healthy tissue: never met a wall, as deep as the trial's deepest column.
+    #[serde(default)]
+    pub healthy: bool,
     /// The fitted loading curve, `[travel m, force N]` (only with `record_curves`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub curve: Vec<[f64; 2]>,
@@ -409,6 +441,13 @@ fn seen(
     Ok((c.tip.na() - n * (sec.tip_radius_m + residual), peak))
 }
 
+/// The trial's half force is this quantile of its hits' usable fits: the lower quartile, because
+/// whatever else a curve meets stiffens it (muscle under a column near the rim, a tip sliding
+/// down a wall while it indents) and only raises its fitted half force. In the simulator the
+/// lower quartile is the bulk's to 0.02 N on every bench (1.03–1.06 N; moduli ±30 %: 1.36 N,
+/// 0.72 N), while the median rose to 1.41 N under 10 mm of fat, whose tail reached 4.6 N.
+pub const HALF_FORCE_QUANTILE: f64 = 0.25;
+
 /// Half forces a usable fit may have, as fractions of the largest force it was fitted to: a
 /// curve whose half force lies far beyond its forces barely stiffens (a straight line: no layer
 /// densifying over a rigid body), one at a thousandth of them is a step, not a layer.
@@ -423,18 +462,92 @@ pub fn usable(fit: &LoadingFit, sec: &LocationSection) -> bool {
     fit.rms_m <= sec.max_fit_rms_m && ratio >= HALF_FORCE_RANGE.0 && ratio <= HALF_FORCE_RANGE.1
 }
 
-/// Locates every hit's contacts on the rigid surface under them.
-pub fn locate(hits: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
+/// Which hits are healthy tissue, and the trial's healthy depth (the deepest palpation's
+/// column, m): a hit whose contacts never met a wall (felt slope under `rim_min_slope`) and
+/// whose peak column is within `healthy_margin_m` of the deepest, in a trial where some hit's
+/// column is shallower than the deepest by twice that (a rigid body nearer the skin than
+/// healthy tissue's floor). Per palpation, with the trial's half force `b`.
+fn healthy(
+    palpations: &[Hit],
+    skin: &Skin,
+    b: f64,
+    sec: &LocationSection,
+) -> (Vec<bool>, Option<f64>) {
+    let em = sec.compressible_fraction;
+    let seen_at = |c: &Contact| seen(skin, b, sec, c).ok().map(|s| s.1);
+    let columns: Vec<Option<f64>> = palpations
+        .iter()
+        .map(|h| h.peak.as_ref().and_then(seen_at).map(|p| p.capacity_m / em))
+        .collect();
+    let deepest = columns.iter().flatten().copied().reduce(f64::max);
+    let shallowest = palpations
+        .iter()
+        .zip(&columns)
+        .filter(|(h, _)| h.hit)
+        .filter_map(|(_, c)| *c)
+        .reduce(f64::min);
+    let m = sec.healthy_margin_m;
+    let (Some(deep), Some(shallow)) = (deepest, shallowest) else {
+        return (vec![false; palpations.len()], deepest);
+    };
+    if m <= 0.0 || shallow >= deep - 2.0 * m {
+        return (vec![false; palpations.len()], deepest);
+    }
+    let flags = palpations
+        .iter()
+        .zip(&columns)
+        .map(|(h, column)| {
+            let steepest = h
+                .contacts
+                .iter()
+                .chain(h.peak.as_ref())
+                .filter_map(seen_at)
+                .map(|p| p.slope)
+                .filter(|s| s.is_finite())
+                .fold(0.0, f64::max);
+            h.hit && steepest < sec.rim_min_slope && column.is_some_and(|c| c >= deep - m)
+        })
+        .collect();
+    (flags, deepest)
+}
+
+/// Locates every hit's contacts on the rigid surface under them; `palpations` are every
+/// palpation of the trial, hits and misses (the misses only tell how deep healthy tissue is).
+pub fn locate(palpations: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
     let skin = Skin::new(grid);
     let good = |h: &Hit| h.fit.filter(|f| usable(f, sec));
-    let fits_used = hits.iter().filter_map(good).count();
-    let half_force_n = median(hits.iter().filter_map(good).map(|f| f.half_force_n));
+    let half_force = |keep: &dyn Fn(usize) -> bool| {
+        let fits = palpations
+            .iter()
+            .enumerate()
+            .filter(|(i, h)| h.hit && keep(*i));
+        let fits: Vec<f64> = fits
+            .filter_map(|(_, h)| good(h))
+            .map(|f| f.half_force_n)
+            .collect();
+        (
+            fits.len(),
+            quantile(fits.iter().copied(), HALF_FORCE_QUANTILE),
+        )
+    };
+    // Healthy tissue the tumor test let through (a thin fat layer reaches f_thres before
+    // d_thres) is told by the first half force, then left out of the second.
+    let (flags, healthy_depth_m) = match half_force(&|_| true).1 {
+        Some(b) => healthy(palpations, &skin, b, sec),
+        None => (vec![false; palpations.len()], None),
+    };
+    let (fits_used, half_force_n) = half_force(&|i| !flags[i]);
+    let hits: Vec<(&Hit, bool)> = palpations
+        .iter()
+        .zip(flags)
+        .filter(|(h, _)| h.hit)
+        .collect();
     let mut record = LocationRecord {
         schema_version: crate::records::SCHEMA_VERSION,
         section: Some(sec.clone()),
         hits: hits
             .iter()
-            .map(|h| HitFit {
+            .map(|&(h, healthy)| HitFit {
                 palpation: h.palpation,
                 u: h.cell.u,
                 v: h.cell.v,
@@ -442,6 +555,7 @@ pub fn locate(hits: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
                 peak: None,
                 max_slope: None,
                 past_rim: 0,
+                healthy,
                 curve: match sec.record_curves {
                     true => h.curve.iter().map(|&(s, f)| [s, f]).collect(),
                     false => Vec::new(),
@@ -450,19 +564,21 @@ pub fn locate(hits: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
             .collect(),
         half_force_n,
         fits_used,
+        healthy_depth_m,
+        healthy: hits.iter().filter(|h| h.1).count(),
         ..Default::default()
     };
     let mut points = Vec::new();
     let mut residual_sum = 0.0;
     if let Some(b) = half_force_n {
-        for (h, r) in hits.iter().zip(&mut record.hits) {
+        for ((h, _), r) in hits.iter().zip(&mut record.hits) {
             r.peak = h
                 .peak
                 .and_then(|c| seen(&skin, b, sec, &c).ok())
                 .map(|s| s.1);
         }
     }
-    for (h, r) in hits.iter().zip(&mut record.hits) {
+    for ((h, healthy), r) in hits.iter().zip(&mut record.hits) {
         record.contacts += h.contacts.len();
         let Some(b) = half_force_n else { continue };
         let mut trace = Vec::with_capacity(h.contacts.len());
@@ -475,6 +591,10 @@ pub fn locate(hits: &[Hit], grid: &Grid, sec: &LocationSection) -> Location {
         }
         let shape: Vec<(f64, f64)> = trace.iter().map(|s| (s.1.capacity_m, s.1.slope)).collect();
         r.max_slope = shape.iter().map(|s| s.1).reduce(f64::max);
+        if *healthy {
+            record.healthy_contacts += trace.len();
+            continue;
+        }
         let past = rim_cut(&shape, sec.rim_slope_drop, sec.rim_min_slope);
         for ((point, peak), past) in trace.into_iter().zip(past) {
             if past {
@@ -551,7 +671,7 @@ mod tests {
     }
 
     #[test]
-    fn rim_and_cover_keys_are_range_checked() {
+    fn rim_cover_and_healthy_keys_are_range_checked() {
         let d = LocationSection::default;
         let bad = |drop, min, t, r| LocationSection {
             rim_slope_drop: drop,
@@ -575,6 +695,13 @@ mod tests {
         ] {
             assert_eq!(sec.validate().unwrap_err().key, key);
         }
+        for m in [-1e-3, 0.1, f64::NAN] {
+            let sec = LocationSection {
+                healthy_margin_m: m,
+                ..d()
+            };
+            assert_eq!(sec.validate().unwrap_err().key, "healthy_margin_m");
+        }
         assert!(d().validate().is_ok());
         assert_eq!(LocationSection::default().cover().capacity_m, 0.0);
         let sec = LocationSection {
@@ -585,6 +712,76 @@ mod tests {
         };
         assert!(sec.validate().is_ok());
         assert!((sec.cover().capacity_m - 0.0036).abs() < 1e-15);
+    }
+
+    /// A palpation on a flat skin (z = 0, normal +z) at (x, y): its peak pressed by 5 N to the
+    /// indentation a one-layer column `column_m` thick (B 1 N, ε_m 0.9) gives, with a
+    /// sideways force `slope` times the normal one; a hit traces three such contacts.
+    fn palpation(x: f64, y: f64, column_m: f64, slope: f64, hit: bool) -> Hit {
+        let (f, b, em) = (5.0, 1.0, 0.9);
+        let delta = em * column_m * f / (b + f);
+        let contact = Contact {
+            tip: Vec3::new(x, y, -(delta - 0.0025)),
+            force: Vec3::new(slope * f, 0.0, f),
+        };
+        let fit = LoadingFit {
+            offset_m: 0.0,
+            capacity_m: em * column_m,
+            half_force_n: b,
+            rms_m: 1e-5,
+            samples: 100,
+            max_force_n: f,
+        };
+        let cell = GridCell {
+            u: 0,
+            v: 0,
+            point: Vec3::new(x, y, 0.0),
+            normal: Vec3::Z,
+            valid: 1,
+        };
+        Hit {
+            palpation: 0,
+            hit,
+            cell,
+            fit: Some(fit),
+            contacts: if hit { vec![contact; 3] } else { Vec::new() },
+            peak: Some(contact),
+            curve: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn hits_as_deep_as_healthy_tissue_that_never_met_a_wall_are_healthy() {
+        let grid = Grid::flat(11, 11, 0.002, |_, _| true);
+        let sec = LocationSection {
+            compressible_fraction: 0.9,
+            ..Default::default()
+        };
+        let at = |i: f64| 0.004 + 0.001 * i;
+        let trial = [
+            palpation(at(1.0), at(1.0), 0.024, 0.05, false), // a miss: healthy floor
+            palpation(at(2.0), at(1.0), 0.0235, 0.05, true), // healthy, let through: cut
+            palpation(at(3.0), at(1.0), 0.023, 1.2, true),   // as deep, met a wall: kept
+            palpation(at(4.0), at(1.0), 0.012, 0.05, true),  // shallow apex, no wall: kept
+            palpation(at(5.0), at(1.0), 0.015, 1.5, true),   // a flank: kept
+            palpation(at(6.0), at(1.0), 0.0215, 0.1, true),  // 2.5 mm above the floor: kept
+        ];
+        let found = locate(&trial, &grid, &sec);
+        let r = &found.record;
+        let healthy: Vec<bool> = r.hits.iter().map(|h| h.healthy).collect();
+        assert_eq!(healthy, [true, false, false, false, false]);
+        assert_eq!((r.healthy, r.healthy_contacts), (1, 3));
+        assert!((r.healthy_depth_m.unwrap() - 0.024).abs() < 1e-9, "{r:?}");
+        assert_eq!(r.located, 12);
+        // A trial with nothing shallower than healthy tissue (a flat reference, or no tumor):
+        // nothing is told apart, nor with the margin 0.
+        let flat = [trial[0].clone(), trial[1].clone(), trial[5].clone()];
+        assert_eq!(locate(&flat, &grid, &sec).record.healthy, 0);
+        let off = LocationSection {
+            healthy_margin_m: 0.0,
+            ..sec.clone()
+        };
+        assert_eq!(locate(&trial, &grid, &off).record.healthy, 0);
     }
 
     #[test]

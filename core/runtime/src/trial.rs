@@ -313,7 +313,7 @@ impl Trial<'_> {
     }
 
     /// The search loop: until the budget is spent or the sampler has no cell left; returns the
-    /// hits' tip-centre points and the hits (for the locator).
+    /// hits' tip-centre points and every palpation as the locator takes it.
     async fn search_loop(
         &mut self,
         search: &Addr<SearchActor>,
@@ -335,9 +335,8 @@ impl Trial<'_> {
             };
             let (target, report) = self.palpate(control, grid, palpation, cell).await?;
             self.count(&report, &mut points);
-            if report.observation.hit != 0 {
-                hits.push(Hit::of(palpation, &target, &report, &self.exp.location));
-            }
+            // Every palpation goes to the locator: the misses tell it how deep healthy tissue is.
+            hits.push(Hit::of(palpation, &target, &report, &self.exp.location));
             let abort = report.abort_reason(self.exp.control.max_palpation_s);
             aborts_in_a_row = if abort.is_some() {
                 aborts_in_a_row + 1

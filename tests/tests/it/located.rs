@@ -71,8 +71,17 @@ fn located_hemisphere_sits_on_the_tumor_not_above_it() {
     assert!(b > 0.1 && b < 10.0, "{b}");
     assert_eq!(
         location.located,
-        location.contacts - location.low_force - location.off_skin - location.past_rim
+        location.contacts
+            - location.low_force
+            - location.off_skin
+            - location.past_rim
+            - location.healthy_contacts
     );
+    // Under 15 mm of fat healthy tissue never passes the tumor test: no hit is told apart. The
+    // misses' columns (29 mm of skin, fat and muscle, inverted as skin over fat: 25 mm) lie
+    // deeper than the tumor's base (19 mm).
+    assert_eq!(location.healthy, 0);
+    assert!(location.healthy_depth_m.is_some_and(|d| d > 0.02), "{location:?}");
     assert_eq!(
         location.past_rim,
         location.hits.iter().map(|h| h.past_rim).sum::<usize>()
