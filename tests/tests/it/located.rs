@@ -81,7 +81,10 @@ fn located_hemisphere_sits_on_the_tumor_not_above_it() {
     // misses' columns (29 mm of skin, fat and muscle, inverted as skin over fat: 25 mm) lie
     // deeper than the tumor's base (19 mm).
     assert_eq!(location.healthy, 0);
-    assert!(location.healthy_depth_m.is_some_and(|d| d > 0.02), "{location:?}");
+    assert!(
+        location.healthy_depth_m.is_some_and(|d| d > 0.02),
+        "{location:?}"
+    );
     assert_eq!(
         location.past_rim,
         location.hits.iter().map(|h| h.past_rim).sum::<usize>()
@@ -150,6 +153,71 @@ fn located_hemisphere_sits_on_the_tumor_not_above_it() {
     }
     assert_eq!(inverted, 0, "inverted faces");
     assert!(undirected.values().all(|&c| c <= 2));
+}
+
+#[test]
+fn under_thin_fat_the_healthy_hits_are_told_apart() {
+    // Under 10 mm of fat healthy tissue (24 mm to the base plate) reaches f_thres before the
+    // paper's fixed d_thres: every cell is a hit. The locator tells the healthy ones apart
+    // (never met a wall, as deep as the trial's deepest column) and leaves them out.
+    let dir = tempfile::tempdir().unwrap();
+    let mut set = vec![
+        "experiment.palpations=20",
+        "recorder.plots=false",
+        "world.layers.fat=0.010",
+    ];
+    run_into("configs/sim-crescent.toml", &set, &dir.path().join("cut")).unwrap();
+    set.push("location.healthy_margin_m=0");
+    run_into("configs/sim-crescent.toml", &set, &dir.path().join("kept")).unwrap();
+    let trial = |name: &str| -> (TrialRecord, LocationRecord) {
+        let d = dir.path().join(name);
+        let d = match d.join("trial-000").is_dir() {
+            true => d.join("trial-000"),
+            false => d,
+        };
+        let summary = records::read_trial(&d).unwrap();
+        (
+            summary,
+            records::read_json(&d.join("location.json")).unwrap(),
+        )
+    };
+    let (cut, location) = trial("cut");
+    let (kept, _) = trial("kept");
+    assert!(
+        location.healthy >= 5,
+        "{} healthy of {}",
+        location.healthy,
+        location.hits.len()
+    );
+    // Each one lies outside the crescent (outer circle r 10 mm at the bench's centre, minus
+    // the cut circle r 8 mm 8 mm along +x; docs/simulator.md), read from the grid.
+    let grid = std::fs::read_to_string(dir.path().join("cut").join("trial-000").join("grid.csv"))
+        .or_else(|_| std::fs::read_to_string(dir.path().join("cut").join("grid.csv")))
+        .unwrap();
+    let cells: std::collections::HashMap<(u32, u32), (f64, f64)> = grid
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            let (x, y): (f64, f64) = (v[4].parse().ok()?, v[5].parse().ok()?);
+            Some(((v[1].parse().ok()?, v[2].parse().ok()?), (x - 0.5, y)))
+        })
+        .collect();
+    for h in location.hits.iter().filter(|h| h.healthy) {
+        let (x, y) = cells[&(h.u, h.v)];
+        let outside = x.hypot(y) > 0.010 || (x - 0.008).hypot(y) < 0.008;
+        assert!(outside, "healthy hit at ({x}, {y}) m lies on the crescent");
+    }
+    let (c, k) = (
+        cut.evaluation.unwrap().world,
+        kept.evaluation.unwrap().world,
+    );
+    eprintln!("cut {c:?}\nkept {k:?}");
+    // Measured: precision 0.84 with the cut, 0.13 without.
+    assert!(
+        c.precision > 0.7 && c.precision > k.precision + 0.4,
+        "{c:?} vs {k:?}"
+    );
 }
 
 #[test]
