@@ -6,8 +6,8 @@
 //! the runtime's own ticks) is fitted by the densifying-layer law ([`seebelow_control::tissue`])
 //! under the calibrated cover (the skin, `cover_thickness_m`, with half force
 //! `cover_half_force_ratio` times the bulk's): the bulk's capacity `A` and half force `B`; the
-//! trial's `B` is the median over its hits' good fits (it depends on the tissue and the tip,
-//! not on the thickness). At each contact, with the undeformed skin under the tip from the
+//! trial's `B` is the lower quartile of its hits' good fits ([`HALF_FORCE_QUANTILE`]; it
+//! depends on the tissue and the tip, not on the thickness). At each contact, with the undeformed skin under the tip from the
 //! registered grid (point and normal, bilinear over the cell corners): indentation
 //! `δ = (skin − tip)·n + a`, force `F = f·n`; the column's thickness `t` is what the law needs
 //! to compress by `δ` under `F` ([`seebelow_control::tissue::column_m`]), the tissue left under
@@ -18,7 +18,12 @@
 //! Past the rim: along one trace, the felt slope `|f − (f·n)n| / f·n` (the reaction's tilt
 //! off the skin normal) rises down the tumor's flank and collapses where the tip leaves the
 //! wall for the deep tissue beyond; the contacts that have lost most of the trace's steepest
-//! slope over a deeper column than the steepest contact's are left out ([`rim_cut`]). Units: SI.
+//! slope over a deeper column than the steepest contact's are left out ([`rim_cut`]).
+//!
+//! Healthy tissue the tumor test let through (a thin fat layer reaches f_thres before
+//! d_thres): every palpation's peak, misses too, is inverted to its column, the deepest is
+//! healthy tissue's floor, and a hit that never met a wall with a column that deep is left out
+//! (`healthy_margin_m`). Units: SI.
 
 use nalgebra::{UnitQuaternion, Vector3};
 use schemars::JsonSchema;
@@ -293,8 +298,8 @@ pub struct LocationRecord {
     /// Each hit's loading-curve fit (`null` where the curve did not stiffen).
     pub hits: Vec<HitFit>,
     /// The bulk's half force B used for every contact (the cover's is
-    /// `cover_half_force_ratio` times it): the median over the hits' good fits (N; `null`
-    /// without any: nothing located).
+    /// `cover_half_force_ratio` times it): the lower quartile of the good fits of the hits
+    /// that are not healthy (N; `null` without any: nothing located).
     pub half_force_n: Option<f64>,
     /// Hits whose fit went into it.
     pub fits_used: usize,
