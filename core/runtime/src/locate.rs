@@ -324,6 +324,9 @@ pub struct LocationRecord {
     /// Their contacts.
     #[serde(default)]
     pub healthy_contacts: usize,
+    /// Contacts not located for want of a half force (no hit's fit usable).
+    #[serde(default)]
+    pub unfitted: usize,
     /// Mean tissue left under the tip over the located contacts (m).
     pub mean_residual_m: f64,
 }
@@ -340,7 +343,8 @@ pub struct HitFit {
     /// The fit.
     pub fit: Option<LoadingFit>,
     /// At the hit's peak force, located like every contact (`null` when it could not be):
-    /// the indentation from the skin (m), the force (N) and the capacity `A` (m).
+    /// the indentation from the skin (m), the force (N) and what of the column can compress
+    /// (m).
     pub peak: Option<Peak>,
     /// The steepest felt slope over the hit's located contacts (lateral over normal force;
     /// `null` without any).
@@ -585,7 +589,10 @@ pub fn locate(palpations: &[Hit], grid: &Grid, sec: &LocationSection) -> Locatio
     }
     for ((h, healthy), r) in hits.iter().zip(&mut record.hits) {
         record.contacts += h.contacts.len();
-        let Some(b) = half_force_n else { continue };
+        let Some(b) = half_force_n else {
+            record.unfitted += h.contacts.len();
+            continue;
+        };
         let mut trace = Vec::with_capacity(h.contacts.len());
         for c in &h.contacts {
             match seen(&skin, b, sec, c) {
@@ -778,6 +785,18 @@ mod tests {
         assert_eq!((r.healthy, r.healthy_contacts), (1, 3));
         assert!((r.healthy_depth_m.unwrap() - 0.024).abs() < 1e-9, "{r:?}");
         assert_eq!(r.located, 12);
+        assert_eq!(r.contacts, 15);
+        assert_eq!(r.unfitted + r.low_force + r.off_skin + r.past_rim, 0);
+        // No usable fit, no half force: every contact counted as unfitted, none located.
+        let unfit: Vec<Hit> = trial
+            .iter()
+            .map(|h| Hit {
+                fit: None,
+                ..h.clone()
+            })
+            .collect();
+        let none = locate(&unfit, &grid, &sec).record;
+        assert_eq!((none.located, none.unfitted, none.contacts), (0, 15, 15));
         // A trial with nothing shallower than healthy tissue (a flat reference, or no tumor):
         // nothing is told apart, nor with the margin 0.
         let flat = [trial[0].clone(), trial[1].clone(), trial[5].clone()];

@@ -76,6 +76,7 @@ fn located_hemisphere_sits_on_the_tumor_not_above_it() {
             - location.off_skin
             - location.past_rim
             - location.healthy_contacts
+            - location.unfitted
     );
     // Under 15 mm of fat healthy tissue never passes the tumor test: no hit is told apart. The
     // misses' columns (29 mm of skin, fat and muscle, inverted as skin over fat: 25 mm) lie
