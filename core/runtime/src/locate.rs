@@ -32,7 +32,7 @@ use seebelow_sdk::{Grid, GridCell, Vec3};
 use serde::{Deserialize, Serialize};
 
 use crate::control::{Contact, PalpationReport};
-use crate::validate::{Invalid, Validate, positive_up_to, show};
+use crate::validate::{Invalid, Validate, positive_up_to, show, within};
 
 /// `[location]`: how the tumor surface is located under the tip.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -113,30 +113,14 @@ impl Validate for LocationSection {
                 ),
             });
         }
-        if !(self.cover_thickness_m >= 0.0 && self.cover_thickness_m <= 0.1) {
-            return Err(Invalid {
-                key: "cover_thickness_m",
-                message: format!(
-                    "`cover_thickness_m` = {} must be in [0, 0.1] m",
-                    show(self.cover_thickness_m)
-                ),
-            });
-        }
+        within("cover_thickness_m", self.cover_thickness_m, (0.0, 0.1), "m")?;
         positive_up_to(
             "cover_half_force_ratio",
             self.cover_half_force_ratio,
             1000.0,
             "(cover over bulk)",
         )?;
-        if !(self.healthy_margin_m >= 0.0 && self.healthy_margin_m <= 0.05) {
-            return Err(Invalid {
-                key: "healthy_margin_m",
-                message: format!(
-                    "`healthy_margin_m` = {} must be in [0, 0.05] m",
-                    show(self.healthy_margin_m)
-                ),
-            });
-        }
+        within("healthy_margin_m", self.healthy_margin_m, (0.0, 0.05), "m")?;
         positive_up_to("fit_min_force_n", self.fit_min_force_n, 1000.0, "N")?;
         positive_up_to("min_force_n", self.min_force_n, 1000.0, "N")?;
         positive_up_to("max_fit_rms_m", self.max_fit_rms_m, 0.01, "m")?;
