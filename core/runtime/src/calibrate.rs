@@ -260,11 +260,11 @@ pub struct TissueCalibration {
     pub probes: usize,
     /// Palpations run.
     pub palpations: u32,
-    /// The known depths of the references' rigid surfaces below the skin (m).
+    /// The known depths of the references' rigid surfaces below the skin, in their order (m).
     pub depths_m: Vec<f64>,
     /// The cover over the bulk, from two or more depths (`None` from one: one layer).
     pub layers: Option<seebelow_control::tissue::LayerFit>,
-    /// The one-layer half force: the first reference's median (N).
+    /// The one-layer half force of the first reference's trial (N).
     pub half_force_n: Option<f64>,
 }
 
@@ -369,10 +369,11 @@ pub fn calibrate_tissue(
     if probes.is_empty() {
         return Err(err("no probe of the reference phantoms was a hit with a fitted loading curve: probe over the inclusion (the ROI), with a discrete strategy whose thresholds classify it as tumor".into()));
     }
-    let mut depths_m: Vec<f64> = references.iter().map(|r| r.inclusion_depth_m).collect();
-    depths_m.sort_by(f64::total_cmp);
-    depths_m.dedup();
-    let layers = match depths_m.len() > 1 {
+    let depths_m: Vec<f64> = references.iter().map(|r| r.inclusion_depth_m).collect();
+    let mut distinct = depths_m.clone();
+    distinct.sort_by(f64::total_cmp);
+    distinct.dedup();
+    let layers = match distinct.len() > 1 {
         false => None,
         true => {
             let curves: Vec<(f64, &[(f64, f64)])> = probes
