@@ -14,8 +14,8 @@
 //!   so the tissue left under it is [`residual_m`] `= δ·((B + F)/(ε_m·F) − 1)`, and it would
 //!   reach force `f` at [`indentation_at`] `= A·f/(B + f)`.
 //!
-//! One law bends the wrong way where the column's make-up differs from the hits' it was fitted
-//! on (a deep column past a tumor's flank is mostly the softer bulk). A [`Cover`] (the skin, of
+//! One law fitted on the hits errs where a column's make-up differs from theirs (a deep column
+//! past a tumor's flank is mostly the softer bulk: inverted 0.5 mm too deep at light force). A [`Cover`] (the skin, of
 //! known thickness and with a half force a fixed ratio of the bulk's) over the bulk fixes that:
 //! [`fit_covered`] fits the bulk under it, [`column_m`] inverts a contact to its column's
 //! thickness, and [`fit_layers`] measures the cover on reference curves at two or more known
