@@ -14,10 +14,94 @@ use crate::fit::{FitOptions, HyperBounds, log_marginal_likelihood};
 use crate::gp::{Candidates, Gp, Normalisation, Posterior, PriorMean, TargetScale};
 use crate::kernel::{Hyper, KernelKind};
 
-/// Default stiffness threshold between healthy tissue and tumor (N/m): the middle of the gap
-/// between healthy (k ≲ 250 N/m, the probe reaching d = 21 mm at 5 N or less) and tumor
-/// (k ≳ 400 N/m, 5 N reached before d_thres ≈ 12.5 mm).
-pub const DEFAULT_STIFFNESS_THRESHOLD: f64 = 325.0;
+/// Default contrast of a tumor reading over the trial's softest reading (`stiffness_contrast`):
+/// 10 % above the softest, several times the spread of healthy readings (±1.5 % over a
+/// phantom's ROI) and below the weakest tumor reading's contrast (≈ 1.15 at a rim).
+pub const DEFAULT_STIFFNESS_CONTRAST: f64 = 1.1;
+
+/// How a sampler tells a tumor reading from healthy tissue: a reading (N/m) is above the
+/// threshold when it exceeds both `absolute` and `contrast` × the trial's softest reading.
+///
+/// The softest reading is healthy tissue's as soon as one healthy cell has been palpated
+/// (a stiff inclusion only stiffens the tissue over it), so the contrast carries from one
+/// phantom, fat thickness or modulus to the next where a fixed k_thres does not: healthy
+/// tissue under 10 mm of fat reads ≈ 377 N/m, above the 325 N/m that separated the 15 mm
+/// phantom's classes. `absolute` (0 = none) is the paper's fixed k_thres, for reproductions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StiffnessThreshold {
+    /// Fixed threshold (N/m); 0 for none.
+    pub absolute: f64,
+    /// Contrast over the softest reading (dimensionless, > 1); 0 for none.
+    pub contrast: f64,
+}
+
+impl StiffnessThreshold {
+    /// A fixed threshold (N/m) alone.
+    pub fn absolute(k: f64) -> Self {
+        StiffnessThreshold {
+            absolute: k,
+            contrast: 0.0,
+        }
+    }
+    /// A contrast over the softest reading alone.
+    pub fn relative(contrast: f64) -> Self {
+        StiffnessThreshold {
+            absolute: 0.0,
+            contrast,
+        }
+    }
+    /// Checks both parts, naming the config key of a bad one.
+    pub fn validate(&self, absolute_key: &str, contrast_key: &str) -> PluginResult<()> {
+        if !(self.absolute.is_finite() && self.absolute >= 0.0) {
+            return Err(PluginError::config(
+                absolute_key,
+                format!(
+                    "must be finite and ≥ 0 (N/m; 0 = none), got {}",
+                    self.absolute
+                ),
+            ));
+        }
+        if !(self.contrast == 0.0 || (self.contrast.is_finite() && self.contrast > 1.0)) {
+            return Err(PluginError::config(
+                contrast_key,
+                format!(
+                    "must be > 1 (a ratio over the softest reading; 0 = none), got {}",
+                    self.contrast
+                ),
+            ));
+        }
+        if self.absolute == 0.0 && self.contrast == 0.0 {
+            return Err(PluginError::config(
+                contrast_key,
+                format!("and `{absolute_key}` are both 0: nothing would tell tumor from healthy"),
+            ));
+        }
+        Ok(())
+    }
+    /// The threshold (N/m) given the readings so far: `max(absolute, contrast × softest
+    /// positive reading)`; `f64::MAX` (nothing is above) while a contrast alone has no
+    /// reading to scale.
+    pub fn value(&self, observations: &[Observation]) -> f64 {
+        let softest = observations
+            .iter()
+            .map(|o| o.stiffness)
+            .filter(|k| k.is_finite() && *k > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        let relative = if self.contrast > 0.0 && softest.is_finite() {
+            self.contrast * softest
+        } else {
+            0.0
+        };
+        let t = self.absolute.max(relative);
+        if t > 0.0 { t } else { f64::MAX }
+    }
+}
+
+impl Default for StiffnessThreshold {
+    fn default() -> Self {
+        StiffnessThreshold::relative(DEFAULT_STIFFNESS_CONTRAST)
+    }
+}
 
 /// The `gp` table of every GP sampler's config: kernel, hyper-parameters and their fitting.
 ///
@@ -131,18 +215,6 @@ impl GpConfig {
             restarts: self.restarts as usize,
             max_iters: self.max_iters as usize,
         }
-    }
-}
-
-/// Checks a stiffness threshold config value (N/m).
-pub fn validate_threshold(key: &str, value: f64) -> PluginResult<()> {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        Err(PluginError::config(
-            key,
-            format!("must be finite (N/m), got {value}"),
-        ))
     }
 }
 
@@ -428,7 +500,7 @@ impl EstimateModel {
 #[derive(Clone, Debug)]
 pub struct Surrogate {
     cfg: GpConfig,
-    threshold: f64,
+    threshold: StiffnessThreshold,
     tracker: Tracker,
     gp: Option<Gp>,
     gp_n: usize,
@@ -439,10 +511,10 @@ pub struct Surrogate {
 }
 
 impl Surrogate {
-    /// A surrogate with a validated config and stiffness threshold (N/m).
-    pub fn new(cfg: GpConfig, threshold: f64) -> PluginResult<Self> {
+    /// A surrogate with a validated config and stiffness threshold.
+    pub fn new(cfg: GpConfig, threshold: StiffnessThreshold) -> PluginResult<Self> {
         cfg.validate("gp")?;
-        validate_threshold("stiffness_threshold", threshold)?;
+        threshold.validate("stiffness_threshold", "stiffness_contrast")?;
         let hyper = cfg.hyper();
         Ok(Surrogate {
             cfg,
@@ -460,9 +532,10 @@ impl Surrogate {
     pub fn config(&self) -> &GpConfig {
         &self.cfg
     }
-    /// The stiffness threshold (N/m).
+    /// The stiffness threshold (N/m) given the observations so far
+    /// ([`StiffnessThreshold::value`]).
     pub fn threshold(&self) -> f64 {
-        self.threshold
+        self.threshold.value(&self.tracker.obs)
     }
     /// The observation tracker.
     pub fn tracker(&self) -> &Tracker {
@@ -546,9 +619,8 @@ impl Surrogate {
     /// True when the observations span both classes (some above and some at or below the
     /// threshold): only then does the likelihood say anything about the length scale.
     pub fn informative(&self) -> bool {
-        let obs = &self.tracker.obs;
-        obs.iter().any(|o| o.stiffness > self.threshold)
-            && obs.iter().any(|o| o.stiffness <= self.threshold)
+        let (obs, h) = (&self.tracker.obs, self.threshold());
+        obs.iter().any(|o| o.stiffness > h) && obs.iter().any(|o| o.stiffness <= h)
     }
 
     /// Refits the hyper-parameters when due (every `refit_every` new observations, once the
@@ -632,7 +704,7 @@ impl Surrogate {
             (None, None) => (Posterior::default(), None),
         };
         self.estimate_model = model;
-        Ok(estimates_from(&post, self.threshold, grid.cells.len()))
+        Ok(estimates_from(&post, self.threshold(), grid.cells.len()))
     }
 
     /// A copy of the GP with its hyper-parameters refitted on every observation, when fits are
@@ -683,11 +755,11 @@ pub struct GpSamplerCore {
 }
 
 impl GpSamplerCore {
-    /// A core with a validated GP config, threshold (N/m), initial design size, search-phase
-    /// switch and seed.
+    /// A core with a validated GP config, stiffness threshold, initial design size,
+    /// search-phase switch and seed.
     pub fn new(
         gp: GpConfig,
-        threshold: f64,
+        threshold: StiffnessThreshold,
         n_initial: u32,
         search_phase: bool,
         seed: u64,
@@ -763,9 +835,10 @@ impl GpSamplerCore {
 }
 
 /// Defines a GP sampler's config struct: the sampler's own keys, then the keys every GP
-/// sampler shares (`stiffness_threshold`, `search_phase` and the `[gp]` table, [`GpConfig`]),
-/// with `#[serde(deny_unknown_fields, default)]`, a `Default` from the values given (the
-/// shared keys default to 325 N/m, `true` and [`GpConfig::default`]) and a `core(seed)`
+/// sampler shares (`stiffness_threshold`, `stiffness_contrast`, `search_phase` and the `[gp]`
+/// table, [`GpConfig`]), with `#[serde(deny_unknown_fields, default)]`, a `Default` from the
+/// values given (the shared keys default to 0 N/m, [`DEFAULT_STIFFNESS_CONTRAST`], `true` and
+/// [`GpConfig::default`]) and a `core(seed)`
 /// method that validates the shared keys and builds the [`GpSamplerCore`].
 ///
 /// Every GP sampler names its `n_initial` (random palpations before its rule takes over) and
@@ -814,9 +887,12 @@ macro_rules! gp_sampler_config {
                 $(#[$f_meta])*
                 pub $field: $ty,
             )*
-            /// Stiffness threshold k_thres between healthy tissue and tumor (N/m), for the
-            /// search phase and the estimates. Default 325.
+            /// Fixed stiffness threshold k_thres between healthy tissue and tumor (N/m), for
+            /// the search phase and the estimates; 0 for none. Default 0.
             pub stiffness_threshold: f64,
+            /// A reading is a tumor's when it exceeds this ratio over the trial's softest
+            /// reading (and `stiffness_threshold`); 0 for none. Default 1.1.
+            pub stiffness_contrast: f64,
             /// Until a reading exceeds the threshold, palpate the cell farthest from every
             /// palpated cell and from the ROI border (greedy maximin search) instead of the
             /// sampler's own rule, whose uncertainty term would otherwise favour the ROI's rim.
@@ -831,7 +907,8 @@ macro_rules! gp_sampler_config {
                 Self {
                     n_initial: $n_initial,
                     $($field: $default,)*
-                    stiffness_threshold: $crate::sampling::DEFAULT_STIFFNESS_THRESHOLD,
+                    stiffness_threshold: 0.0,
+                    stiffness_contrast: $crate::sampling::DEFAULT_STIFFNESS_CONTRAST,
                     search_phase: true,
                     gp: $crate::sampling::GpConfig::default(),
                 }
@@ -839,6 +916,13 @@ macro_rules! gp_sampler_config {
         }
 
         impl $name {
+            /// The stiffness threshold `stiffness_threshold` and `stiffness_contrast` set.
+            pub fn threshold(&self) -> $crate::sampling::StiffnessThreshold {
+                $crate::sampling::StiffnessThreshold {
+                    absolute: self.stiffness_threshold,
+                    contrast: self.stiffness_contrast,
+                }
+            }
             /// The GP skeleton these keys configure, seeded with `seed`; errors name the key
             /// (`gp.length_scale`, `stiffness_threshold`, …).
             pub fn core(
@@ -847,7 +931,7 @@ macro_rules! gp_sampler_config {
             ) -> ::seebelow_sdk::PluginResult<$crate::sampling::GpSamplerCore> {
                 $crate::sampling::GpSamplerCore::new(
                     self.gp.clone(),
-                    self.stiffness_threshold,
+                    self.threshold(),
                     self.n_initial,
                     self.search_phase,
                     seed,

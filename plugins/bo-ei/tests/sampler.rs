@@ -26,8 +26,13 @@ fn bo_ei_config_errors_name_their_key() {
     }
     let d = BoEiConfig::default();
     assert_eq!(
-        (d.n_initial, d.xi, d.stiffness_threshold),
-        (10, 0.01, 325.0)
+        (
+            d.n_initial,
+            d.xi,
+            d.stiffness_threshold,
+            d.stiffness_contrast
+        ),
+        (10, 0.01, 0.0, 1.1)
     );
     assert!(d.search_phase);
 }

@@ -23,7 +23,12 @@ fn bo_ucb_config_errors_name_their_key() {
     }
     let d = BoUcbConfig::default();
     assert_eq!(
-        (d.n_initial, d.beta, d.stiffness_threshold),
-        (1, 4.0, 325.0)
+        (
+            d.n_initial,
+            d.beta,
+            d.stiffness_threshold,
+            d.stiffness_contrast
+        ),
+        (1, 4.0, 0.0, 1.1)
     );
 }

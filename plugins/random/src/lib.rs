@@ -5,7 +5,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use seebelow_gp::sampling::{
-    DEFAULT_STIFFNESS_THRESHOLD, Tracker, validate_grid, validate_threshold,
+    DEFAULT_STIFFNESS_CONTRAST, StiffnessThreshold, Tracker, validate_grid,
 };
 use seebelow_sdk::serde::{Deserialize, Serialize};
 use seebelow_sdk::{
@@ -16,14 +16,29 @@ use seebelow_sdk::{
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(crate = "seebelow_sdk::serde", deny_unknown_fields, default)]
 pub struct RandomConfig {
-    /// Stiffness above which a cell counts as tumor in the estimates (N/m). Default 325.
+    /// Fixed stiffness above which a reading counts as tumor in the estimates (N/m); 0 for
+    /// none. Default 0.
     pub stiffness_threshold: f64,
+    /// A reading counts as tumor when it exceeds this ratio over the trial's softest reading
+    /// (and `stiffness_threshold`); 0 for none. Default 1.1.
+    pub stiffness_contrast: f64,
+}
+
+impl RandomConfig {
+    /// The stiffness threshold `stiffness_threshold` and `stiffness_contrast` set.
+    pub fn threshold(&self) -> StiffnessThreshold {
+        StiffnessThreshold {
+            absolute: self.stiffness_threshold,
+            contrast: self.stiffness_contrast,
+        }
+    }
 }
 
 impl Default for RandomConfig {
     fn default() -> Self {
         RandomConfig {
-            stiffness_threshold: DEFAULT_STIFFNESS_THRESHOLD,
+            stiffness_threshold: 0.0,
+            stiffness_contrast: DEFAULT_STIFFNESS_CONTRAST,
         }
     }
 }
@@ -41,7 +56,9 @@ impl Plugin for RandomSampler {
     const NAME: &'static str = "random";
     const DESCRIPTION: &'static str = "Random search: uniform over the unvisited valid cells";
     fn new(config: RandomConfig, ctx: &Context) -> PluginResult<Self> {
-        validate_threshold("stiffness_threshold", config.stiffness_threshold)?;
+        config
+            .threshold()
+            .validate("stiffness_threshold", "stiffness_contrast")?;
         Ok(RandomSampler {
             cfg: config,
             rng: ChaCha8Rng::seed_from_u64(ctx.seed),
@@ -69,13 +86,13 @@ impl Sampler for RandomSampler {
     /// smoothed tumor fraction `(hits + 1)/(n + 2)` (0.5 before any palpation).
     fn estimate(&mut self, grid: &GridView<'_>) -> PluginResult<Vec<CellEstimate>> {
         self.tracker.sync(grid, &[])?;
-        let thr = self.cfg.stiffness_threshold;
         let n_cells = grid.cells.len();
         let mut sum = vec![0.0; n_cells];
         let mut sum2 = vec![0.0; n_cells];
         let mut count = vec![0u32; n_cells];
         let mut above = vec![0u32; n_cells];
         let obs = self.tracker.observations();
+        let thr = self.cfg.threshold().value(obs);
         for o in obs {
             let c = o.cell as usize;
             sum[c] += o.stiffness;

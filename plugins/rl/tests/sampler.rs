@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use seebelow_gp::acquisition::{argmax_masked, ln_prob_above};
-use seebelow_gp::sampling::{GpConfig, Surrogate};
+use seebelow_gp::sampling::{GpConfig, StiffnessThreshold, Surrogate};
 use seebelow_learn::{Feature, Policy, PolicySpec};
 use seebelow_plugin_rl::{RlConfig, RlSampler};
 use seebelow_sdk::testing::{check_sampler, observation as obs};
@@ -176,6 +176,8 @@ fn coverage_like_policy_maximises_ln_p_plus_ln_novelty() {
                 policy: Some(policy.to_spec()),
                 n_initial: 1,
                 footprint_radius: rho,
+                stiffness_threshold: 325.0,
+                stiffness_contrast: 0.0,
                 ..RlConfig::default()
             },
             &ctx,
@@ -183,7 +185,8 @@ fn coverage_like_policy_maximises_ln_p_plus_ln_novelty() {
         .unwrap()
     };
     let mut rl = make();
-    let mut shadow = Surrogate::new(GpConfig::default(), 325.0).unwrap();
+    let mut shadow =
+        Surrogate::new(GpConfig::default(), StiffnessThreshold::absolute(325.0)).unwrap();
     let mut history: Vec<Observation> = Vec::new();
     let mut checked = 0;
     for _ in 0..30 {

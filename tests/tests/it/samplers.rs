@@ -5,7 +5,7 @@
 //! link two plugin crates: docs/plugins.md, "Test it").
 
 use seebelow_gp::fixtures::{DISC_RADIUS as R, DiscField};
-use seebelow_gp::sampling::{GpConfig, Surrogate};
+use seebelow_gp::sampling::{GpConfig, StiffnessThreshold, Surrogate};
 use seebelow_integration::library;
 use seebelow_runtime::loader::load_library;
 use seebelow_runtime::plugin::{CreateSpec, Instance, SamplerHandle};
@@ -96,7 +96,7 @@ fn boundary_accuracy(field: &DiscField, g: &GridView<'_>, p: impl Fn(u32) -> f64
 fn reference_accuracy(seed: u64, g: &Grid, history: &[Observation]) -> f64 {
     let view = g.view();
     let field = DiscField::new(seed, (N - 1) as f64 * D);
-    let mut s = Surrogate::new(GpConfig::default(), 325.0).unwrap();
+    let mut s = Surrogate::new(GpConfig::default(), StiffnessThreshold::absolute(325.0)).unwrap();
     s.sync(&view, &history[..CLASSIFY_AT]).unwrap();
     if s.informative() {
         s.refit().unwrap();

@@ -3,7 +3,7 @@
 //! all of them. Each sampler's own behaviour is tested in its crate (`plugins/<name>/tests`).
 
 use seebelow_gp::fixtures::DiscField;
-use seebelow_gp::sampling::{GpConfig, GpSamplerCore, Surrogate};
+use seebelow_gp::sampling::{GpConfig, GpSamplerCore, StiffnessThreshold, Surrogate};
 use seebelow_gp::{Candidates, Gp, PriorMean, TargetScale};
 use seebelow_sdk::testing::{check_sampler, config_error, observation, quarter_field};
 use seebelow_sdk::{
@@ -73,6 +73,11 @@ fn the_skeleton_conforms_and_the_shared_keys_name_themselves() {
         ("[gp]\nprior_mean = inf\n", "gp.prior_mean"),
         ("[gp]\nwhat = 1\n", "gp.what"),
         ("stiffness_threshold = nan\n", "stiffness_threshold"),
+        ("stiffness_threshold = -1.0\n", "stiffness_threshold"),
+        ("stiffness_contrast = 1.0\n", "stiffness_contrast"),
+        ("stiffness_contrast = 0.5\n", "stiffness_contrast"),
+        ("stiffness_contrast = inf\n", "stiffness_contrast"),
+        ("stiffness_contrast = 0.0\n", "stiffness_contrast"),
         ("stiffness_threshold = \"x\"\n", "stiffness_threshold"),
         ("search_phase = 1\n", "search_phase"),
     ] {
@@ -83,13 +88,20 @@ fn the_skeleton_conforms_and_the_shared_keys_name_themselves() {
     // The shared defaults, and the sampler's own `n_initial`.
     let d = SkeletonConfig::default();
     assert_eq!(
-        (d.n_initial, d.stiffness_threshold, d.search_phase),
-        (2, 325.0, true)
+        (
+            d.n_initial,
+            d.stiffness_threshold,
+            d.stiffness_contrast,
+            d.search_phase
+        ),
+        (2, 0.0, 1.1, true)
     );
     assert_eq!(d.gp, GpConfig::default());
     let text = seebelow_sdk::toml::to_string(&d).unwrap();
     assert!(
-        text.starts_with("n_initial = 2\nstiffness_threshold = 325.0\nsearch_phase = true\n"),
+        text.starts_with(
+            "n_initial = 2\nstiffness_threshold = 0.0\nstiffness_contrast = 1.1\nsearch_phase = true\n"
+        ),
         "{text}"
     );
 }
@@ -101,9 +113,9 @@ fn fixed_hyper_parameters_stay_fixed_and_refits_happen_when_informative() {
         refit_every: 0,
         ..GpConfig::default()
     };
-    let mut fixed = Surrogate::new(cfg.clone(), 325.0).unwrap();
+    let mut fixed = Surrogate::new(cfg.clone(), StiffnessThreshold::absolute(325.0)).unwrap();
     cfg.refit_every = 5;
-    let mut fitted = Surrogate::new(cfg.clone(), 325.0).unwrap();
+    let mut fitted = Surrogate::new(cfg.clone(), StiffnessThreshold::absolute(325.0)).unwrap();
     let h0 = fixed.hyper();
     let mut history = Vec::new();
     for c in (0..400).step_by(13) {
@@ -131,7 +143,7 @@ fn the_estimate_is_refitted_on_every_observation_without_changing_the_search() {
         refit_every: 1000,
         ..GpConfig::default()
     };
-    let mut s = Surrogate::new(cfg, 325.0).unwrap();
+    let mut s = Surrogate::new(cfg, StiffnessThreshold::absolute(325.0)).unwrap();
     let mut history = Vec::new();
     for i in 0..40u32 {
         history.push(field.palpate(&view, (i * 37) % (N * N)));
@@ -185,7 +197,8 @@ fn the_reported_model_is_the_refitted_one_the_estimate_used() {
         refit_every: 1000,
         ..GpConfig::default()
     };
-    let mut core = GpSamplerCore::new(cfg.clone(), 325.0, 2, true, 1).unwrap();
+    let mut core =
+        GpSamplerCore::new(cfg.clone(), StiffnessThreshold::absolute(325.0), 2, true, 1).unwrap();
     assert!(core.model().is_empty(), "nothing before the first estimate");
     let mut history = Vec::new();
     for i in 0..40u32 {
@@ -263,4 +276,74 @@ fn the_reported_model_is_the_refitted_one_the_estimate_used() {
         .collect();
     assert_eq!(after["gp.length_scale_m"], searched.length_scale);
     assert_eq!(after["gp.signal_var_normalised"], searched.signal_var);
+}
+
+#[test]
+fn the_threshold_is_a_contrast_over_the_softest_reading() {
+    let obs = |ks: &[f64]| -> Vec<Observation> {
+        ks.iter()
+            .enumerate()
+            .map(|(i, &k)| observation(i as u32, k))
+            .collect()
+    };
+    let rel = StiffnessThreshold::relative(1.1);
+    // Nothing to scale yet: nothing is above.
+    assert_eq!(rel.value(&[]), f64::MAX);
+    assert!((rel.value(&obs(&[400.0, 300.0, 1000.0])) - 330.0).abs() < 1e-9);
+    // Readings that are no stiffness (0, negative, not finite) are not the floor.
+    assert!((rel.value(&obs(&[0.0, -5.0, f64::NAN, 377.0])) - 414.7).abs() < 1e-9);
+    let both = StiffnessThreshold {
+        absolute: 325.0,
+        contrast: 1.1,
+    };
+    assert_eq!(both.value(&obs(&[200.0])), 325.0);
+    assert!((both.value(&obs(&[400.0])) - 440.0).abs() < 1e-9);
+    assert_eq!(StiffnessThreshold::absolute(325.0).value(&[]), 325.0);
+    assert_eq!(StiffnessThreshold::default(), rel);
+}
+
+#[test]
+fn the_search_phase_ends_at_the_first_reading_above_the_contrast_not_at_a_fixed_value() {
+    // Healthy tissue reads 377 N/m (thin fat), above the fixed 325 N/m that separated a
+    // thicker phantom's classes; the tumor reads 1000 N/m.
+    let g = Grid::flat(15, 15, 0.001, |_, _| true);
+    let view = g.view();
+    let healthy: Vec<Observation> = [112u32, 16, 28, 196, 208]
+        .iter()
+        .map(|&c| observation(c, 377.0))
+        .collect();
+    let core = |threshold| GpSamplerCore::new(GpConfig::default(), threshold, 0, true, 3).unwrap();
+    // The skeleton's rule (the lowest candidate, on the ROI's border) against the search
+    // phase's choice (farthest from palpations and border: never on the border).
+    let rule = |s: &Surrogate| {
+        (0..225)
+            .find(|&i| s.tracker().is_candidate(i))
+            .map(|i| i as u32)
+    };
+    let on_border = |c: u32| c % 15 == 0 || c % 15 == 14 || c / 15 == 0 || c / 15 == 14;
+    let propose = |threshold, history: &[Observation]| {
+        let Proposal::Cell(c) = core(threshold).propose(&view, history, rule).unwrap() else {
+            panic!("exhausted")
+        };
+        c
+    };
+    let fixed = StiffnessThreshold::absolute(325.0);
+    let rel = StiffnessThreshold::relative(1.1);
+    assert_eq!(
+        propose(fixed, &healthy),
+        0,
+        "every healthy reading is above 325"
+    );
+    let searching = propose(rel, &healthy);
+    assert!(
+        !on_border(searching),
+        "maximin while no reading stands out: {searching}"
+    );
+    // A reading 10 % above the softest does not end it yet (ties at the contrast are not
+    // above); the first clearly stiffer one does.
+    let mut h = healthy.clone();
+    h.push(observation(40, 377.0 * 1.1));
+    assert!(!on_border(propose(rel, &h)));
+    h.push(observation(41, 1000.0));
+    assert_eq!(propose(rel, &h), 0);
 }
