@@ -42,13 +42,15 @@ class SklearnEI:
         length_scale_m=0.004,
         length_scale_bounds_m=(0.001, 0.05),
         noise=0.01,
-        stiffness_threshold=325.0,
+        stiffness_contrast=1.1,
         restarts=0,
     ):
         self.rng = np.random.default_rng(seed)
         self.n_initial = int(n_initial)
         self.xi = float(xi)
-        self.threshold = float(stiffness_threshold)
+        # A reading is a tumor's above this ratio over the trial's softest reading, as in the
+        # built-in samplers (docs/samplers.md, "Stiffness threshold").
+        self.contrast = float(stiffness_contrast)
         kernel = ConstantKernel(1.0, (1e-2, 1e2)) * Matern(
             length_scale=length_scale_m, length_scale_bounds=tuple(length_scale_bounds_m), nu=2.5
         ) + WhiteKernel(noise, (1e-6, 1.0))
@@ -106,5 +108,7 @@ class SklearnEI:
             return np.zeros((n, 3))
         self.fit(grid)
         mean, std = self.gp.predict(self.plane_xy(grid), return_std=True)
-        p = norm.sf(self.threshold, loc=mean, scale=np.maximum(std, 1e-9))
+        soft = [k for k in self.stiffness if k > 0]
+        threshold = self.contrast * min(soft) if soft else np.inf
+        p = norm.sf(threshold, loc=mean, scale=np.maximum(std, 1e-9))
         return np.column_stack((mean, std, p))

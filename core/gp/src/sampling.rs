@@ -14,24 +14,31 @@ use crate::fit::{FitOptions, HyperBounds, log_marginal_likelihood};
 use crate::gp::{Candidates, Gp, Normalisation, Posterior, PriorMean, TargetScale};
 use crate::kernel::{Hyper, KernelKind};
 
-/// Default contrast of a tumor reading over the trial's softest reading (`stiffness_contrast`):
-/// 10 % above the softest, several times the spread of healthy readings (±1.5 % over a
-/// phantom's ROI) and below the weakest tumor reading's contrast (≈ 1.15 at a rim).
+/// Default contrast of a tumor reading over healthy tissue's (`stiffness_contrast`): 10 %
+/// above it, several times the spread of the simulator's healthy readings over one ROI
+/// (±1.5 %) and below the contrast of the weakest tumor readings at a rim (≈ 1.15).
 pub const DEFAULT_STIFFNESS_CONTRAST: f64 = 1.1;
 
+/// A tumor reading stands this many robust standard deviations of healthy tissue's readings
+/// above their median, whatever the contrast: noise is not a tumor.
+pub const HEALTHY_SPREAD_Z: f64 = 3.0;
+
 /// How a sampler tells a tumor reading from healthy tissue: a reading (N/m) is above the
-/// threshold when it exceeds both `absolute` and `contrast` × the trial's softest reading.
+/// threshold when it exceeds `absolute` and, with a `contrast`, both `contrast × k_h` and
+/// `k_h + 3 s_h`, where `k_h` and `s_h` are the median and spread (1.4826 × MAD, at least the
+/// standard deviation in a small class) of the trial's healthy readings so far
+/// ([`healthy_readings`]).
 ///
-/// The softest reading is healthy tissue's as soon as one healthy cell has been palpated
-/// (a stiff inclusion only stiffens the tissue over it), so the contrast carries from one
-/// phantom, fat thickness or modulus to the next where a fixed k_thres does not: healthy
-/// tissue under 10 mm of fat reads ≈ 377 N/m, above the 325 N/m that separated the 15 mm
-/// phantom's classes. `absolute` (0 = none) is the paper's fixed k_thres, for reproductions.
+/// A stiff inclusion only stiffens the tissue over it, so healthy tissue's level is the
+/// lowest cluster of readings, and a contrast over it carries from one phantom, fat thickness
+/// or modulus to the next where a fixed k_thres does not: healthy tissue under 10 mm of fat
+/// reads ≈ 377 N/m, above the 325 N/m that separated the 15 mm phantom's classes.
+/// `absolute` (0 = none) is the paper's fixed k_thres, for reproductions.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StiffnessThreshold {
     /// Fixed threshold (N/m); 0 for none.
     pub absolute: f64,
-    /// Contrast over the softest reading (dimensionless, > 1); 0 for none.
+    /// Contrast over healthy tissue's readings (dimensionless, > 1); 0 for none.
     pub contrast: f64,
 }
 
@@ -43,7 +50,7 @@ impl StiffnessThreshold {
             contrast: 0.0,
         }
     }
-    /// A contrast over the softest reading alone.
+    /// A contrast over healthy tissue's readings alone.
     pub fn relative(contrast: f64) -> Self {
         StiffnessThreshold {
             absolute: 0.0,
@@ -65,7 +72,7 @@ impl StiffnessThreshold {
             return Err(PluginError::config(
                 contrast_key,
                 format!(
-                    "must be > 1 (a ratio over the softest reading; 0 = none), got {}",
+                    "must be > 1 (a ratio over healthy tissue's readings; 0 = none), got {}",
                     self.contrast
                 ),
             ));
@@ -78,22 +85,89 @@ impl StiffnessThreshold {
         }
         Ok(())
     }
-    /// The threshold (N/m) given the readings so far: `max(absolute, contrast × softest
-    /// positive reading)`; `f64::MAX` (nothing is above) while a contrast alone has no
-    /// reading to scale.
+    /// The threshold (N/m) given the readings so far; `f64::MAX` (nothing is above) while a
+    /// contrast alone has no reading to scale.
     pub fn value(&self, observations: &[Observation]) -> f64 {
-        let softest = observations
-            .iter()
-            .map(|o| o.stiffness)
-            .filter(|k| k.is_finite() && *k > 0.0)
-            .fold(f64::INFINITY, f64::min);
-        let relative = if self.contrast > 0.0 && softest.is_finite() {
-            self.contrast * softest
-        } else {
-            0.0
-        };
+        let mut relative = 0.0;
+        if self.contrast > 0.0 {
+            let mut k: Vec<f64> = observations
+                .iter()
+                .map(|o| o.stiffness)
+                .filter(|k| k.is_finite() && *k > 0.0)
+                .collect();
+            k.sort_by(f64::total_cmp);
+            let healthy = &k[..healthy_readings(&k, self.contrast)];
+            if let Some((level, spread)) = level_and_spread(healthy) {
+                relative = (self.contrast * level).max(level + HEALTHY_SPREAD_Z * spread);
+            }
+        }
         let t = self.absolute.max(relative);
         if t > 0.0 { t } else { f64::MAX }
+    }
+}
+
+/// Readings from which a class's median absolute deviation alone is its spread; in smaller
+/// classes it can be near 0 by chance, so the sample standard deviation bounds it from below.
+pub const ROBUST_SPREAD_READINGS: usize = 8;
+
+/// Median and spread of sorted values: 1.4826 × the median absolute deviation (the standard
+/// deviation of normal noise), at least the sample standard deviation in a class of fewer than
+/// [`ROBUST_SPREAD_READINGS`]; `None` when empty.
+fn level_and_spread(sorted: &[f64]) -> Option<(f64, f64)> {
+    let median = |v: &[f64]| match v.len() {
+        0 => None,
+        n if n % 2 == 1 => Some(v[n / 2]),
+        n => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
+    };
+    let level = median(sorted)?;
+    let mut dev: Vec<f64> = sorted.iter().map(|k| (k - level).abs()).collect();
+    dev.sort_by(f64::total_cmp);
+    let robust = 1.4826 * median(&dev)?;
+    let n = sorted.len();
+    if n == 1 || n >= ROBUST_SPREAD_READINGS {
+        return Some((level, robust));
+    }
+    let mean = sorted.iter().sum::<f64>() / n as f64;
+    let var = sorted.iter().map(|k| (k - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    Some((level, robust.max(var.sqrt())))
+}
+
+/// Fewest readings a healthy class is told apart with: fewer have no spread to speak of.
+pub const MIN_HEALTHY_READINGS: usize = 3;
+
+/// How many of the sorted positive readings `k` (N/m, ascending) are healthy tissue's: the
+/// lower class of the split that best separates two classes (largest between-class variance,
+/// Otsu's criterion), when it holds at least [`MIN_HEALTHY_READINGS`] and the upper class's
+/// softest reading stands above the lower class's threshold (`contrast` × its median and 3
+/// robust standard deviations over it); otherwise all of them (one class: no tumor read yet,
+/// nothing but tumor, or too few readings to tell).
+pub fn healthy_readings(k: &[f64], contrast: f64) -> usize {
+    let n = k.len();
+    if n <= MIN_HEALTHY_READINGS {
+        return n;
+    }
+    let total: f64 = k.iter().sum();
+    let mut below = 0.0;
+    let mut best = (0.0, n);
+    for m in 1..n {
+        below += k[m - 1];
+        let (w0, w1) = (m as f64, (n - m) as f64);
+        let gap = below / w0 - (total - below) / w1;
+        let between = w0 * w1 * gap * gap;
+        if between > best.0 {
+            best = (between, m);
+        }
+    }
+    let m = best.1;
+    match level_and_spread(&k[..m]) {
+        Some((level, spread))
+            if m >= MIN_HEALTHY_READINGS
+                && m < n
+                && k[m] > (contrast * level).max(level + HEALTHY_SPREAD_Z * spread) =>
+        {
+            m
+        }
+        _ => n,
     }
 }
 

@@ -34,6 +34,7 @@ seebelow_gp::gp_sampler_config! {
 #[derive(Clone, Debug, Default)]
 struct LseState {
     generation: u64,
+    threshold: f64,
     lo: Vec<f64>,
     hi: Vec<f64>,
     class: Vec<LevelClass>,
@@ -45,8 +46,11 @@ impl LseState {
         let post = s.posterior();
         let n = post.mean.len();
         let h = s.threshold();
-        if self.generation != s.generation() || self.lo.len() != n {
+        // A new model, or a new threshold (a softer reading lowers it), invalidates every
+        // classification made so far.
+        if self.generation != s.generation() || self.threshold != h || self.lo.len() != n {
             self.generation = s.generation();
+            self.threshold = h;
             self.lo = vec![f64::NEG_INFINITY; n];
             self.hi = vec![f64::INFINITY; n];
             self.class = vec![LevelClass::Unclassified; n];

@@ -17,9 +17,13 @@ const SEEDS: u64 = 20;
 const BUDGET: usize = 60;
 const CLASSIFY_AT: usize = 40;
 
-/// A fresh instance of the sampler plugin `name` (library `seebelow_plugin_<name>`) with its
-/// default config.
-fn sampler(name: &str, seed: u64) -> SamplerHandle {
+/// The field's own classes told by the paper's fixed k_thres (325 N/m, between 150 and 600):
+/// the level the reference estimator delineates.
+const FIXED: &str = "stiffness_threshold = 325.0\nstiffness_contrast = 0.0\n";
+
+/// A fresh instance of the sampler plugin `name` (library `seebelow_plugin_<name>`) with the
+/// config `config` (TOML; "" for its defaults).
+fn sampler(name: &str, seed: u64, config: &str) -> SamplerHandle {
     let lib = load_library(&library(&format!(
         "seebelow_plugin_{}",
         name.replace('-', "_")
@@ -33,7 +37,7 @@ fn sampler(name: &str, seed: u64) -> SamplerHandle {
         world: None,
         safety: SafetyLimits::default(),
     };
-    SamplerHandle::new(Instance::create(&info, lib, "", &spec).unwrap()).unwrap()
+    SamplerHandle::new(Instance::create(&info, lib, config, &spec).unwrap()).unwrap()
 }
 
 struct Run {
@@ -112,11 +116,11 @@ struct Stats {
     own: f64,
 }
 
-fn evaluate(name: &str) -> Stats {
+fn evaluate(name: &str, config: &str) -> Stats {
     let g = Grid::flat(N, N, D, |_, _| true);
     let mut st = Stats::default();
     for seed in 0..SEEDS {
-        let mut s = sampler(name, seed);
+        let mut s = sampler(name, seed, config);
         let r = run(&mut s, seed, &g);
         st.first_hit += r.first_hit as f64 / SEEDS as f64;
         st.own += r.own_accuracy / SEEDS as f64;
@@ -127,41 +131,44 @@ fn evaluate(name: &str) -> Stats {
 
 #[test]
 fn samplers_find_and_delineate_the_disc() {
-    let random = evaluate("random");
-    let ei = evaluate("bo-ei");
-    let ucb = evaluate("bo-ucb");
-    let lse = evaluate("lse");
-    let cov = evaluate("coverage");
-    for (name, s) in [
-        ("random", &random),
-        ("bo-ei", &ei),
-        ("bo-ucb", &ucb),
-        ("lse", &lse),
-        ("coverage", &cov),
-    ] {
-        eprintln!(
-            "{name:9} first hit {:5.2}  boundary accuracy after {CLASSIFY_AT}: reference {:.3}, own {:.3}",
-            s.first_hit, s.reference, s.own
-        );
-    }
-    // Finding the disc: fewer palpations to the first hit than random search.
-    for (name, s) in [("bo-ei", &ei), ("lse", &lse), ("coverage", &cov)] {
-        assert!(
-            s.first_hit < random.first_hit,
-            "{name}: {} vs random {}",
-            s.first_hit,
-            random.first_hit
-        );
-    }
-    // Delineating it: boundary cells classified better than by bo-ei and random, with the
-    // same estimator on each sampler's palpations.
-    for (name, s) in [("lse", &lse), ("coverage", &cov)] {
-        assert!(
-            s.reference > ei.reference && s.reference > random.reference,
-            "{name}: {} vs bo-ei {} / random {}",
-            s.reference,
-            ei.reference,
-            random.reference
-        );
+    let names = ["random", "bo-ei", "bo-ucb", "lse", "coverage"];
+    for (what, config) in [("fixed k_thres", FIXED), ("defaults", "")] {
+        let st: Vec<Stats> = names.iter().map(|n| evaluate(n, config)).collect();
+        for (name, s) in names.iter().zip(&st) {
+            eprintln!(
+                "{what:13} {name:9} first hit {:5.2}  boundary accuracy after {CLASSIFY_AT}: reference {:.3}, own {:.3}",
+                s.first_hit, s.reference, s.own
+            );
+        }
+        let by = |n: &str| &st[names.iter().position(|m| *m == n).unwrap_or(0)];
+        let (random, ei) = (by("random"), by("bo-ei"));
+        // Finding the disc: fewer palpations to the first hit than random search, whether
+        // the samplers are told the field's level or find healthy tissue's from its readings
+        // (150 N/m with 13 % noise: a contrast of 1.1 alone would take noise for tumor).
+        for name in ["bo-ei", "lse", "coverage"] {
+            let s = by(name);
+            assert!(
+                s.first_hit < random.first_hit,
+                "{what}: {name}: {} vs random {}",
+                s.first_hit,
+                random.first_hit
+            );
+        }
+        if config != FIXED {
+            continue;
+        }
+        // Delineating {k > 325 N/m}: boundary cells classified better than by bo-ei and
+        // random, with the same estimator on each sampler's palpations, when the samplers
+        // target the level it classifies by.
+        for name in ["lse", "coverage"] {
+            let s = by(name);
+            assert!(
+                s.reference > ei.reference && s.reference > random.reference,
+                "{name}: {} vs bo-ei {} / random {}",
+                s.reference,
+                ei.reference,
+                random.reference
+            );
+        }
     }
 }

@@ -3,7 +3,9 @@
 //! all of them. Each sampler's own behaviour is tested in its crate (`plugins/<name>/tests`).
 
 use seebelow_gp::fixtures::DiscField;
-use seebelow_gp::sampling::{GpConfig, GpSamplerCore, StiffnessThreshold, Surrogate};
+use seebelow_gp::sampling::{
+    GpConfig, GpSamplerCore, StiffnessThreshold, Surrogate, healthy_readings,
+};
 use seebelow_gp::{Candidates, Gp, PriorMean, TargetScale};
 use seebelow_sdk::testing::{check_sampler, config_error, observation, quarter_field};
 use seebelow_sdk::{
@@ -279,27 +281,67 @@ fn the_reported_model_is_the_refitted_one_the_estimate_used() {
 }
 
 #[test]
-fn the_threshold_is_a_contrast_over_the_softest_reading() {
+fn the_threshold_is_a_contrast_over_healthy_tissue_and_its_noise() {
     let obs = |ks: &[f64]| -> Vec<Observation> {
         ks.iter()
             .enumerate()
             .map(|(i, &k)| observation(i as u32, k))
             .collect()
     };
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9 * b.abs().max(1.0);
     let rel = StiffnessThreshold::relative(1.1);
     // Nothing to scale yet: nothing is above.
     assert_eq!(rel.value(&[]), f64::MAX);
-    assert!((rel.value(&obs(&[400.0, 300.0, 1000.0])) - 330.0).abs() < 1e-9);
-    // Readings that are no stiffness (0, negative, not finite) are not the floor.
-    assert!((rel.value(&obs(&[0.0, -5.0, f64::NAN, 377.0])) - 414.7).abs() < 1e-9);
+    // A noiseless healthy level: the contrast alone (1.1 × 300).
+    assert!(close(
+        rel.value(&obs(&[300.0, 300.0, 300.0, 1000.0])),
+        330.0
+    ));
+    assert!(close(rel.value(&obs(&[300.0, 300.0, 300.0])), 330.0));
+    // Too few readings to tell a healthy class from a tumor's: one class, nothing above.
+    let two = obs(&[300.0, 1000.0]);
+    assert!(two.iter().all(|o| o.stiffness <= rel.value(&two)));
+    // Noisy healthy tissue (150 ± 10, 20 N/m; sample standard deviation √250 above the
+    // robust 1.4826 · 10 in so small a class): 3 spreads over the level beat the contrast,
+    // with or without tumor readings beside it.
+    let noisy = [130.0, 140.0, 150.0, 160.0, 170.0];
+    let want = 150.0 + 3.0 * 250f64.sqrt();
+    assert!(close(rel.value(&obs(&noisy)), want));
+    let with_tumor: Vec<f64> = noisy.iter().copied().chain([600.0, 610.0]).collect();
+    assert!(close(rel.value(&obs(&with_tumor)), want));
+    // From 8 healthy readings the robust spread alone: one low outlier among them (which
+    // would put a threshold on the softest reading at 55 N/m) moves neither level nor spread
+    // (median 297, MAD 1).
+    let outlier = [
+        50.0, 296.0, 296.0, 297.0, 297.0, 297.0, 298.0, 298.0, 640.0, 650.0,
+    ];
+    assert!(close(rel.value(&obs(&outlier)), 1.1 * 297.0));
+    // Readings that are no stiffness (0, negative, not finite) are left out.
+    assert!(close(
+        rel.value(&obs(&[0.0, -5.0, f64::NAN, 377.0])),
+        1.1 * 377.0
+    ));
+    // With a fixed floor, the larger of the two.
     let both = StiffnessThreshold {
         absolute: 325.0,
         contrast: 1.1,
     };
     assert_eq!(both.value(&obs(&[200.0])), 325.0);
-    assert!((both.value(&obs(&[400.0])) - 440.0).abs() < 1e-9);
+    assert!(close(both.value(&obs(&[400.0])), 440.0));
     assert_eq!(StiffnessThreshold::absolute(325.0).value(&[]), 325.0);
+    assert_eq!(
+        StiffnessThreshold::absolute(325.0).value(&obs(&noisy)),
+        325.0
+    );
     assert_eq!(StiffnessThreshold::default(), rel);
+    // The healthy class: the lower side of the best two-class split, when it stands out.
+    assert_eq!(
+        healthy_readings(&[296.0, 297.0, 298.0, 640.0, 650.0], 1.1),
+        3
+    );
+    assert_eq!(healthy_readings(&noisy, 1.1), 5);
+    assert_eq!(healthy_readings(&[640.0, 650.0], 1.1), 2);
+    assert_eq!(healthy_readings(&[], 1.1), 0);
 }
 
 #[test]
@@ -320,7 +362,7 @@ fn the_search_phase_ends_at_the_first_reading_above_the_contrast_not_at_a_fixed_
             .find(|&i| s.tracker().is_candidate(i))
             .map(|i| i as u32)
     };
-    let on_border = |c: u32| c % 15 == 0 || c % 15 == 14 || c / 15 == 0 || c / 15 == 14;
+    let on_border = |c: u32| matches!(c % 15, 0 | 14) || matches!(c / 15, 0 | 14);
     let propose = |threshold, history: &[Observation]| {
         let Proposal::Cell(c) = core(threshold).propose(&view, history, rule).unwrap() else {
             panic!("exhausted")
