@@ -48,8 +48,9 @@ class SklearnEI:
         self.rng = np.random.default_rng(seed)
         self.n_initial = int(n_initial)
         self.xi = float(xi)
-        # A reading is a tumor's above this ratio over the trial's softest reading, as in the
-        # built-in samplers (docs/samplers.md, "Stiffness threshold").
+        # A reading is a tumor's above this ratio over healthy tissue's level, here the softest
+        # reading (the built-in samplers take the lower class of the readings and its noise:
+        # docs/samplers.md, "Stiffness threshold").
         self.contrast = float(stiffness_contrast)
         kernel = ConstantKernel(1.0, (1e-2, 1e2)) * Matern(
             length_scale=length_scale_m, length_scale_bounds=tuple(length_scale_bounds_m), nu=2.5

@@ -19,8 +19,8 @@ use crate::kernel::{Hyper, KernelKind};
 /// (±1.5 %) and below the contrast of the weakest tumor readings at a rim (≈ 1.15).
 pub const DEFAULT_STIFFNESS_CONTRAST: f64 = 1.1;
 
-/// A tumor reading stands this many robust standard deviations of healthy tissue's readings
-/// above their median, whatever the contrast: noise is not a tumor.
+/// A tumor reading stands this many spreads of healthy tissue's readings above their median,
+/// whatever the contrast: noise is not a tumor.
 pub const HEALTHY_SPREAD_Z: f64 = 3.0;
 
 /// How a sampler tells a tumor reading from healthy tissue: a reading (N/m) is above the
@@ -80,7 +80,10 @@ impl StiffnessThreshold {
         if self.absolute == 0.0 && self.contrast == 0.0 {
             return Err(PluginError::config(
                 contrast_key,
-                format!("and `{absolute_key}` are both 0: nothing would tell tumor from healthy"),
+                format!(
+                    "is 0 and so is `{absolute_key}`: nothing would tell tumor from healthy \
+                     (set either)"
+                ),
             ));
         }
         Ok(())
@@ -139,8 +142,8 @@ pub const MIN_HEALTHY_READINGS: usize = 3;
 /// lower class of the split that best separates two classes (largest between-class variance,
 /// Otsu's criterion), when it holds at least [`MIN_HEALTHY_READINGS`] and the upper class's
 /// softest reading stands above the lower class's threshold (`contrast` × its median and 3
-/// robust standard deviations over it); otherwise all of them (one class: no tumor read yet,
-/// nothing but tumor, or too few readings to tell).
+/// spreads over it); otherwise all of them (one class: no tumor read yet, nothing but tumor,
+/// or too few readings to tell).
 pub fn healthy_readings(k: &[f64], contrast: f64) -> usize {
     let n = k.len();
     if n <= MIN_HEALTHY_READINGS {
@@ -964,8 +967,8 @@ macro_rules! gp_sampler_config {
             /// Fixed stiffness threshold k_thres between healthy tissue and tumor (N/m), for
             /// the search phase and the estimates; 0 for none. Default 0.
             pub stiffness_threshold: f64,
-            /// A reading is a tumor's when it exceeds this ratio over the trial's softest
-            /// reading (and `stiffness_threshold`); 0 for none. Default 1.1.
+            /// A reading is a tumor's when it exceeds this ratio over healthy tissue's readings
+            /// (and their noise, and `stiffness_threshold`); 0 for none. Default 1.1.
             pub stiffness_contrast: f64,
             /// Until a reading exceeds the threshold, palpate the cell farthest from every
             /// palpated cell and from the ROI border (greedy maximin search) instead of the

@@ -19,8 +19,8 @@ pub struct RandomConfig {
     /// Fixed stiffness above which a reading counts as tumor in the estimates (N/m); 0 for
     /// none. Default 0.
     pub stiffness_threshold: f64,
-    /// A reading counts as tumor when it exceeds this ratio over the trial's softest reading
-    /// (and `stiffness_threshold`); 0 for none. Default 1.1.
+    /// A reading counts as tumor when it exceeds this ratio over healthy tissue's readings
+    /// (and their noise, and `stiffness_threshold`); 0 for none. Default 1.1.
     pub stiffness_contrast: f64,
 }
 
