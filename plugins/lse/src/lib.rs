@@ -3,7 +3,7 @@
 //! boundary rather than its stiffest point.
 //!
 //! Each cell keeps a confidence interval `C_t = C_{t−1} ∩ [μ − √β σ, μ + √β σ]` (N/m; reset
-//! when the hyper-parameters change). A cell is classified above the threshold `h` when
+//! when the hyper-parameters or the threshold change). A cell is classified above the threshold `h` when
 //! `lo + ε > h`, below when `hi − ε ≤ h`; the next palpation is the unvisited unclassified
 //! cell of largest ambiguity `min(hi − h, h − lo)` (the unvisited cell of largest ambiguity
 //! when every unvisited cell is classified).
@@ -46,7 +46,7 @@ impl LseState {
         let post = s.posterior();
         let n = post.mean.len();
         let h = s.threshold();
-        // A new model, or a new threshold (a softer reading lowers it), invalidates every
+        // A new model, or a new threshold (healthy readings move it), invalidates every
         // classification made so far.
         if self.generation != s.generation() || self.threshold != h || self.lo.len() != n {
             self.generation = s.generation();
