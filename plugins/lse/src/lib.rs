@@ -3,10 +3,10 @@
 //! boundary rather than its stiffest point.
 //!
 //! Each cell keeps a confidence interval `C_t = C_{t−1} ∩ [μ − √β σ, μ + √β σ]` (N/m; reset
-//! when the hyper-parameters or the threshold change). A cell is classified above the threshold `h` when
-//! `lo + ε > h`, below when `hi − ε ≤ h`; the next palpation is the unvisited unclassified
-//! cell of largest ambiguity `min(hi − h, h − lo)` (the unvisited cell of largest ambiguity
-//! when every unvisited cell is classified).
+//! when the hyper-parameters or the threshold change). A cell is classified above the
+//! threshold `h` when `lo + ε > h`, below when `hi − ε ≤ h`; the next palpation is the
+//! unvisited unclassified cell of largest ambiguity `min(hi − h, h − lo)` (the unvisited cell
+//! of largest ambiguity when every unvisited cell is classified).
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 use seebelow_gp::acquisition::{LevelClass, argmax_masked, lse_ambiguity, lse_classify};
