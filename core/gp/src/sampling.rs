@@ -4,6 +4,7 @@
 use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use seebelow_sdk::check::{self, positive, positive_bounds as bounds};
+use seebelow_sdk::stats::median;
 use seebelow_sdk::{
     CellEstimate, GridInfo, GridView, ModelValue, Observation, PluginError, PluginResult, Proposal,
 };
@@ -113,25 +114,18 @@ impl StiffnessThreshold {
 /// classes it can be near 0 by chance, so the sample standard deviation bounds it from below.
 pub const ROBUST_SPREAD_READINGS: usize = 8;
 
-/// Median and spread of sorted values: 1.4826 × the median absolute deviation (the standard
+/// Median and spread of finite values: 1.4826 × the median absolute deviation (the standard
 /// deviation of normal noise), at least the sample standard deviation in a class of fewer than
 /// [`ROBUST_SPREAD_READINGS`]; `None` when empty.
-fn level_and_spread(sorted: &[f64]) -> Option<(f64, f64)> {
-    let median = |v: &[f64]| match v.len() {
-        0 => None,
-        n if n % 2 == 1 => Some(v[n / 2]),
-        n => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
-    };
-    let level = median(sorted)?;
-    let mut dev: Vec<f64> = sorted.iter().map(|k| (k - level).abs()).collect();
-    dev.sort_by(f64::total_cmp);
-    let robust = 1.4826 * median(&dev)?;
-    let n = sorted.len();
+fn level_and_spread(values: &[f64]) -> Option<(f64, f64)> {
+    let level = median(values.iter().copied())?;
+    let robust = 1.4826 * median(values.iter().map(|k| (k - level).abs()))?;
+    let n = values.len();
     if n == 1 || n >= ROBUST_SPREAD_READINGS {
         return Some((level, robust));
     }
-    let mean = sorted.iter().sum::<f64>() / n as f64;
-    let var = sorted.iter().map(|k| (k - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let var = values.iter().map(|k| (k - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
     Some((level, robust.max(var.sqrt())))
 }
 
