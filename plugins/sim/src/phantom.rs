@@ -156,6 +156,28 @@ impl Shape {
         }
     }
 
+    /// A level function of the plan outline at local (x, y) (m): positive inside, zero on the
+    /// outline, negative outside (analytic shapes; the crescent's is its signed distance).
+    #[inline]
+    fn level(&self, x: f64, y: f64) -> f64 {
+        match *self {
+            Shape::Ellipsoid { a, b, .. } => a.min(b) * (1.0 - (x / a).hypot(y / b)),
+            Shape::Crescent { r, rc, off, .. } => crescent_sdf(x, y, r, rc, off),
+            Shape::Blob { r0, a, phi, .. } => {
+                blob_radius(r0, &a, &phi, y.atan2(x)) - (x * x + y * y).sqrt()
+            }
+            Shape::Mesh(_) => -1.0,
+        }
+    }
+
+    /// Height of the top surface on the plan outline (m): the wall's height, 0 for a dome.
+    fn rim_height(&self) -> f64 {
+        match *self {
+            Shape::Crescent { h, fillet, .. } => h - fillet,
+            _ => 0.0,
+        }
+    }
+
     /// Local bounding box [xmin, xmax, ymin, ymax] (m).
     fn bbox(&self) -> [f64; 4] {
         match self {
@@ -203,9 +225,9 @@ impl Shape {
             Shape::Ellipsoid { a, b, c } => dome(*a, *b, *c, 24, 72),
             Shape::Crescent { r, .. } => {
                 let step = 0.25e-3;
-                height_field_mesh(self, [-r, *r, -r, *r], step)
+                outline_mesh(self, [-r, *r, -r, *r], step)
             }
-            Shape::Blob { .. } => height_field_mesh(self, self.bbox(), 0.25e-3),
+            Shape::Blob { .. } => outline_mesh(self, self.bbox(), 0.25e-3),
             Shape::Mesh(m) => upper_envelope(m, self.bbox(), 0.1e-3),
         }
     }
@@ -246,7 +268,7 @@ fn upper_envelope(mesh: &TriMesh, bb: [f64; 4], step: f64) -> TriMesh {
         }
     }
     let h: Vec<Option<f64>> = top.into_iter().map(|z| (z > 0.0).then_some(z)).collect();
-    g.mesh(&h, true)
+    g.mesh(&h)
 }
 
 /// Signed distance (positive inside) to a crescent: a disk of radius `r` minus a disk of
@@ -288,20 +310,153 @@ fn dome(a: f64, b: f64, c: f64, n_lat: usize, n_lon: usize) -> TriMesh {
     m
 }
 
-/// The exposed top of an analytic shape as a height-field mesh over `bb` with spacing `step`.
-///
-/// Cells with at least one corner inside the footprint are kept; outside corners sit on the
-/// base plane (z = 0), so the mesh meets the muscle within one cell of the true edge.
-fn height_field_mesh(shape: &Shape, bb: [f64; 4], step: f64) -> TriMesh {
-    let lattice = Lattice::new(bb, step);
-    let h: Vec<Option<f64>> = (0..lattice.ny)
-        .flat_map(|j| (0..lattice.nx).map(move |i| (i, j)))
+/// The exposed surface of an analytic shape: its top as a height field over a lattice of
+/// spacing `step` over `bb`, cut along the exact plan outline (marching squares: a cell the
+/// outline crosses keeps its inside corners and the crossings on its edges, found by bisection
+/// of [`Shape::level`]), and the vertical wall from the outline at [`Shape::rim_height`] down to
+/// the base plane (none for a dome). Vertices are shared (a crossing belongs to the lattice
+/// edge it lies on), the top faces up and the wall outward, so the mesh is consistently wound
+/// and its area does not depend on how the lattice meets the outline.
+fn outline_mesh(shape: &Shape, bb: [f64; 4], step: f64) -> TriMesh {
+    let g = Lattice::new(bb, step);
+    let (nx, ny) = (g.nx, g.ny);
+    let level: Vec<f64> = (0..ny)
+        .flat_map(|j| (0..nx).map(move |i| (i, j)))
         .map(|(i, j)| {
-            let (x, y) = lattice.node(i, j);
-            shape.height(x, y)
+            let (x, y) = g.node(i, j);
+            shape.level(x, y)
         })
         .collect();
-    lattice.mesh(&h, false)
+    let rim = shape.rim_height();
+    let mut m = TriMesh::default();
+    let mut node_id = vec![u32::MAX; nx * ny];
+    // Crossings by lattice edge: (node, 0 = toward +x, 1 = toward +y) → (top, bottom) vertex.
+    let mut cross = std::collections::HashMap::<(usize, u8), (u32, u32)>::new();
+    let node = |m: &mut TriMesh, ids: &mut [u32], i: usize, j: usize| -> u32 {
+        let k = j * nx + i;
+        if ids[k] == u32::MAX {
+            let (x, y) = g.node(i, j);
+            let z = shape.height(x, y).unwrap_or(rim);
+            m.vertices.push(Point3::new(x, y, z));
+            ids[k] = (m.vertices.len() - 1) as u32;
+        }
+        ids[k]
+    };
+    let crossing = |m: &mut TriMesh,
+                    cross: &mut std::collections::HashMap<(usize, u8), (u32, u32)>,
+                    (i, j): (usize, usize),
+                    dir: u8|
+     -> u32 {
+        let key = (j * nx + i, dir);
+        if let Some(&(top, _)) = cross.get(&key) {
+            return top;
+        }
+        let (x0, y0) = g.node(i, j);
+        let (x1, y1) = if dir == 0 {
+            g.node(i + 1, j)
+        } else {
+            g.node(i, j + 1)
+        };
+        // Bisection between the inside and the outside end.
+        let (mut a, mut b) = (0.0, 1.0);
+        let inside_at_0 = shape.level(x0, y0) > 0.0;
+        for _ in 0..40 {
+            let t = 0.5 * (a + b);
+            let inside = shape.level(x0 + t * (x1 - x0), y0 + t * (y1 - y0)) > 0.0;
+            if inside == inside_at_0 {
+                a = t;
+            } else {
+                b = t;
+            }
+        }
+        let t = 0.5 * (a + b);
+        let (x, y) = (x0 + t * (x1 - x0), y0 + t * (y1 - y0));
+        m.vertices
+            .push(Point3::new(x, y, shape.height(x, y).unwrap_or(rim)));
+        let top = (m.vertices.len() - 1) as u32;
+        let bottom = match rim > 0.0 {
+            true => {
+                m.vertices.push(Point3::new(x, y, 0.0));
+                (m.vertices.len() - 1) as u32
+            }
+            false => top,
+        };
+        cross.insert(key, (top, bottom));
+        top
+    };
+    let mut walls: Vec<(u32, u32)> = Vec::new();
+    for j in 0..ny.saturating_sub(1) {
+        for i in 0..nx.saturating_sub(1) {
+            // Counter-clockwise corners, and the lattice edge from each to the next.
+            let corners = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+            let edges = [((i, j), 0u8), ((i + 1, j), 1), ((i, j + 1), 0), ((i, j), 1)];
+            let inside = corners.map(|(a, b)| level[b * nx + a] > 0.0);
+            let n_in = inside.iter().filter(|v| **v).count();
+            if n_in == 0 {
+                continue;
+            }
+            // A saddle (opposite corners inside) whose centre is outside is two pieces.
+            let (cx, cy) = g.node(i, j);
+            let centre_in = shape.level(cx + 0.5 * g.step[0], cy + 0.5 * g.step[1]) > 0.0;
+            let saddle = n_in == 2 && inside[0] == inside[2] && !centre_in;
+            let mut pieces: Vec<Vec<(u32, bool)>> = vec![Vec::new()];
+            for k in 0..4 {
+                let next = (k + 1) % 4;
+                if inside[k] {
+                    let (a, b) = corners[k];
+                    let id = node(&mut m, &mut node_id, a, b);
+                    if let Some(p) = pieces.last_mut() {
+                        p.push((id, false));
+                    }
+                }
+                if inside[k] != inside[next] {
+                    let id = crossing(&mut m, &mut cross, edges[k].0, edges[k].1);
+                    if let Some(p) = pieces.last_mut() {
+                        p.push((id, true));
+                    }
+                    if saddle && !inside[next] {
+                        pieces.push(Vec::new());
+                    }
+                }
+            }
+            if saddle {
+                // The walk's last piece continues into its first.
+                let tail = pieces.pop().unwrap_or_default();
+                if let Some(first) = pieces.first_mut() {
+                    let mut joined = tail;
+                    joined.append(first);
+                    *first = joined;
+                }
+            }
+            for poly in pieces.iter().filter(|p| p.len() >= 3) {
+                for k in 1..poly.len() - 1 {
+                    m.triangles.push([poly[0].0, poly[k].0, poly[k + 1].0]);
+                }
+                // The outline runs between two consecutive crossings, inside on its left.
+                for k in 0..poly.len() {
+                    let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+                    if a.1 && b.1 {
+                        walls.push((a.0, b.0));
+                    }
+                }
+            }
+        }
+    }
+    if rim > 0.0 {
+        let bottom: std::collections::HashMap<u32, u32> = cross.values().copied().collect();
+        for (a, b) in walls {
+            let (ab, bb) = (bottom[&a], bottom[&b]);
+            m.triangles.push([a, ab, bb]);
+            m.triangles.push([a, bb, b]);
+        }
+    }
+    // Crossings on a lattice node make zero-area triangles: drop them.
+    let v = &m.vertices;
+    m.triangles.retain(|t| {
+        let [p, q, r] = t.map(|i| v[i as usize]);
+        (q - p).cross(&(r - p)).norm() > 1e-18
+    });
+    m
 }
 
 /// A uniform lattice of nodes over a local bounding box.
@@ -343,9 +498,8 @@ impl Lattice {
     }
 
     /// The height field `h` (one per node, `None` outside) as triangles with shared vertices,
-    /// facing up: cells with every corner inside when `all`, else with any (the outside
-    /// corners at z = 0, a one-cell skirt).
-    fn mesh(&self, h: &[Option<f64>], all: bool) -> TriMesh {
+    /// facing up, over the cells with every corner inside.
+    fn mesh(&self, h: &[Option<f64>]) -> TriMesh {
         let nx = self.nx;
         let mut m = TriMesh::default();
         let mut index = vec![u32::MAX; h.len()];
@@ -353,18 +507,14 @@ impl Lattice {
             for i in 0..nx.saturating_sub(1) {
                 let corners = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
                 let inside = |&(a, b): &(usize, usize)| h[b * nx + a].is_some();
-                let keep = match all {
-                    true => corners.iter().all(inside),
-                    false => corners.iter().any(inside),
-                };
-                if !keep {
+                if !corners.iter().all(inside) {
                     continue;
                 }
                 let ids = corners.map(|(a, b)| {
                     let k = b * nx + a;
                     if index[k] == u32::MAX {
                         let (x, y) = self.node(a, b);
-                        m.vertices.push(Point3::new(x, y, h[k].unwrap_or(0.0)));
+                        m.vertices.push(Point3::new(x, y, h[k].unwrap_or_default()));
                         index[k] = (m.vertices.len() - 1) as u32;
                     }
                     index[k]

@@ -122,25 +122,19 @@ fn ground_truth_mesh_is_the_blob_dome() {
         let [p, q, r] = t.map(|i| gt.vertices[i as usize].na());
         assert!((q - p).cross(&(r - p)).z > 0.0);
     }
-    // Its plan area matches ½∫r(θ)²dθ = π r₀² (1 + Σ aₖ²/2) within the 0.25 mm rasterisation.
-    let cell = 0.25e-3f64;
-    let covered = gt
+    // Its plan area (the triangles' projections: the outline is cut exactly, not by whole
+    // cells) matches ½∫r(θ)²dθ = π r₀² (1 + Σ aₖ²/2) within the chords' sagitta.
+    let plan: f64 = gt
         .triangles
         .iter()
-        .filter(|t| t.iter().any(|&i| gt.vertices[i as usize].z > base + 1e-12))
-        .count() as f64
-        * 0.5
-        * cell
-        * cell;
+        .map(|t| {
+            let [p, q, r] = t.map(|i| gt.vertices[i as usize].na());
+            0.5 * (q - p).cross(&(r - p)).z
+        })
+        .sum();
     let sum_a2: f64 = A.iter().map(|a| a * a).sum();
     let exact = std::f64::consts::PI * R0 * R0 * (1.0 + 0.5 * sum_a2);
-    // Cells touching the outline are counted whole: the excess is at most one cell around it.
-    let perimeter = 2.0 * std::f64::consts::PI * R0 * 1.3;
-    assert!(covered >= exact * 0.98, "{covered} vs {exact}");
-    assert!(
-        covered <= exact + 2.0 * perimeter * cell,
-        "{covered} vs {exact}"
-    );
+    assert!((plan - exact).abs() < 2e-3 * exact, "{plan} vs {exact}");
 }
 
 #[test]

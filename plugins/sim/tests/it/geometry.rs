@@ -325,6 +325,91 @@ fn crescent_is_flat_topped_with_rounded_edges() {
 }
 
 #[test]
+fn crescent_ground_truth_is_its_top_and_its_wall_whatever_the_lattice() {
+    // The default crescent (disk r 10 mm minus a disk rc 8 mm 8 mm off, 7 mm high, 2 mm
+    // fillet) under a flat skin, symmetric about the base frame's y = 0.
+    let mut c = WorldConfig::default();
+    c.surface.kind = SurfaceKind::Flat;
+    c.tumors = vec![TumorConfig {
+        shape: TumorShape::Crescent,
+        ..TumorConfig::default()
+    }];
+    let t = c.tumors[0].clone();
+    let w = try_world(c).unwrap();
+    let gt = w.ground_truth().unwrap().unwrap();
+    let base = w.phantom().tumor_base_z(0).unwrap();
+    let (big, small, d) = (t.radius, t.cut_radius, t.cut_offset);
+    // Circle–circle geometry, independently of the simulator: the half-angles at each centre
+    // subtended by the two intersection points, the lens the cut removes, the outline's length.
+    let alpha = ((d * d + big * big - small * small) / (2.0 * d * big)).acos();
+    let beta = ((d * d + small * small - big * big) / (2.0 * d * small)).acos();
+    let lens = big * big * (alpha - alpha.sin() * alpha.cos())
+        + small * small * (beta - beta.sin() * beta.cos());
+    let plan_exact = std::f64::consts::PI * big * big - lens;
+    let perimeter = big * (std::f64::consts::TAU - 2.0 * alpha) + small * 2.0 * beta;
+    let wall_exact = perimeter * (t.height - t.fillet);
+    let sdf = |x: f64, y: f64| {
+        let (x, y) = (x - 0.5 - t.position[0], y - t.position[1]);
+        (big - x.hypot(y)).min((x - d).hypot(y) - small)
+    };
+    let (mut plan, mut wall, mut upper, mut lower) = (0.0, 0.0, 0.0, 0.0);
+    let mut edges = std::collections::HashMap::new();
+    for tri in &gt.triangles {
+        let [p, q, r] = tri.map(|i| gt.vertices[i as usize].na());
+        let n = (q - p).cross(&(r - p));
+        let area = 0.5 * n.norm();
+        let centre = (p + q + r) / 3.0;
+        if n.z.abs() < 1e-9 * n.norm() {
+            // A wall face: vertical, on the outline (its chords, within one 0.25 mm lattice
+            // cell), facing out of the crescent (the signed distance falls along its normal).
+            wall += area;
+            let out = n.xy().normalize() * 1e-4;
+            let (inner, outer) = (
+                sdf(centre.x - out.x, centre.y - out.y),
+                sdf(centre.x + out.x, centre.y + out.y),
+            );
+            assert!(outer < inner, "wall faces in at {centre:?}");
+            assert!(
+                sdf(centre.x, centre.y).abs() < 2.5e-4,
+                "wall off the outline"
+            );
+            assert!(centre.z > base && centre.z < base + t.height - t.fillet);
+        } else {
+            assert!(n.z > 0.0, "a top face turned down");
+            plan += 0.5 * n.z;
+        }
+        if centre.y > 0.0 {
+            upper += area;
+        } else {
+            lower += area;
+        }
+        for k in 0..3 {
+            *edges.entry((tri[k], tri[(k + 1) % 3])).or_insert(0) += 1;
+        }
+    }
+    for (&(a, b), &n) in &edges {
+        assert_eq!(
+            n, 1,
+            "edge {a}-{b} used twice the same way: inconsistent winding"
+        );
+    }
+    assert!(
+        (plan - plan_exact).abs() < 2e-3 * plan_exact,
+        "plan {plan} vs {plan_exact}"
+    );
+    // The outline's polyline cuts the two horn tips' corners inside one lattice cell.
+    assert!(
+        (wall - wall_exact).abs() < 1.5e-2 * wall_exact,
+        "wall {wall} vs {wall_exact}"
+    );
+    // A lattice that meets the outline differently on either side changes nothing.
+    assert!(
+        (upper - lower).abs() < 5e-3 * (upper + lower),
+        "{upper} vs {lower}"
+    );
+}
+
+#[test]
 fn several_tumors_and_a_rotated_phantom() {
     let mut c = WorldConfig::default();
     c.pose.position = [0.45, 0.1, 0.02];
