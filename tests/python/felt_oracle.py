@@ -6,9 +6,12 @@ Usage: felt_oracle.py RUN_DIR [TRIAL]
 Recomputes, from a run directory's ground truth and resolved config alone (independently of the
 simulator's Rust code, docs/simulator.md "The rigid-depth field"), the surface the probe feels:
 the rigid boundary's depth below the skin, D_raw = D0 (skin + fat + muscle) off the tumor and the
-tumor's top on it, seen through D = min(G_1.5 mm * D_raw, G_sigma * D_raw) (the rigid rounding and
-the footprint blur, `world.tissue.footprint_sigma`). Heights are above the muscle's top (the
-tumor's base), flat skin assumed (the cylinder's sag over a 40 mm ROI is < 0.7 mm). Prints:
+tumor's top on it (its upper envelope at each pixel centre), seen through
+D = smin(G_1.5 mm * D_raw, G_sigma * D_raw): the rigid rounding and the footprint blur
+(`world.tissue.footprint_sigma`) joined by the simulator's C1 minimum over 0.2 mm. Heights are
+above the muscle's top (the tumor's base), flat skin assumed (the cylinder's sag over a 40 mm ROI
+is < 0.7 mm); against the simulator's own depth field the felt height agrees within 0.1 mm.
+Prints:
 
 1. the hit fraction of every palpation in the run against the felt height at its contact;
 2. the felt-surface oracle: the area centroid error of the felt surface itself (clipped at the
@@ -29,9 +32,10 @@ import sys
 import tomllib
 
 import numpy as np
-from scipy.ndimage import gaussian_filter, grey_closing
+from scipy.ndimage import gaussian_filter, map_coordinates
 
 RIGID_SIGMA_M = 0.0015
+RIGID_BLEND_M = 0.0002
 RES_M = 2e-4
 MARGIN_M = 0.015
 
@@ -77,18 +81,42 @@ class Field:
         lo, hi = self.gt[:, :2].min(0) - MARGIN_M, self.gt[:, :2].max(0) + MARGIN_M
         self.x0, self.y0 = lo
         nx, ny = ((hi - lo) / RES_M).astype(int) + 1
-        h = np.full((ny, nx), floor)
-        ix, iy = self.index(self.gt[:, 0], self.gt[:, 1])
-        np.maximum.at(h, (iy, ix), self.gt[:, 2] - self.base)
-        self.sharp = grey_closing(h, size=3)
-        blur = [gaussian_filter(self.sharp, s / RES_M, mode="nearest") for s in (RIGID_SIGMA_M, sigma)]
-        self.felt = np.maximum(*blur)
+        self.sharp = self.raster(*read_ply(trial / "ground_truth.ply"), nx, ny, floor)
+        rigid, blurred = (
+            gaussian_filter(self.sharp, s / RES_M, mode="nearest", truncate=3.0) for s in (RIGID_SIGMA_M, sigma)
+        )
+        # The simulator's C1 minimum of the two depths over RIGID_BLEND (`smooth_min`), in heights.
+        x = rigid - blurred
+        over = np.where(x <= 0, 0.0, np.where(x < RIGID_BLEND_M, x * x / (2 * RIGID_BLEND_M), x - RIGID_BLEND_M / 2))
+        self.felt = blurred + over
         self.floor = floor
         xs, ys = self.x0 + (np.arange(nx) + 0.5) * RES_M, self.y0 + (np.arange(ny) + 0.5) * RES_M
         self.xx, self.yy = np.meshgrid(xs, ys)
 
-    def index(self, x, y):
-        return ((x - self.x0) / RES_M).astype(int), ((y - self.y0) / RES_M).astype(int)
+    def raster(self, v, f, nx, ny, floor):
+        """The mesh's highest point over each pixel centre (its upper envelope), `floor` elsewhere."""
+        h = np.full((ny, nx), floor)
+        a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+        for k in np.flatnonzero(np.abs(det) > 1e-16):  # walls have no plan area
+            tri = np.array([a[k], b[k], c[k]])
+            i0, j0 = np.floor((tri[:, :2].min(0) - [self.x0, self.y0]) / RES_M - 0.5).astype(int)
+            i1, j1 = np.ceil((tri[:, :2].max(0) - [self.x0, self.y0]) / RES_M - 0.5).astype(int)
+            ii, jj = np.meshgrid(np.arange(max(i0, 0), min(i1, nx - 1) + 1), np.arange(max(j0, 0), min(j1, ny - 1) + 1))
+            x, y = self.x0 + (ii + 0.5) * RES_M, self.y0 + (jj + 0.5) * RES_M
+            l1 = ((b[k, 0] - x) * (c[k, 1] - y) - (c[k, 0] - x) * (b[k, 1] - y)) / det[k]
+            l2 = ((c[k, 0] - x) * (a[k, 1] - y) - (a[k, 0] - x) * (c[k, 1] - y)) / det[k]
+            l3 = 1 - l1 - l2
+            inside = (l1 >= -1e-9) & (l2 >= -1e-9) & (l3 >= -1e-9)
+            z = l1 * a[k, 2] + l2 * b[k, 2] + l3 * c[k, 2] - self.base
+            h[jj[inside], ii[inside]] = np.maximum(h[jj[inside], ii[inside]], z[inside])
+        return h
+
+    def felt_at(self, x, y):
+        """The felt height (m) at base-frame (x, y), bilinear between pixel centres."""
+        i = (np.asarray(x) - self.x0) / RES_M - 0.5
+        j = (np.asarray(y) - self.y0) / RES_M - 0.5
+        return map_coordinates(self.felt, [np.atleast_1d(j), np.atleast_1d(i)], order=1, mode="nearest")
 
     def centroid(self, h, mask, walls):
         """Area centroid of the height field h over mask, with vertical walls at its edge."""
@@ -118,9 +146,7 @@ def main():
         with open(t / "palpations.csv") as f:
             for p in csv.DictReader(f):
                 x, y = float(p["contact_x_m"]), float(p["contact_y_m"])
-                i, j = field.index(np.array([x]), np.array([y]))
-                if 0 <= i[0] < field.felt.shape[1] and 0 <= j[0] < field.felt.shape[0]:
-                    rows.append((field.felt[j[0], i[0]] * 1e3, int(p["hit"])))
+                rows.append((field.felt_at(x, y)[0] * 1e3, int(p["hit"])))
     rows = np.array(rows).reshape(-1, 2)
     print(f"1. hits against the felt height at the contact ({len(rows)} palpations, {len(trials)} trials)")
     for lo in np.arange(np.floor(field.floor * 1e3), 8.0, 1.0):
