@@ -155,12 +155,12 @@ def main():
             print(f"   felt {lo:+5.1f}..{lo + 1:+5.1f} mm: {m.sum():4d} palpations, hit fraction {rows[m, 1].mean():.2f}")
 
     print(f"2. felt-surface oracle ({trial.name}): centroid error of the felt surface kept where it stands >= h0")
-    for h0 in (-4.0, -3.0, -2.0, -1.0, 0.0, 1.0, 2.0):
+    for h0 in (-4.0, -3.0, -2.0, -1.0, 0.0, 0.5, 1.0, 1.5, 2.0):
         mask = field.felt >= h0 * 1e-3
         c = field.centroid(np.maximum(field.felt, 0.0), mask, walls=False)
         e = (c - truth) * 1e3
         w = (field.centroid(np.maximum(field.felt, 0.0) * mask, mask, walls=True) - truth) * 1e3
-        print(f"   h0 {h0:+.0f} mm: error {np.linalg.norm(e):.2f} mm (x {e[0]:+.2f}, y {e[1]:+.2f}, z {e[2]:+.2f}); with walls {np.linalg.norm(w):.2f} mm")
+        print(f"   h0 {h0:+.1f} mm: error {np.linalg.norm(e):.2f} mm (x {e[0]:+.2f}, y {e[1]:+.2f}, z {e[2]:+.2f}); with walls {np.linalg.norm(w):.2f} mm")
 
     print("3. deconvolution oracle: bounded Richardson-Lucy, Gaussian 1.5 mm, heights capped at the felt maximum")
     shift = -field.floor
