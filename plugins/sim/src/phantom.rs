@@ -445,9 +445,11 @@ fn outline_mesh(shape: &Shape, bb: [f64; 4], step: f64) -> TriMesh {
     if rim > 0.0 {
         let bottom: std::collections::HashMap<u32, u32> = cross.values().copied().collect();
         for (a, b) in walls {
-            let (ab, bb) = (bottom[&a], bottom[&b]);
-            m.triangles.push([a, ab, bb]);
-            m.triangles.push([a, bb, b]);
+            // Every wall edge joins two crossings, each with its vertex on the base.
+            if let (Some(&ab), Some(&bb)) = (bottom.get(&a), bottom.get(&b)) {
+                m.triangles.push([a, ab, bb]);
+                m.triangles.push([a, bb, b]);
+            }
         }
     }
     // Crossings on a lattice node make zero-area triangles: drop them.
