@@ -359,7 +359,7 @@ fn outline_mesh(shape: &Shape, bb: [f64; 4], step: f64) -> TriMesh {
         };
         // Bisection between the inside and the outside end.
         let (mut a, mut b) = (0.0, 1.0);
-        let inside_at_0 = shape.level(x0, y0) > 0.0;
+        let inside_at_0 = level[key.0] > 0.0;
         for _ in 0..40 {
             let t = 0.5 * (a + b);
             let inside = shape.level(x0 + t * (x1 - x0), y0 + t * (y1 - y0)) > 0.0;
