@@ -170,8 +170,43 @@ pub struct TissueConfig {
     pub damping: f64,
     /// Standard deviation of the kernel that spreads a tumor's influence laterally (m).
     pub footprint_sigma: f64,
-    /// Force beyond which the column continues linearly instead of diverging (N).
+    /// Force beyond which the column (or the continuum law) continues linearly instead of
+    /// diverging (N).
     pub force_cap: f64,
+    /// Which tissue law: the densifying column (default), the layered Hertz continuum, or a
+    /// finite-element force–indentation table.
+    pub model: TissueModel,
+    /// Continuum and fem-table: exponent β of the Demiray/Fung strain stiffening
+    /// `exp(β·(λ² + 2/λ − 3))` (continuum only; ≥ 0).
+    pub stiffening: f64,
+    /// Continuum and fem-table: Prony fractions gᵢ of the quasi-linear viscoelastic relaxation
+    /// (each ≥ 0, sum < 1; the long-term fraction is 1 − Σgᵢ).
+    pub relax_fractions: Vec<f64>,
+    /// Continuum and fem-table: Prony time constants τᵢ (s, > 0), one per fraction.
+    pub relax_times_s: Vec<f64>,
+    /// Continuum and fem-table: Coulomb friction coefficient μ between tip and skin (≥ 0).
+    pub friction: f64,
+    /// Continuum and fem-table: regularisation speed v₀ of the friction law (m/s, > 0).
+    pub friction_speed_m_s: f64,
+    /// Continuum and fem-table: spacing of the precomputed effective-thickness field (m).
+    pub field_resolution: f64,
+    /// Fem-table: path of the force–indentation table (CSV); empty takes the table shipped
+    /// with the simulator.
+    pub table: String,
+}
+
+/// `[world.tissue] model`: the tissue law under the tip.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TissueModel {
+    /// Layers in series, each a densifying spring, over a vertical column (the original law).
+    #[default]
+    Column,
+    /// Hertz contact on a bonded layer of effective thickness, layered modulus, strain
+    /// stiffening, quasi-linear viscoelasticity and friction.
+    Continuum,
+    /// As `continuum`, with the elastic normal force interpolated from a finite-element table.
+    FemTable,
 }
 
 impl Default for TissueConfig {
@@ -185,6 +220,14 @@ impl Default for TissueConfig {
             damping: 5.0,
             footprint_sigma: 0.0025,
             force_cap: 500.0,
+            model: TissueModel::Column,
+            stiffening: 0.45,
+            relax_fractions: vec![0.2, 0.1],
+            relax_times_s: vec![0.5, 5.0],
+            friction: 0.3,
+            friction_speed_m_s: 1e-3,
+            field_resolution: 0.5e-3,
+            table: String::new(),
         }
     }
 }
@@ -342,6 +385,8 @@ pub struct LoadCellConfig {
     /// Report the IMU's orientation; `false` is a sensor without an IMU (an ATI Net F/T), whose
     /// orientation the core takes from the robot's pose.
     pub imu: bool,
+    /// Random-walk drift of the bias, per axis (N/√s); 0 keeps the bias constant.
+    pub drift_n_per_sqrt_s: f64,
 }
 
 impl Default for LoadCellConfig {
@@ -356,6 +401,7 @@ impl Default for LoadCellConfig {
             imu_noise: [0.003, 0.003, 0.01],
             dropout: 0.001,
             imu: true,
+            drift_n_per_sqrt_s: 0.0,
         }
     }
 }

@@ -9,6 +9,7 @@
 
 pub mod camera;
 pub mod config;
+pub mod continuum;
 pub mod loadcell;
 pub mod meshio;
 pub mod phantom;

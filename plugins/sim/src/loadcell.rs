@@ -19,6 +19,11 @@ pub struct SimLoadCell {
     rng: ChaCha8Rng,
     /// Index of the last sample period, and the sample itself.
     last: Option<(i64, ForceSample)>,
+    /// The bias drift's generator: the load cell's stream, far from where the noise draws.
+    drift_rng: ChaCha8Rng,
+    /// The bias's random-walk offset (N, tool frame) and the sample period it was last
+    /// advanced to.
+    drift: (Vector3<f64>, Option<i64>),
 }
 
 impl SimLoadCell {
@@ -48,6 +53,9 @@ impl SimLoadCell {
         if !(0.0..=1.0).contains(&c.dropout) {
             return bad("dropout", "must be a probability in [0, 1]");
         }
+        if !(c.drift_n_per_sqrt_s.is_finite() && c.drift_n_per_sqrt_s >= 0.0) {
+            return bad("drift_n_per_sqrt_s", "must be finite and ≥ 0 N/√s");
+        }
         Ok(())
     }
 
@@ -57,6 +65,29 @@ impl SimLoadCell {
         let c = &self.cfg;
         let weight = Vector3::new(0.0, 0.0, -c.tip_mass * c.gravity);
         r_t * (force_base + weight) + Vector3::from(c.bias) + Vector3::new(0.0, 0.0, c.z_offset)
+    }
+}
+
+impl SimLoadCell {
+    /// Advances the bias's random walk to sample period `period` and returns it (N): over
+    /// Δt = (periods elapsed)/rate each axis moves by 𝒩(0, drift²·Δt). Nothing is drawn with a
+    /// zero drift.
+    fn advance_drift(&mut self, period: i64) -> Vector3<f64> {
+        let sigma = self.cfg.drift_n_per_sqrt_s;
+        if sigma == 0.0 {
+            return Vector3::zeros();
+        }
+        let (mut d, last) = self.drift;
+        if let Some(last) = last {
+            let steps = (period - last).max(0) as f64;
+            if steps > 0.0 {
+                let s = sigma * (steps / self.cfg.rate).sqrt();
+                let mut n = || -> f64 { StandardNormal.sample(&mut self.drift_rng) };
+                d += Vector3::new(n(), n(), n()) * s;
+            }
+        }
+        self.drift = (d, Some(period.max(last.unwrap_or(period))));
+        d
     }
 }
 
@@ -73,9 +104,20 @@ impl Plugin for SimLoadCell {
             cfg,
             rng: crate::rng(ctx.seed, crate::STREAM_LOADCELL),
             last: None,
+            drift_rng: {
+                let mut r = crate::rng(ctx.seed, crate::STREAM_LOADCELL);
+                r.set_word_pos(DRIFT_WORD_POS);
+                r
+            },
+            drift: (Vector3::zeros(), None),
         })
     }
 }
+
+/// Where on the load cell's stream the drift's draws start (32-bit words): 2⁶⁴, far past
+/// anything the noise will use, so drift and noise are independent and a zero drift leaves the
+/// noise sequence as it was.
+const DRIFT_WORD_POS: u128 = 1 << 64;
 
 /// Wraps an angle to (−π, π].
 fn wrap(a: f64) -> f64 {
@@ -102,7 +144,7 @@ impl ForceSensor for SimLoadCell {
         }
         let s = self.world.snapshot()?;
         let r_t = s.orientation.to_rotation_matrix().into_inner().transpose();
-        let ideal = self.ideal(&s.contact.force, &r_t);
+        let ideal = self.ideal(&s.contact.force, &r_t) + self.advance_drift(period);
         let sn = self.cfg.noise;
         let mut n = || -> f64 { StandardNormal.sample(&mut self.rng) };
         let noise = Vector3::new(n(), n(), n()) * sn;

@@ -6,7 +6,8 @@
 use nalgebra::{Point3, Vector3};
 use seebelow_sdk::{Mesh, PluginError, PluginResult, Vec3};
 
-use crate::config::{SurfaceKind, TumorConfig, TumorShape, WorldConfig};
+use crate::config::{SurfaceKind, TissueModel, TumorConfig, TumorShape, WorldConfig};
+use crate::continuum::{self, ForceTable, HertzLaw, Law, MAX_PRONY, Relaxation};
 use crate::meshio::{self, TriMesh};
 use crate::tissue::{Column, ColumnResponse};
 
@@ -702,8 +703,28 @@ pub struct Contact {
     pub column_force: f64,
     /// Indentation along the surface normal (m); ≤ 0 out of contact.
     pub indentation: f64,
-    /// Depth of the rigid boundary below the surface under the tip (m).
+    /// Depth of the rigid boundary below the surface under the tip (m); the continuum and
+    /// fem-table models' effective thickness of the stress bulb.
     pub rigid_depth: f64,
+    /// Continuum and fem-table: the instantaneous elastic normal force F_e (N), before
+    /// relaxation (0 for the column).
+    pub elastic_force: f64,
+    /// Continuum and fem-table: the quasi-linear viscoelastic internal variables qᵢ (N).
+    pub relax: [f64; MAX_PRONY],
+    /// Continuum and fem-table: the friction's effective viscous coefficient μN/v₀ at low
+    /// sliding speed (N·s/m), for the robot's stable-step choice (0 for the column).
+    pub friction_damping: f64,
+}
+
+/// The continuum or fem-table model's parameters and its effective-thickness field.
+#[derive(Clone, Debug, PartialEq)]
+struct ContinuumModel {
+    law: Law,
+    relax: Relaxation,
+    friction: f64,
+    friction_speed: f64,
+    /// Per node: [h_eff (m), ∂h/∂x, ∂h/∂y]; `None` without tumors (h = D₀ everywhere).
+    field: Option<DepthGrid>,
 }
 
 /// The phantom: geometry, tissue parameters, precomputed rigid-depth field.
@@ -725,6 +746,7 @@ pub struct Phantom {
     surface: Surface,
     tumors: Vec<Tumor>,
     grid: Option<DepthGrid>,
+    continuum: Option<Box<ContinuumModel>>,
 }
 
 fn positive(key: &str, v: f64) -> PluginResult<f64> {
@@ -861,13 +883,248 @@ impl Phantom {
             surface,
             tumors: Vec::new(),
             grid: None,
+            continuum: None,
         };
         for (i, tc) in cfg.tumors.iter().enumerate() {
             let tumor = phantom.make_tumor(i, tc)?;
             phantom.tumors.push(tumor);
         }
         phantom.grid = phantom.build_grid(res, sigma)?;
+        if t.model != TissueModel::Column {
+            phantom.continuum = Some(Box::new(phantom.build_continuum(cfg, e)?));
+        }
         Ok(phantom)
+    }
+
+    fn build_continuum(&self, cfg: &WorldConfig, moduli: [f64; 3]) -> PluginResult<ContinuumModel> {
+        let t = &cfg.tissue;
+        let stiffening = non_negative("tissue.stiffening", t.stiffening)?;
+        let friction = non_negative("tissue.friction", t.friction)?;
+        let friction_speed = positive("tissue.friction_speed_m_s", t.friction_speed_m_s)?;
+        let res = positive("tissue.field_resolution", t.field_resolution)?;
+        if !(5e-5..=2e-3).contains(&res) {
+            return Err(PluginError::config(
+                "tissue.field_resolution",
+                format!("must lie in [5e-5, 2e-3] m, got {res}"),
+            ));
+        }
+        let relax = Relaxation::new(&t.relax_fractions, &t.relax_times_s)?;
+        let law = match t.model {
+            TissueModel::FemTable => Law::Table(self.load_table(cfg)?),
+            _ => Law::Hertz(HertzLaw {
+                tip_radius: self.tip_radius,
+                layers: [self.skin, self.fat],
+                moduli,
+                stiffening,
+                force_cap: self.force_cap,
+            }),
+        };
+        Ok(ContinuumModel {
+            law,
+            relax,
+            friction,
+            friction_speed,
+            field: self.build_thickness_field(res)?,
+        })
+    }
+
+    /// Reads the fem-table model's table and checks that its tip and layers are the world's.
+    fn load_table(&self, cfg: &WorldConfig) -> PluginResult<ForceTable> {
+        let path = &cfg.tissue.table;
+        if path.is_empty() {
+            return Err(PluginError::config(
+                "tissue.table",
+                "the fem-table model needs `table`, the path of a force–indentation CSV (`cover_m,indentation_m,force_n`)",
+            ));
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            PluginError::config("tissue.table", format!("cannot read `{path}`: {e}"))
+        })?;
+        let table = ForceTable::parse(&text, "tissue.table")?;
+        let t = &cfg.tissue;
+        for (meta, key, ours) in [
+            ("tip_radius_m", "tip_radius", cfg.tip_radius),
+            ("skin_m", "layers.skin", cfg.layers.skin),
+            ("fat_m", "layers.fat", cfg.layers.fat),
+            ("muscle_m", "layers.muscle", cfg.layers.muscle),
+            ("skin_modulus_pa", "tissue.skin_modulus", t.skin_modulus),
+            ("fat_modulus_pa", "tissue.fat_modulus", t.fat_modulus),
+            (
+                "muscle_modulus_pa",
+                "tissue.muscle_modulus",
+                t.muscle_modulus,
+            ),
+        ] {
+            let Some(theirs) = table.meta(meta) else {
+                return Err(PluginError::config(
+                    "tissue.table",
+                    format!("`{path}` has no `# {meta} = …` line"),
+                ));
+            };
+            if (theirs - ours).abs() > 1e-6 * ours.abs() {
+                return Err(PluginError::config(
+                    key,
+                    format!(
+                        "is {ours}, but the fem table `{path}` was computed with {meta} = {theirs}"
+                    ),
+                ));
+            }
+        }
+        Ok(table)
+    }
+
+    /// The rigid bodies as ray targets, phantom frame.
+    fn ray_bodies(&self) -> PluginResult<Vec<RayBody>> {
+        let mut out = Vec::new();
+        for (i, t) in self.tumors.iter().enumerate() {
+            let local: Option<TriMesh> = match &t.shape {
+                Shape::Ellipsoid { a, b, c } => {
+                    out.push(RayBody::Ellipsoid {
+                        origin: Vector3::new(t.center[0], t.center[1], t.base_z),
+                        cos: t.cos,
+                        sin: t.sin,
+                        axes: Vector3::new(*a, *b, *c),
+                    });
+                    None
+                }
+                Shape::Mesh(m) => Some(m.clone()),
+                shape => Some(height_lattice(shape, shape.bbox(), RAY_LATTICE)),
+            };
+            if let Some(m) = local {
+                let vertices: Vec<Point3<f64>> =
+                    m.vertices.iter().map(|v| t.to_phantom(v)).collect();
+                let mesh = parry3d_f64::shape::TriMesh::new(vertices, m.triangles.clone())
+                    .map_err(|e| {
+                        PluginError::config(
+                            format!("tumors[{i}]"),
+                            format!("cannot ray-cast the tumor's mesh: {e}"),
+                        )
+                    })?;
+                out.push(RayBody::Mesh(Box::new(mesh)));
+            }
+        }
+        Ok(out)
+    }
+
+    /// The effective thickness h_eff of the stress bulb ([`continuum::effective_thickness`])
+    /// on a lattice of spacing `res` over the tumors plus a margin of D₀, tapered to D₀ over the
+    /// lattice's outer `FIELD_TAPER`, with its gradient by central differences.
+    fn build_thickness_field(&self, res: f64) -> PluginResult<Option<DepthGrid>> {
+        if self.tumors.is_empty() {
+            return Ok(None);
+        }
+        let bodies = self.ray_bodies()?;
+        let nominal = self.nominal_depth();
+        let mut bb = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for t in &self.tumors {
+            let b = t.bbox();
+            bb = [
+                bb[0].min(b[0]),
+                bb[1].max(b[1]),
+                bb[2].min(b[2]),
+                bb[3].max(b[3]),
+            ];
+        }
+        let margin = nominal;
+        let x0 = bb[0] - margin;
+        let y0 = bb[2] - margin;
+        let mut res = res;
+        let dims = |res: f64| {
+            (
+                ((bb[1] + margin - x0) / res).ceil() as usize + 1,
+                ((bb[3] + margin - y0) / res).ceil() as usize + 1,
+            )
+        };
+        let (mut nx, mut ny) = dims(res);
+        while nx * ny > 1_000_000 {
+            res *= 1.5;
+            (nx, ny) = dims(res);
+        }
+        let spec = GridSpec {
+            x0,
+            y0,
+            res,
+            nx,
+            ny,
+        };
+        let rays = continuum::bulb_rays();
+        let taper = FIELD_TAPER.min(0.5 * margin);
+        let node_value = |i: usize, j: usize| -> f64 {
+            let (x, y) = spec.node(i, j);
+            let (s, sx, sy) = self.surface.eval(x, y);
+            let n = Vector3::new(-sx, -sy, 1.0).normalize();
+            let inward = -n;
+            let ex = Vector3::x();
+            let t1 = (ex - n * ex.dot(&n)).normalize();
+            let t2 = inward.cross(&t1);
+            let o = Point3::new(x, y, s);
+            let h = continuum::effective_thickness(&rays, |d| {
+                let dir = t1 * d[0] + t2 * d[1] + inward * d[2];
+                let mut l = nominal / d[2];
+                for b in &bodies {
+                    if let Some(t) = b.cast(&o, &dir, l) {
+                        l = l.min(t);
+                    }
+                }
+                l.max(1e-6)
+            });
+            let edge = i.min(nx - 1 - i).min(j).min(ny - 1 - j) as f64 * res;
+            let u = (edge / taper).min(1.0);
+            let win = u * u * (3.0 - 2.0 * u);
+            nominal + (h - nominal) * win
+        };
+        let mut h = vec![nominal; nx * ny];
+        let threads = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+            .clamp(1, 4);
+        let rows_per = ny.div_ceil(threads);
+        std::thread::scope(|scope| {
+            for (c, chunk) in h.chunks_mut(rows_per * nx).enumerate() {
+                let node_value = &node_value;
+                scope.spawn(move || {
+                    for (k, out) in chunk.iter_mut().enumerate() {
+                        let j = c * rows_per + k / nx;
+                        *out = node_value(k % nx, j);
+                    }
+                });
+            }
+        });
+        let mut values = vec![[0.0; 3]; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let k = j * nx + i;
+                let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
+                let (jl, jr) = (j.saturating_sub(1), (j + 1).min(ny - 1));
+                let gx = (h[j * nx + ir] - h[j * nx + il]) / ((ir - il) as f64 * res);
+                let gy = (h[jr * nx + i] - h[jl * nx + i]) / ((jr - jl) as f64 * res);
+                values[k] = [h[k], gx, gy];
+            }
+        }
+        Ok(Some(DepthGrid { spec, values }))
+    }
+
+    /// The continuum or fem-table model's effective thickness h_eff and its gradient at
+    /// phantom-frame (x, y) (m, m/m); `None` for the column model.
+    pub fn effective_thickness(&self, x: f64, y: f64) -> Option<[f64; 3]> {
+        let m = self.continuum.as_ref()?;
+        Some(m.field.as_ref().and_then(|g| g.sample(x, y)).unwrap_or([
+            self.nominal_depth(),
+            0.0,
+            0.0,
+        ]))
+    }
+
+    /// The continuum or fem-table model's elastic normal force F_e (N) and its stored energy U
+    /// (N·m) at indentation `delta` over thickness `h` (m); `None` for the column model.
+    pub fn elastic_law(&self, delta: f64, h: f64) -> Option<(f64, f64)> {
+        let m = self.continuum.as_ref()?;
+        Some((m.law.force(delta, h).0, m.law.energy(delta, h)))
     }
 
     fn make_tumor(&self, i: usize, tc: &TumorConfig) -> PluginResult<Tumor> {
@@ -1179,11 +1436,105 @@ impl Phantom {
         Some(self.tumors.get(i)?.base_z + self.position.z)
     }
 
+    /// The contact after a step of `dt` (s) from the accepted contact `prev` to a tip centred
+    /// at `p` moving at `v` (base frame): the continuum and fem-table models advance their
+    /// viscoelastic state from `prev`'s; the column is [`Phantom::contact`] with `prev`'s force
+    /// as the hint. Pass only contacts the caller commits as `prev`.
+    #[inline]
+    pub fn contact_step(
+        &self,
+        p: &Vector3<f64>,
+        v: &Vector3<f64>,
+        prev: &Contact,
+        dt: f64,
+    ) -> Contact {
+        match &self.continuum {
+            None => self.contact(p, v, prev.column_force),
+            Some(m) => self.continuum_contact(m, p, v, Some((prev, dt))),
+        }
+    }
+
+    /// The continuum or fem-table contact: without `prev`, loaded instantaneously (qᵢ = F_e).
+    fn continuum_contact(
+        &self,
+        m: &ContinuumModel,
+        p: &Vector3<f64>,
+        v: &Vector3<f64>,
+        prev: Option<(&Contact, f64)>,
+    ) -> Contact {
+        let state = |fe: f64| match prev {
+            Some((c, dt)) => m.relax.advance(&c.relax, c.elastic_force, fe, dt),
+            None => m.relax.instantaneous(fe),
+        };
+        let q = self.to_phantom(p);
+        let nominal = self.nominal_depth();
+        if q.x.abs() > self.half[0] || q.y.abs() > self.half[1] {
+            return Contact {
+                relax: state(0.0),
+                ..Contact::default()
+            };
+        }
+        let (s, sx, sy) = self.surface.eval(q.x, q.y);
+        let inv = 1.0 / (1.0 + sx * sx + sy * sy).sqrt();
+        let n = Vector3::new(-sx * inv, -sy * inv, inv);
+        let delta = (s - q.z) * inv + self.tip_radius;
+        let [h, gx, gy] = m
+            .field
+            .as_ref()
+            .and_then(|g| g.sample(q.x, q.y))
+            .unwrap_or([nominal, 0.0, 0.0]);
+        if delta <= 0.0 {
+            return Contact {
+                indentation: delta,
+                rigid_depth: h,
+                relax: state(0.0),
+                ..Contact::default()
+            };
+        }
+        let (fe, stiffness) = m.law.force(delta, h);
+        let relax = state(fe);
+        let f_rel = m.relax.force(fe, &relax);
+        // −∂U/∂p = −∂U/∂h·∇h_eff, the whole stress field relaxing as the normal force does.
+        let lateral = if (gx != 0.0 || gy != 0.0) && fe > 0.0 {
+            -m.law.energy_dh(delta, h) * f_rel.max(0.0) / fe
+        } else {
+            0.0
+        };
+        let vq = Vector3::new(
+            self.cos * v.x + self.sin * v.y,
+            -self.sin * v.x + self.cos * v.y,
+            v.z,
+        );
+        let b = self.damping * (delta / DAMPING_RAMP).min(1.0);
+        let vn = vq.dot(&n);
+        let normal = (f_rel - b * vn).max(0.0);
+        // Regularised Coulomb friction on the tangential velocity.
+        let vt = vq - n * vn;
+        let friction =
+            vt * (-m.friction * normal / (vt.norm_squared() + m.friction_speed.powi(2)).sqrt());
+        let f = n * normal + Vector3::new(gx, gy, 0.0) * lateral + friction;
+        Contact {
+            force: self.rotate_to_base(&f),
+            stiffness,
+            column_force: f_rel,
+            indentation: delta,
+            rigid_depth: h,
+            elastic_force: fe,
+            relax,
+            friction_damping: m.friction * normal / m.friction_speed,
+        }
+    }
+
     /// The contact force on a tip centred at `p` moving at `v` (base frame, m and m/s).
     ///
-    /// `hint` is a guess of the column force (N), e.g. the previous call's, for speed.
+    /// `hint` is a guess of the column force (N), e.g. the previous call's, for speed. The
+    /// continuum and fem-table models take the contact as loaded instantaneously (their
+    /// relaxation state is qᵢ = F_e); [`Phantom::contact_step`] carries it over time.
     #[inline]
     pub fn contact(&self, p: &Vector3<f64>, v: &Vector3<f64>, hint: f64) -> Contact {
+        if let Some(m) = &self.continuum {
+            return self.continuum_contact(m, p, v, None);
+        }
         let q = self.to_phantom(p);
         if q.x.abs() > self.half[0] || q.y.abs() > self.half[1] {
             return Contact::default();
@@ -1235,6 +1586,7 @@ impl Phantom {
             column_force: force,
             indentation: delta,
             rigid_depth: d,
+            ..Contact::default()
         }
     }
 
@@ -1255,6 +1607,91 @@ impl Phantom {
         }
         mesh
     }
+}
+
+/// Spacing of the lattice that stands for an analytic crescent's or blob's top as a ray target
+/// (m).
+const RAY_LATTICE: f64 = 0.25e-3;
+
+/// Width of the effective-thickness field's outer band over which it is tapered to D₀ (m).
+const FIELD_TAPER: f64 = 0.005;
+
+/// A rigid body as a target of the stress-bulb rays, phantom frame.
+enum RayBody {
+    /// A half-ellipsoid on its base plane, analytic.
+    Ellipsoid {
+        /// Base centre (phantom frame).
+        origin: Vector3<f64>,
+        cos: f64,
+        sin: f64,
+        axes: Vector3<f64>,
+    },
+    /// A triangle mesh (closed for mesh tumors, the top lattice for crescents and blobs).
+    Mesh(Box<parry3d_f64::shape::TriMesh>),
+}
+
+impl RayBody {
+    /// Distance along the unit `dir` from `o` to the body's surface, if within `max`.
+    #[inline]
+    fn cast(&self, o: &Point3<f64>, dir: &Vector3<f64>, max: f64) -> Option<f64> {
+        match self {
+            RayBody::Ellipsoid {
+                origin,
+                cos,
+                sin,
+                axes,
+            } => {
+                let d = o.coords - origin;
+                let lo = Vector3::new(cos * d.x + sin * d.y, -sin * d.x + cos * d.y, d.z);
+                let ld = Vector3::new(cos * dir.x + sin * dir.y, -sin * dir.x + cos * dir.y, dir.z);
+                let so = lo.component_div(axes);
+                let sd = ld.component_div(axes);
+                let a = sd.norm_squared();
+                let b = 2.0 * so.dot(&sd);
+                let c = so.norm_squared() - 1.0;
+                let disc = b * b - 4.0 * a * c;
+                if disc < 0.0 {
+                    return None;
+                }
+                let t = (-b - disc.sqrt()) / (2.0 * a);
+                // Only the dome above the base plane is rigid; a ray entering the ellipsoid
+                // below it has passed the base plane outside the dome, into the muscle.
+                (t > 0.0 && t <= max && lo.z + t * ld.z >= 0.0).then_some(t)
+            }
+            RayBody::Mesh(m) => {
+                use parry3d_f64::query::RayCast;
+                let ray = parry3d_f64::query::Ray::new(*o, *dir);
+                m.cast_local_ray(&ray, max, false)
+            }
+        }
+    }
+}
+
+/// An analytic tumor's top as a lattice of triangles over `bb` with spacing `step` (local
+/// frame), height 0 outside the outline, keeping the cells with any corner inside: an open
+/// surface standing for the body as a ray target (rays from above meet nothing else of it).
+fn height_lattice(shape: &Shape, bb: [f64; 4], step: f64) -> TriMesh {
+    let g = Lattice::new(bb, step);
+    let mut m = TriMesh::default();
+    for j in 0..g.ny {
+        for i in 0..g.nx {
+            let (x, y) = g.node(i, j);
+            m.vertices
+                .push(Point3::new(x, y, shape.height(x, y).unwrap_or(0.0)));
+        }
+    }
+    for j in 0..g.ny.saturating_sub(1) {
+        for i in 0..g.nx.saturating_sub(1) {
+            let ids = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)]
+                .map(|(a, b)| (b * g.nx + a) as u32);
+            if ids.iter().all(|&k| m.vertices[k as usize].z <= 0.0) {
+                continue;
+            }
+            m.triangles.push([ids[0], ids[1], ids[2]]);
+            m.triangles.push([ids[0], ids[2], ids[3]]);
+        }
+    }
+    m
 }
 
 /// Rounding of the rigid surface's own depth field (m): a 10 mm dome's apex sinks by

@@ -189,7 +189,7 @@ impl SimRobot {
         while remaining > 1e-12 {
             let (fc, k_ctrl, b_ctrl) = self.control_force(&s.position, &s.velocity);
             let c_tot = |c: &crate::phantom::Contact| {
-                b + b_ctrl + phantom_damping(c.indentation, tissue_damping)
+                b + b_ctrl + phantom_damping(c.indentation, tissue_damping) + c.friction_damping
             };
             let mut h = stable(k_ctrl + contact.stiffness.max(0.0), c_tot(&contact));
             // Near or in contact, move at most 20 µm per sub-step so that stiffening is seen.
@@ -202,7 +202,8 @@ impl SimRobot {
             loop {
                 let v1 = s.velocity + force * (h / m);
                 let p1 = s.position + v1 * h;
-                let c1 = phantom.contact(&p1, &v1, contact.column_force);
+                // The viscoelastic state advances from the last accepted contact only.
+                let c1 = phantom.contact_step(&p1, &v1, &contact, h);
                 let h_new = stable(k_ctrl + c1.stiffness.max(0.0), c_tot(&c1));
                 // Reject a step that lands where the tissue is much stiffer than assumed.
                 if h_new >= 0.7 * h || h <= h_min * (1.0 + 1e-9) {

@@ -3,6 +3,7 @@
 mod blob;
 mod common;
 mod contact;
+mod continuum;
 mod geometry;
 mod robot;
 mod sensors;

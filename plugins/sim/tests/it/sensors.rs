@@ -313,3 +313,52 @@ fn camera_follows_a_curved_surface() {
     }
     assert!(n > 1000);
 }
+
+#[test]
+fn bias_drift_is_a_seeded_random_walk_and_off_by_default() {
+    let w = flat_world(1);
+    rest(&w, down());
+    let quiet = LoadCellConfig {
+        dropout: 0.0,
+        noise: 0.0,
+        ..LoadCellConfig::default()
+    };
+    let drifting = LoadCellConfig {
+        drift_n_per_sqrt_s: 0.02,
+        ..quiet.clone()
+    };
+    let read_all = |cfg: &LoadCellConfig, seed: u64, n: usize| -> Vec<Vector3<f64>> {
+        let mut cell = SimLoadCell::new(cfg.clone(), &ctx(&w, seed)).unwrap();
+        (0..n)
+            .map(|i| cell.read(i as f64 * 1e-3).unwrap().force.na())
+            .collect()
+    };
+    let n = 50_000;
+    let base = read_all(&quiet, 3, n);
+    assert!(base.iter().all(|f| *f == base[0]), "no drift by default");
+    let a = read_all(&drifting, 3, n);
+    assert_eq!(a, read_all(&drifting, 3, n), "reproducible for a seed");
+    assert_ne!(a, read_all(&drifting, 4, n));
+    // Increments over one 1 ms period: 𝒩(0, drift²·1 ms) per axis.
+    let mut sq = 0.0;
+    let mut count = 0.0;
+    for k in 1..n {
+        let d = a[k] - a[k - 1];
+        sq += d.norm_squared();
+        count += 3.0;
+    }
+    let sigma = (sq / count).sqrt();
+    let expect = 0.02 * 1e-3f64.sqrt();
+    assert!((sigma / expect - 1.0).abs() < 0.02, "{sigma} vs {expect}");
+    // Reading sparsely, the walk covers the elapsed time: over 1 s increments of σ·√1 s.
+    let mut cell = SimLoadCell::new(drifting.clone(), &ctx(&w, 5)).unwrap();
+    let sparse: Vec<Vector3<f64>> = (0..400)
+        .map(|i| cell.read(i as f64).unwrap().force.na())
+        .collect();
+    let sq: f64 = sparse
+        .windows(2)
+        .map(|p| (p[1] - p[0]).norm_squared())
+        .sum();
+    let sigma = (sq / (3.0 * 399.0)).sqrt();
+    assert!((sigma / 0.02 - 1.0).abs() < 0.1, "{sigma}");
+}

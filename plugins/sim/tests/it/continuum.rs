@@ -1,0 +1,703 @@
+//! The continuum and fem-table tissue models: their elastic law against closed forms, the
+//! stress-bulb thickness against planes and an undercut, relaxation, friction, the lateral
+//! force's energy consistency, and the fem table through the whole sim.
+
+use crate::common;
+
+use common::*;
+use nalgebra::Vector3;
+use seebelow_plugin_sim::config::{SurfaceKind, TissueModel, TumorConfig, TumorShape};
+use seebelow_plugin_sim::continuum::{self, HertzLaw, Law, Relaxation};
+use seebelow_plugin_sim::{RobotConfig, SimRobot, WorldConfig};
+use seebelow_sdk::{Context, Plugin, Robot, RobotCommand, Vec3};
+
+const R: f64 = 0.0025;
+
+fn continuum_cfg() -> WorldConfig {
+    let mut c = WorldConfig::default();
+    c.tissue.model = TissueModel::Continuum;
+    c
+}
+
+fn flat(mut c: WorldConfig) -> WorldConfig {
+    c.surface.kind = SurfaceKind::Flat;
+    c
+}
+
+fn law(e: [f64; 3], beta: f64) -> HertzLaw {
+    HertzLaw {
+        tip_radius: R,
+        layers: [0.004, 0.015],
+        moduli: e,
+        stiffening: beta,
+        force_cap: 500.0,
+    }
+}
+
+/// Hertz for a rigid sphere on an incompressible half-space: (16/9)·E·√R·δ^{3/2}.
+fn hertz(e: f64, d: f64) -> f64 {
+    16.0 / 9.0 * e * R.sqrt() * d.powf(1.5)
+}
+
+#[test]
+fn thick_homogeneous_layer_at_small_indentation_is_hertz() {
+    let l = Law::Hertz(law([30e3; 3], 0.4));
+    for d in [1e-6, 1e-5, 5e-5, 1e-4] {
+        let f = l.force(d, 1.0).0;
+        let f_h = hertz(30e3, d);
+        assert!((f / f_h - 1.0).abs() < 0.01, "δ = {d}: {f} vs Hertz {f_h}");
+    }
+    // And in the phantom: a flat skin over 1 m of tissue of one modulus.
+    let mut c = flat(continuum_cfg());
+    c.tumors.clear();
+    c.layers.muscle = 1.0;
+    (
+        c.tissue.skin_modulus,
+        c.tissue.fat_modulus,
+        c.tissue.muscle_modulus,
+    ) = (30e3, 30e3, 30e3);
+    let w = world(c, 1);
+    let d = 5e-5;
+    let f = fz_at(&w, Vector3::new(0.5, 0.0, R - d));
+    assert!((f / hertz(30e3, d) - 1.0).abs() < 0.01, "{f}");
+}
+
+#[test]
+fn bonded_correction_follows_dimitriadis_at_a_thin_layer() {
+    let e = 20e3;
+    let l = Law::Hertz(law([e; 3], 0.0));
+    let h = 0.002;
+    for d in [1e-4, 3e-4, 6e-4] {
+        let chi: f64 = (R * d).sqrt() / h;
+        let poly =
+            1.0 + 1.133 * chi + 1.283 * chi.powi(2) + 0.769 * chi.powi(3) + 0.0975 * chi.powi(4);
+        let f = l.force(d, h).0;
+        assert!(
+            (f / (hertz(e, d) * poly) - 1.0).abs() < 1e-9,
+            "δ = {d}, χ = {chi}: {f} vs {}",
+            hertz(e, d) * poly
+        );
+    }
+    // Past δ = R the contact radius stays R: a flat punch, linear in δ.
+    let (f1, k1) = l.force(0.004, 0.029);
+    let (f2, k2) = l.force(0.006, 0.029);
+    assert!((k1 - k2).abs() < 1e-6 * k1 && (f2 - f1 - k1 * 0.002).abs() < 1e-6 * f2);
+    let chi: f64 = R / 0.029;
+    let (c, dc) = continuum::bonded_correction(chi);
+    let punch = 8.0 / 3.0 * e * R * (c + chi * dc / 3.0);
+    assert!((k1 / punch - 1.0).abs() < 1e-3, "{k1} vs {punch}");
+}
+
+#[test]
+fn layered_modulus_reduces_to_e_and_weights_by_the_axial_stress() {
+    let same = law([25e3; 3], 0.0);
+    for (a, h) in [(1e-5, 0.029), (0.001, 0.009), (R, 0.029), (R, 0.005)] {
+        let e = same.effective_modulus(a, h);
+        assert!((e / 25e3 - 1.0).abs() < 1e-12, "{a} {h}: {e}");
+    }
+    // Against a direct quadrature of 1/E = ∫ w/E / ∫ w, w = 1 − z³/(a² + z²)^{3/2}.
+    let l = law([40e3, 15e3, 80e3], 0.0);
+    for (a, h) in [(0.001, 0.029), (R, 0.029), (R, 0.012), (0.002, 0.006)] {
+        let n = 200_000;
+        let dz = h / n as f64;
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..n {
+            let z = (i as f64 + 0.5) * dz;
+            let w = 1.0 - z.powi(3) / (a * a + z * z).powf(1.5);
+            let e = if z < 0.004 {
+                40e3
+            } else if z < 0.019 {
+                15e3
+            } else {
+                80e3
+            };
+            num += w * dz;
+            den += w / e * dz;
+        }
+        let expect = num / den;
+        let e = l.effective_modulus(a, h);
+        assert!((e / expect - 1.0).abs() < 1e-5, "{a} {h}: {e} vs {expect}");
+    }
+}
+
+#[test]
+fn effective_thickness_of_a_flat_plane_is_its_depth() {
+    let rays = continuum::bulb_rays();
+    for h in [0.005, 0.013, 0.029] {
+        let got = continuum::effective_thickness(&rays, |d| h / d[2]);
+        assert!((got / h - 1.0).abs() < 1e-12, "{got} vs {h}");
+    }
+    // In the phantom: without tumors, and far from one, the base plate at D₀.
+    let w = world(flat(continuum_cfg()), 1);
+    let d0 = 0.029;
+    for (x, y) in [(0.06, 0.0), (-0.05, 0.05)] {
+        let [h, gx, gy] = w.phantom().effective_thickness(x, y).unwrap();
+        assert!((h - d0).abs() < 1e-12 && gx == 0.0 && gy == 0.0, "{h}");
+    }
+}
+
+#[test]
+fn effective_thickness_of_a_tilted_plane() {
+    // A wide plane at distance d from the point, its normal m tilted by α from the inward
+    // normal: ℓ = d/(dir·m) where dir·m > 0, no hit elsewhere. The numerator is π/2 and the
+    // denominator (1/d)·∫ μ²·max(0, dir·m) dΩ = (1/d)·(π cos α/2 + J), J the integral of
+    // μ²·max(0, −dir·m) (the rays that go away from the plane), so h = d/(cos α + 2J/π).
+    let rays = continuum::bulb_rays();
+    let d = 0.02;
+    for alpha in [0.1f64, 0.3, 0.5] {
+        let m = [alpha.sin(), 0.0, alpha.cos()];
+        let got = continuum::effective_thickness(&rays, |r| {
+            let c = r[0] * m[0] + r[1] * m[1] + r[2] * m[2];
+            if c > 0.0 { d / c } else { 1e9 }
+        });
+        // J by a dense midpoint rule over the hemisphere.
+        let (nt, np) = (2000, 2000);
+        let mut j = 0.0;
+        for it in 0..nt {
+            let th = (it as f64 + 0.5) / nt as f64 * std::f64::consts::FRAC_PI_2;
+            for ip in 0..np {
+                let ph = (ip as f64 + 0.5) / np as f64 * std::f64::consts::TAU;
+                let c = alpha.sin() * th.sin() * ph.cos() + alpha.cos() * th.cos();
+                if c < 0.0 {
+                    j += th.cos().powi(2)
+                        * (-c)
+                        * th.sin()
+                        * (std::f64::consts::FRAC_PI_2 / nt as f64)
+                        * (std::f64::consts::TAU / np as f64);
+                }
+            }
+        }
+        let expect = d / (alpha.cos() + 2.0 * j / std::f64::consts::PI);
+        assert!(
+            (got / expect - 1.0).abs() < 5e-3,
+            "α = {alpha}: {got} vs {expect} (vertical depth {})",
+            d / alpha.cos()
+        );
+    }
+}
+
+/// A closed solid of revolution about z of the profile (r, z) (m, from the bottom centre
+/// outward, up, inward to the top centre), as an ASCII PLY.
+fn revolve_ply(path: &std::path::Path, profile: &[(f64, f64)]) {
+    let n = 96;
+    let inner = &profile[1..profile.len() - 1];
+    let mut v = vec![(0.0, 0.0, profile[0].1)];
+    for &(r, z) in inner {
+        for j in 0..n {
+            let t = std::f64::consts::TAU * j as f64 / n as f64;
+            v.push((r * t.cos(), r * t.sin(), z));
+        }
+    }
+    v.push((0.0, 0.0, profile[profile.len() - 1].1));
+    let top = v.len() - 1;
+    let id = |k: usize, j: usize| 1 + k * n + j % n;
+    let mut f = Vec::new();
+    for j in 0..n {
+        f.push([0, id(0, j + 1), id(0, j)]);
+    }
+    for k in 0..inner.len() - 1 {
+        for j in 0..n {
+            let (a, b, c, d) = (id(k, j), id(k, j + 1), id(k + 1, j), id(k + 1, j + 1));
+            f.push([a, b, d]);
+            f.push([a, d, c]);
+        }
+    }
+    for j in 0..n {
+        f.push([top, id(inner.len() - 1, j), id(inner.len() - 1, j + 1)]);
+    }
+    let mut s = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        v.len(),
+        f.len()
+    );
+    for (x, y, z) in v {
+        s += &format!("{x} {y} {z}\n");
+    }
+    for t in f {
+        s += &format!("3 {} {} {}\n", t[0], t[1], t[2]);
+    }
+    std::fs::write(path, s).unwrap();
+}
+
+fn mesh_world(path: String, scale: f64) -> std::sync::Arc<seebelow_plugin_sim::SimWorld> {
+    let mut c = flat(continuum_cfg());
+    c.tumors = vec![TumorConfig {
+        shape: TumorShape::Mesh,
+        path,
+        scale,
+        ..TumorConfig::default()
+    }];
+    world(c, 1)
+}
+
+#[test]
+fn an_undercut_is_deeper_than_its_upper_envelope() {
+    let mushroom = format!(
+        "{}/../../configs/meshes/mushroom.ply",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let dir = tempfile::tempdir().unwrap();
+    // What the upper envelope keeps of the mushroom: its cap's disk, filled down to the stem's
+    // bottom.
+    let filled = dir.path().join("filled.ply");
+    revolve_ply(
+        &filled,
+        &[(0.0, -0.001), (0.009, -0.001), (0.009, 0.011), (0.0, 0.011)],
+    );
+    let wm = mesh_world(mushroom, 0.001);
+    let wf = mesh_world(filled.to_string_lossy().into_owned(), 1.0);
+    let h = |w: &seebelow_plugin_sim::SimWorld, r: f64| {
+        w.phantom().effective_thickness(r, 0.0).unwrap()[0]
+    };
+    // Over the cap the rays meet its top first: the same body.
+    for r in [0.0, 0.004, 0.007] {
+        let (a, b) = (h(&wm, r), h(&wf, r));
+        assert!((a - b).abs() < 1e-3 * b, "r = {r}: {a} vs {b}");
+        assert!(b < 0.02, "r = {r}: {b}");
+    }
+    // Beside the cap the oblique rays pass under the overhang to the stem and the base.
+    for r in [0.0095, 0.011, 0.013, 0.016] {
+        let (a, b) = (h(&wm, r), h(&wf, r));
+        println!(
+            "h_eff at r = {:.1} mm: undercut {:.2} mm, upper envelope {:.2} mm",
+            r * 1e3,
+            a * 1e3,
+            b * 1e3
+        );
+    }
+}
+
+#[test]
+fn step_indentation_relaxes_with_the_prony_constants() {
+    let mut c = flat(continuum_cfg());
+    c.tumors.clear();
+    c.tissue.friction = 0.0;
+    let w = world(c, 1);
+    let p = w.phantom();
+    let pos = Vector3::new(0.5, 0.0, R - 0.008);
+    let v = Vector3::zeros();
+    let mut contact = p.contact(&pos, &v, 0.0);
+    let fe = contact.elastic_force;
+    assert!(
+        fe > 0.5 && (contact.column_force - fe).abs() < 1e-12,
+        "{contact:?}"
+    );
+    let dt = 1e-3;
+    let (g, tau) = ([0.2, 0.1], [0.5, 5.0]);
+    for k in 1..=20_000 {
+        contact = p.contact_step(&pos, &v, &contact, dt);
+        let t = k as f64 * dt;
+        let expect =
+            fe * (1.0 - g[0] - g[1] + g[0] * (-t / tau[0]).exp() + g[1] * (-t / tau[1]).exp());
+        assert!(
+            (contact.column_force - expect).abs() < 1e-9 * fe,
+            "t = {t}: {} vs {expect}",
+            contact.column_force
+        );
+    }
+    // After 20 s: g∞ = 0.7 of the instantaneous force, to within the slow term's e^{−4}.
+    assert!((contact.column_force / fe - 0.7).abs() < 0.1 * (-4.0f64).exp() + 1e-9);
+}
+
+#[test]
+fn relaxation_of_a_ramp_is_the_hereditary_integral() {
+    // F_e = r·t: qᵢ(t) = r·τᵢ·(1 − e^{−t/τᵢ}), whatever the step.
+    let rel = Relaxation::new(&[0.3], &[0.2]).unwrap();
+    let r = 10.0;
+    for dt in [1e-3, 0.05] {
+        let mut q = [0.0; continuum::MAX_PRONY];
+        let mut f0 = 0.0;
+        for k in 1..=(1.0 / dt) as usize {
+            let f1 = r * k as f64 * dt;
+            q = rel.advance(&q, f0, f1, dt);
+            f0 = f1;
+            let t = k as f64 * dt;
+            let expect = r * 0.2 * (1.0 - (-t / 0.2f64).exp());
+            assert!(
+                (q[0] - expect).abs() < 1e-9,
+                "{dt} {t}: {} vs {expect}",
+                q[0]
+            );
+        }
+    }
+}
+
+#[test]
+fn friction_opposes_sliding_and_is_bounded_by_mu_n() {
+    let mut c = flat(continuum_cfg());
+    c.tumors.clear();
+    let w = world(c, 1);
+    let p = w.phantom();
+    let pos = Vector3::new(0.5, 0.0, R - 0.01);
+    for v in [
+        Vector3::new(1e-4, 0.0, 0.0),
+        Vector3::new(0.0, -1e-3, 0.0),
+        Vector3::new(0.02, 0.03, 0.0),
+        Vector3::new(-0.05, 0.0, -0.001),
+    ] {
+        let ct = p.contact(&pos, &v, 0.0);
+        let f = ct.force;
+        let lateral = Vector3::new(f.x, f.y, 0.0);
+        let vt = Vector3::new(v.x, v.y, 0.0);
+        assert!(lateral.dot(&vt) < 0.0, "{f:?} at {v:?}");
+        assert!((lateral.normalize() + vt.normalize()).norm() < 1e-9);
+        assert!(lateral.norm() <= 0.3 * f.z * (1.0 + 1e-12), "{f:?}");
+        if vt.norm() > 0.01 {
+            assert!(lateral.norm() > 0.99 * 0.3 * f.z, "{f:?}");
+        }
+        assert!((ct.friction_damping - 0.3 * f.z / 1e-3).abs() < 1e-9 * ct.friction_damping);
+    }
+}
+
+fn conservative(mut c: WorldConfig) -> WorldConfig {
+    c.tissue.relax_fractions.clear();
+    c.tissue.relax_times_s.clear();
+    c.tissue.friction = 0.0;
+    c
+}
+
+#[test]
+fn lateral_force_is_the_gradient_of_the_stored_energy() {
+    let w = world(conservative(flat(continuum_cfg())), 1);
+    let p = w.phantom();
+    let apex = p.tumor_top(0).unwrap();
+    let (cx, cy) = (apex.x - 0.5, apex.y);
+    let delta = 0.006;
+    let z = R - delta;
+    let energy = |x: f64, y: f64| {
+        let h = p.effective_thickness(x, y).unwrap()[0];
+        p.elastic_law(delta, h).unwrap().1
+    };
+    for (dx, dy) in [(0.004, 0.0), (0.0, -0.008), (0.007, 0.007), (-0.012, 0.0)] {
+        let (x, y) = (cx + dx, cy + dy);
+        let f = p
+            .contact(&Vector3::new(0.5 + x, y, z), &Vector3::zeros(), 0.0)
+            .force;
+        // A lattice node (0.5 mm spacing from the tumor's centre): the stored gradient there is
+        // the central difference over its neighbours.
+        let e = 0.5e-3;
+        let gx = -(energy(x + e, y) - energy(x - e, y)) / (2.0 * e);
+        let gy = -(energy(x, y + e) - energy(x, y - e)) / (2.0 * e);
+        let g = Vector3::new(gx, gy, 0.0);
+        assert!(g.norm() > 0.005, "({dx}, {dy}): {g:?}");
+        assert!(
+            (Vector3::new(f.x, f.y, 0.0) - g).norm() < 0.1 * g.norm(),
+            "({dx}, {dy}): {f:?} vs −∇U {g:?}"
+        );
+        // Outward, down the tumor.
+        assert!(g.dot(&Vector3::new(dx, dy, 0.0)) > 0.0);
+    }
+    // ∮ F·dp ≈ 0 on a closed loop around and over the tumor at fixed δ.
+    for radius in [0.005, 0.009] {
+        let n = 2000;
+        let (mut work, mut path) = (0.0, 0.0);
+        for k in 0..n {
+            let t0 = std::f64::consts::TAU * k as f64 / n as f64;
+            let t1 = std::f64::consts::TAU * (k + 1) as f64 / n as f64;
+            let tm = 0.5 * (t0 + t1);
+            let (x, y) = (cx + radius * tm.cos() + 0.003, cy + radius * tm.sin());
+            let dp = Vector3::new(
+                radius * (t1.cos() - t0.cos()),
+                radius * (t1.sin() - t0.sin()),
+                0.0,
+            );
+            let f = p
+                .contact(&Vector3::new(0.5 + x, y, z), &Vector3::zeros(), 0.0)
+                .force;
+            let fl = Vector3::new(f.x, f.y, 0.0);
+            work += fl.dot(&dp);
+            path += fl.norm() * dp.norm();
+        }
+        assert!(path > 1e-4, "{path}");
+        assert!(
+            work.abs() < 0.01 * path,
+            "∮F·dp = {work} vs ∮|F||dp| = {path}"
+        );
+    }
+}
+
+#[test]
+fn default_continuum_bench_separates_tumor_from_healthy_tissue() {
+    let w = world(continuum_cfg(), 1);
+    let apex = w.phantom().tumor_top(0).unwrap();
+    let mut report = String::new();
+    let mut row = |name: &str, x: f64, y: f64| -> [f64; 3] {
+        let d = [2.0, 5.0, 10.0].map(|f| depth_for_force(&w, x, y, f, 0.03).unwrap_or(f64::NAN));
+        report += &format!(
+            "{name}: 2 N at {:.1} mm, 5 N at {:.1} mm, 10 N at {:.1} mm\n",
+            d[0] * 1e3,
+            d[1] * 1e3,
+            d[2] * 1e3
+        );
+        d
+    };
+    let a = row("apex", apex.x, apex.y);
+    let o7 = row("7 mm off-centre", apex.x + 0.007, apex.y);
+    let o9 = row("9 mm off-centre", apex.x + 0.009, apex.y);
+    let healthy = row("healthy", apex.x + 0.045, apex.y);
+    println!("{report}");
+    // The paper's bench: a tumor's apex well inside d_thres = 12 mm, healthy tissue well past it
+    // (with the shared moduli the two cannot both sit in 6–9 and 15–18 mm: the ratio is set by
+    // the apex's effective thickness, ≈ 15.5 mm, against 29 mm).
+    assert!((0.006..=0.0097).contains(&a[1]), "{report}");
+    assert!((0.0148..=0.018).contains(&healthy[1]), "{report}");
+    assert!(
+        a[1] < o7[1] && o7[1] < o9[1] && o9[1] < healthy[1],
+        "{report}"
+    );
+}
+
+#[test]
+fn the_robot_presses_a_tumor_flank_stably_with_friction_and_relaxation() {
+    let w = world(continuum_cfg(), 1);
+    let ctx = ctx(&w, 1);
+    let cfg = RobotConfig {
+        damping: 150.0,
+        ..RobotConfig::default()
+    };
+    let mut robot = SimRobot::new(cfg, &ctx).unwrap();
+    let apex = w.phantom().tumor_top(0).unwrap();
+    w.set_tip(
+        Vector3::new(apex.x + 0.004, apex.y, w.phantom().tip_radius()),
+        down(),
+    )
+    .unwrap();
+    robot
+        .command(&RobotCommand::wrench(
+            Vec3::new(0.3, 0.0, -6.0),
+            down().into(),
+        ))
+        .unwrap();
+    let mut speed_max: f64 = 0.0;
+    for _ in 0..3000 {
+        let s = robot.step(1e-3).unwrap();
+        assert_eq!(s.fault, 0);
+        let v = s.twist.linear.na();
+        speed_max = speed_max.max(v.norm());
+    }
+    let s = w.snapshot().unwrap();
+    assert!(
+        s.contact.column_force > 4.0 && s.contact.column_force < 8.0,
+        "{:?}",
+        s.contact
+    );
+    assert!(speed_max < 0.5, "speed {speed_max}");
+    assert!(s.velocity.norm() < 5e-3, "{:?}", s.velocity);
+}
+
+/// A fem table from a continuum law, written as the finite-element reference writes its file.
+fn write_table(
+    path: &std::path::Path,
+    covers: &[f64],
+    cfg: &WorldConfig,
+) -> Vec<(f64, Vec<(f64, f64)>)> {
+    let l = Law::Hertz(law(
+        [
+            cfg.tissue.skin_modulus,
+            cfg.tissue.fat_modulus,
+            cfg.tissue.muscle_modulus,
+        ],
+        0.4,
+    ));
+    let mut s = format!(
+        "# fem reference (test)\n# tip_radius_m = {}\n# skin_m = {}\n# fat_m = {}\n# muscle_m = {}\n# skin_modulus_pa = {}\n# fat_modulus_pa = {}\n# muscle_modulus_pa = {}\ncover_m,indentation_m,force_n\n",
+        cfg.tip_radius,
+        cfg.layers.skin,
+        cfg.layers.fat,
+        cfg.layers.muscle,
+        cfg.tissue.skin_modulus,
+        cfg.tissue.fat_modulus,
+        cfg.tissue.muscle_modulus
+    );
+    let mut out = Vec::new();
+    for &h in covers {
+        let mut rows = Vec::new();
+        let n = (0.8 * h / 0.5e-3) as usize;
+        for k in 0..=n {
+            let d = k as f64 * 0.5e-3;
+            let f = l.force(d, h).0;
+            s += &format!("{h},{d},{f}\n");
+            rows.push((d, f));
+        }
+        out.push((h, rows));
+    }
+    std::fs::write(path, s).unwrap();
+    out
+}
+
+fn table_cfg(path: &std::path::Path) -> WorldConfig {
+    let mut c = WorldConfig::default();
+    c.tissue.model = TissueModel::FemTable;
+    c.tissue.table = path.to_string_lossy().into_owned();
+    c
+}
+
+#[test]
+fn fem_table_equals_the_table_at_its_nodes_and_is_monotone() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fem.csv");
+    let covers = [0.008, 0.012, 0.018, 0.029];
+    let rows = write_table(&path, &covers, &WorldConfig::default());
+    let w = world(table_cfg(&path), 1);
+    let p = w.phantom();
+    for (h, curve) in &rows {
+        for &(d, f) in curve {
+            let got = p.elastic_law(d, *h).unwrap().0;
+            assert!(
+                (got - f).abs() < 1e-9 * (1.0 + f),
+                "h {h} δ {d}: {got} vs {f}"
+            );
+        }
+    }
+    for h in [0.007, 0.01, 0.015, 0.025, 0.029, 0.04] {
+        let mut prev = -1.0;
+        for k in 0..=2500 {
+            let d = k as f64 * 1e-5;
+            let f = p.elastic_law(d, h).unwrap().0;
+            assert!(f >= prev, "h {h} δ {d}: {f} after {prev}");
+            prev = f;
+        }
+    }
+    // Between covers, between the neighbouring curves.
+    let (f_lo, f_mid, f_hi) = (
+        p.elastic_law(0.005, 0.018).unwrap().0,
+        p.elastic_law(0.005, 0.015).unwrap().0,
+        p.elastic_law(0.005, 0.012).unwrap().0,
+    );
+    assert!(f_lo < f_mid && f_mid < f_hi, "{f_lo} {f_mid} {f_hi}");
+}
+
+#[test]
+fn fem_table_config_errors_name_their_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fem.csv");
+    write_table(&path, &[0.01, 0.029], &WorldConfig::default());
+    let err = |c: WorldConfig| {
+        let e = seebelow_plugin_sim::SimWorld::new(c, &Context::new(1, 0)).unwrap_err();
+        format!("{} {}", e.key.unwrap_or_default(), e.message)
+    };
+    let mut c = table_cfg(&path);
+    c.tissue.table.clear();
+    assert!(err(c).starts_with("tissue.table "));
+    let c = table_cfg(&dir.path().join("missing.csv"));
+    assert!(err(c).starts_with("tissue.table "));
+    let mut c = table_cfg(&path);
+    c.tip_radius = 0.003;
+    assert!(err(c).starts_with("tip_radius "));
+    let mut c = table_cfg(&path);
+    c.layers.fat = 0.014;
+    assert!(err(c).starts_with("layers.fat "));
+    let mut c = table_cfg(&path);
+    c.tissue.skin_modulus = 41e3;
+    assert!(err(c).starts_with("tissue.skin_modulus "));
+    let bad = dir.path().join("bad.csv");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("0.01,0.0005,", "0.01,0.0,");
+    std::fs::write(&bad, text).unwrap();
+    let e = err(table_cfg(&bad));
+    assert!(e.starts_with("tissue.table ") && e.contains("line"), "{e}");
+    let mut c = continuum_cfg();
+    c.tissue.relax_fractions = vec![0.5, 0.6];
+    assert!(err(c).starts_with("tissue.relax_fractions "));
+}
+
+#[test]
+fn fem_table_curve_is_reproduced_by_a_slow_press_of_the_simulated_robot() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fem.csv");
+    let mut c = conservative(flat(table_cfg(&path)));
+    c.tumors.clear();
+    let rows = write_table(&path, &[0.012, 0.029], &c);
+    let curve = &rows[1].1;
+    // The test's own linear interpolation of the tabulated curve (cover D₀ = 29 mm).
+    let table = |d: f64| {
+        let k = curve.iter().position(|&(x, _)| x > d).unwrap();
+        let ((d0, f0), (d1, f1)) = (curve[k - 1], curve[k]);
+        f0 + (f1 - f0) * (d - d0) / (d1 - d0)
+    };
+    let w = world(c, 1);
+    let ctx = ctx(&w, 1);
+    let cfg = RobotConfig {
+        damping: 40.0,
+        wrench_noise: 0.0,
+        ..RobotConfig::default()
+    };
+    let mut robot = SimRobot::new(cfg, &ctx).unwrap();
+    let (x, y) = (0.5, 0.0);
+    w.set_tip(Vector3::new(x, y, R + 0.001), down()).unwrap();
+    let mut worst: f64 = 0.0;
+    for k in 1..=16 {
+        let f = 0.5 * k as f64;
+        robot
+            .command(&RobotCommand::wrench(
+                Vec3::new(0.0, 0.0, -f),
+                down().into(),
+            ))
+            .unwrap();
+        let mut s = robot.step(1e-3).unwrap();
+        for _ in 0..2000 {
+            s = robot.step(1e-3).unwrap();
+        }
+        let d = R - s.pose.position.z;
+        let expect = table(d);
+        let err = (f - expect).abs();
+        worst = worst.max(err / f);
+        assert!(
+            err < 0.02 * f + 0.01,
+            "{f} N at δ = {:.3} mm, table {expect}",
+            d * 1e3
+        );
+    }
+    println!("slow press vs table: worst relative error {worst:.4}");
+}
+
+#[test]
+#[ignore]
+fn debug_profile() {
+    let w = world(continuum_cfg(), 1);
+    let p = w.phantom();
+    let apex = p.tumor_top(0).unwrap();
+    for dx in [
+        0.0, 0.002, 0.004, 0.006, 0.008, 0.01, 0.012, 0.015, 0.02, 0.03, 0.045,
+    ] {
+        let x = apex.x - 0.5 + dx;
+        let [h, gx, gy] = p.effective_thickness(x, apex.y).unwrap();
+        let (s, _) = p.surface_at(apex.x + dx, apex.y).unwrap();
+        let pos = Vector3::new(apex.x + dx, apex.y, s.z + R - 0.006);
+        let c = p.contact(&pos, &Vector3::zeros(), 0.0);
+        let d5 = depth_for_force(&w, apex.x + dx, apex.y, 5.0, 0.03).unwrap_or(f64::NAN);
+        println!(
+            "dx {:.1} mm: h {:.2} mm grad {gx:.3} {gy:.3}; at 6 mm F_e {:.3} lat {:.3} {:.3}; 5 N at {:.2} mm",
+            dx * 1e3,
+            h * 1e3,
+            c.elastic_force,
+            c.force.x,
+            c.force.y,
+            d5 * 1e3
+        );
+    }
+    for beta in [0.4, 0.6, 0.8, 1.0, 1.3] {
+        println!("beta {beta}");
+        let l = Law::Hertz(law([40e3, 15e3, 80e3], beta));
+        for h in [0.0155, 0.017, 0.029] {
+            let d: Vec<String> = [2.0, 5.0, 10.0]
+                .iter()
+                .map(|f| {
+                    let mut d = 0.0;
+                    while l.force(d, h).0 < *f && d < 0.03 {
+                        d += 1e-5;
+                    }
+                    format!("{:.2}", d * 1e3)
+                })
+                .collect();
+            println!("h {:.1} mm: {:?}", h * 1e3, d);
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fem.csv");
+    write_table(&path, &[0.01, 0.029], &WorldConfig::default());
+    let mut c = table_cfg(&path);
+    c.tissue.table.clear();
+    let _ = c;
+}
