@@ -10,7 +10,14 @@ use seebelow_plugin_sim::{
 use seebelow_sdk::{Context, ForceSensor, Plugin, Robot, RobotCommand, SceneSource, Vec3};
 
 fn loop_in_contact(c: &mut Criterion) {
-    let world = Arc::new(SimWorld::new(WorldConfig::default(), &Context::new(1, 0)).unwrap());
+    loop_in_contact_for(c, "sim_1s_loop_1khz_in_contact", WorldConfig::default());
+    let mut cfg = WorldConfig::default();
+    cfg.tissue.model = seebelow_plugin_sim::config::TissueModel::Continuum;
+    loop_in_contact_for(c, "sim_1s_loop_1khz_in_contact_continuum", cfg);
+}
+
+fn loop_in_contact_for(c: &mut Criterion, name: &str, cfg: WorldConfig) {
+    let world = Arc::new(SimWorld::new(cfg, &Context::new(1, 0)).unwrap());
     let ctx = Context::new(1, 0).with_world(world.clone());
     let cfg = RobotConfig {
         damping: 150.0,
@@ -38,7 +45,7 @@ fn loop_in_contact(c: &mut Criterion) {
         cell.read(i as f64 * 1e-3).unwrap();
     }
     assert!(world.snapshot().unwrap().contact.column_force > 1.0);
-    c.bench_function("sim_1s_loop_1khz_in_contact", |b| {
+    c.bench_function(name, |b| {
         b.iter(|| {
             // Reset to keep the tip in contact over every iteration.
             world
@@ -55,6 +62,77 @@ fn loop_in_contact(c: &mut Criterion) {
     });
 }
 
+/// One contact evaluation on the tumor's flank at 6 mm indentation, per tissue model.
+fn contact_evaluation(c: &mut Criterion) {
+    use seebelow_plugin_sim::config::TissueModel;
+    for (name, model) in [
+        ("contact_column", TissueModel::Column),
+        ("contact_continuum", TissueModel::Continuum),
+    ] {
+        let mut cfg = WorldConfig::default();
+        cfg.tissue.model = model;
+        let world = SimWorld::new(cfg, &Context::new(1, 0)).unwrap();
+        let p = world.phantom();
+        let apex = p.tumor_top(0).unwrap();
+        let (s, _) = p.surface_at(apex.x + 0.004, apex.y).unwrap();
+        let pos = Vector3::new(apex.x + 0.004, apex.y, s.z + p.tip_radius() - 0.006);
+        let v = Vector3::new(0.002, 0.0, -0.001);
+        let prev = p.contact(&pos, &v, 0.0);
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                std::hint::black_box(p.contact_step(std::hint::black_box(&pos), &v, &prev, 1e-4))
+            })
+        });
+    }
+}
+
+/// Building the continuum world (its effective-thickness field) for one tumor of each kind.
+fn continuum_world_build(c: &mut Criterion) {
+    use seebelow_plugin_sim::config::{TissueModel, TumorConfig, TumorShape};
+    let mut g = c.benchmark_group("continuum_world_build");
+    g.sample_size(10);
+    let mesh = format!(
+        "{}/../../configs/meshes/peanut.ply",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    g.bench_function("column_hemisphere", |b| {
+        b.iter(|| {
+            std::hint::black_box(
+                SimWorld::new(WorldConfig::default(), &Context::new(1, 0)).unwrap(),
+            )
+        })
+    });
+    for (name, tumor) in [
+        ("hemisphere", TumorConfig::default()),
+        (
+            "crescent",
+            TumorConfig {
+                shape: TumorShape::Crescent,
+                ..TumorConfig::default()
+            },
+        ),
+        (
+            "mesh_peanut",
+            TumorConfig {
+                shape: TumorShape::Mesh,
+                path: mesh,
+                scale: 0.001,
+                ..TumorConfig::default()
+            },
+        ),
+    ] {
+        let mut cfg = WorldConfig::default();
+        cfg.tissue.model = TissueModel::Continuum;
+        cfg.tumors = vec![tumor];
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                std::hint::black_box(SimWorld::new(cfg.clone(), &Context::new(1, 0)).unwrap())
+            })
+        });
+    }
+    g.finish();
+}
+
 fn camera_capture(c: &mut Criterion) {
     let world = Arc::new(SimWorld::new(WorldConfig::default(), &Context::new(1, 0)).unwrap());
     let ctx = Context::new(1, 0).with_world(world);
@@ -64,5 +142,11 @@ fn camera_capture(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, loop_in_contact, camera_capture);
+criterion_group!(
+    benches,
+    loop_in_contact,
+    contact_evaluation,
+    continuum_world_build,
+    camera_capture
+);
 criterion_main!(benches);

@@ -226,7 +226,7 @@ impl Default for TissueConfig {
             relax_times_s: vec![0.5, 5.0],
             friction: 0.3,
             friction_speed_m_s: 1e-3,
-            field_resolution: 0.5e-3,
+            field_resolution: 0.75e-3,
             table: String::new(),
         }
     }

@@ -105,19 +105,27 @@ impl HertzLaw {
         16.0 / 9.0 * e * r.sqrt() * d * d.sqrt() * c
     }
 
-    /// The linear-elastic part: Hertz to `δ = R`, then a flat punch with the tangent there.
+    /// The flat punch's start: the Hertz force at `δ = R` over `h` and its tangent there (the
+    /// law is C¹ at R by construction; one-sided second-order difference).
     #[inline]
-    fn linear(&self, d: f64, h: f64) -> f64 {
+    fn punch(&self, h: f64) -> (f64, f64) {
+        let r = self.tip_radius;
+        let f_r = self.hertz(r, h);
+        let e = 1e-4 * r;
+        let slope =
+            (3.0 * f_r - 4.0 * self.hertz(r - e, h) + self.hertz(r - 2.0 * e, h)) / (2.0 * e);
+        (f_r, slope)
+    }
+
+    /// The linear-elastic part: Hertz to `δ = R`, then the flat punch `punch` (from
+    /// [`HertzLaw::punch`] at the same `h`).
+    #[inline]
+    fn linear(&self, d: f64, h: f64, punch: (f64, f64)) -> f64 {
         let r = self.tip_radius;
         if d <= r {
             return self.hertz(d.max(0.0), h);
         }
-        let f_r = self.hertz(r, h);
-        // One-sided second-order derivative at R⁻ (the law is C¹ there by construction).
-        let e = 1e-4 * r;
-        let slope =
-            (3.0 * f_r - 4.0 * self.hertz(r - e, h) + self.hertz(r - 2.0 * e, h)) / (2.0 * e);
-        f_r + slope * (d - r)
+        punch.0 + punch.1 * (d - r)
     }
 
     /// Strain stiffening factor at indentation `d` over thickness `h`.
@@ -136,7 +144,20 @@ impl HertzLaw {
         if d <= 0.0 {
             return 0.0;
         }
-        self.linear(d, h) * self.stiffen(d, h)
+        let punch = if d > self.tip_radius {
+            self.punch(h)
+        } else {
+            (0.0, 0.0)
+        };
+        self.raw_with(d, h, punch)
+    }
+
+    #[inline]
+    fn raw_with(&self, d: f64, h: f64, punch: (f64, f64)) -> f64 {
+        if d <= 0.0 {
+            return 0.0;
+        }
+        self.linear(d, h, punch) * self.stiffen(d, h)
     }
 
     /// ∫₀^d raw (N·m), split at R, the Hertz part in `δ = d·s²` (smooth in s).
@@ -146,9 +167,13 @@ impl HertzLaw {
         }
         let r = self.tip_radius;
         let d1 = d.min(r);
-        let mut u = gauss(0.0, 1.0, |s| self.raw(d1 * s * s, h) * 2.0 * d1 * s);
+        let none = (0.0, 0.0);
+        let mut u = gauss(0.0, 1.0, |s| {
+            self.raw_with(d1 * s * s, h, none) * 2.0 * d1 * s
+        });
         if d > r {
-            u += gauss(r, d, |x| self.raw(x, h));
+            let punch = self.punch(h);
+            u += gauss(r, d, |x| self.raw_with(x, h, punch));
         }
         u
     }
@@ -173,6 +198,11 @@ impl HertzLaw {
     fn raw_slope(&self, d: f64, h: f64) -> f64 {
         let e = 1e-7 + 1e-6 * d;
         let lo = (d - e).max(0.0);
+        let r = self.tip_radius;
+        if lo > r {
+            let punch = self.punch(h);
+            return (self.raw_with(d + e, h, punch) - self.raw_with(lo, h, punch)) / (d + e - lo);
+        }
         (self.raw(d + e, h) - self.raw(lo, h)) / (d + e - lo)
     }
 }
@@ -195,6 +225,7 @@ impl Law {
         match self {
             Law::Hertz(l) => match l.cap_point(d, h) {
                 None => (l.raw(d, h), l.raw_slope(d, h)),
+                // (cap_point evaluates raw once; the slope two more times.)
                 Some(dc) => {
                     let k = l.raw_slope(dc, h);
                     (l.force_cap + k * (d - dc), k)

@@ -1000,7 +1000,17 @@ impl Phantom {
                             format!("cannot ray-cast the tumor's mesh: {e}"),
                         )
                     })?;
-                out.push(RayBody::Mesh(Box::new(mesh)));
+                let mut bounds = [
+                    Vector3::repeat(f64::INFINITY),
+                    Vector3::repeat(f64::NEG_INFINITY),
+                ];
+                for v in mesh.vertices() {
+                    bounds[0] = bounds[0].inf(&v.coords);
+                    bounds[1] = bounds[1].sup(&v.coords);
+                }
+                let pad = Vector3::repeat(1e-6);
+                bounds = [bounds[0] - pad, bounds[1] + pad];
+                out.push(RayBody::Mesh(Box::new(mesh), bounds));
             }
         }
         Ok(out)
@@ -1626,8 +1636,29 @@ enum RayBody {
         sin: f64,
         axes: Vector3<f64>,
     },
-    /// A triangle mesh (closed for mesh tumors, the top lattice for crescents and blobs).
-    Mesh(Box<parry3d_f64::shape::TriMesh>),
+    /// A triangle mesh (closed for mesh tumors, the top lattice for crescents and blobs) and
+    /// its bounding box (min, max; phantom frame), tested first.
+    Mesh(Box<parry3d_f64::shape::TriMesh>, [Vector3<f64>; 2]),
+}
+
+/// Whether the ray `o + t·dir`, 0 ≤ t ≤ max, meets the box `[lo, hi]` (slab test).
+#[inline]
+fn ray_meets_box(o: &Point3<f64>, dir: &Vector3<f64>, max: f64, b: &[Vector3<f64>; 2]) -> bool {
+    let (mut t0, mut t1) = (0.0f64, max);
+    for k in 0..3 {
+        let inv = 1.0 / dir[k];
+        let (mut a, mut c) = ((b[0][k] - o[k]) * inv, (b[1][k] - o[k]) * inv);
+        if a > c {
+            std::mem::swap(&mut a, &mut c);
+        }
+        // NaN (a ray parallel to a slab starting on its plane) leaves the bounds as they are.
+        t0 = t0.max(a);
+        t1 = t1.min(c);
+        if t0 > t1 {
+            return false;
+        }
+    }
+    true
 }
 
 impl RayBody {
@@ -1658,8 +1689,11 @@ impl RayBody {
                 // below it has passed the base plane outside the dome, into the muscle.
                 (t > 0.0 && t <= max && lo.z + t * ld.z >= 0.0).then_some(t)
             }
-            RayBody::Mesh(m) => {
+            RayBody::Mesh(m, bounds) => {
                 use parry3d_f64::query::RayCast;
+                if !ray_meets_box(o, dir, max, bounds) {
+                    return None;
+                }
                 let ray = parry3d_f64::query::Ray::new(*o, *dir);
                 m.cast_local_ray(&ray, max, false)
             }

@@ -358,7 +358,9 @@ fn conservative(mut c: WorldConfig) -> WorldConfig {
 
 #[test]
 fn lateral_force_is_the_gradient_of_the_stored_energy() {
-    let w = world(conservative(flat(continuum_cfg())), 1);
+    let mut c = conservative(flat(continuum_cfg()));
+    c.tissue.field_resolution = 0.5e-3;
+    let w = world(c, 1);
     let p = w.phantom();
     let apex = p.tumor_top(0).unwrap();
     let (cx, cy) = (apex.x - 0.5, apex.y);
