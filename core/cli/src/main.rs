@@ -780,9 +780,31 @@ fn run(
         )
     })?;
     for t in &summary.trials {
+        // Where the tumor is first: what a surgeon reads, before any score.
+        match &t.tumor {
+            Some(x) => {
+                let mm = |v: [f64; 3]| {
+                    format!("({:.1}, {:.1}, {:.1})", v[0] * 1e3, v[1] * 1e3, v[2] * 1e3)
+                };
+                println!(
+                    "trial {}: tumor located ({}): centroid {} ± {} mm (base frame), top {:.1} ± {:.1} mm below the skin, extent {:.1} × {:.1} × {:.1} mm, area {:.0} mm²",
+                    t.trial,
+                    x.quality,
+                    mm(x.centroid_m),
+                    mm(x.centroid_sigma_m),
+                    x.top_depth_m * 1e3,
+                    x.top_depth_sigma_m * 1e3,
+                    x.extent_m[0] * 1e3,
+                    x.extent_m[1] * 1e3,
+                    x.extent_m[2] * 1e3,
+                    x.area_m2 * 1e6
+                );
+                println!("  location {}: {}", x.quality, x.quality_reason);
+            }
+            None => println!("trial {}: no tumor located", t.trial),
+        }
         println!(
-            "trial {}: {} palpations, {} hits, {} reconstruction points, {:.2} s palpating (clock), {} safety events",
-            t.trial,
+            "  {} palpations, {} hits, {} reconstruction points, {:.2} s palpating (clock), {} safety events",
             t.counts.palpations,
             t.counts.hits,
             t.counts.reconstruction_points,

@@ -20,7 +20,8 @@ pub mod impedance;
 pub mod minjerk;
 pub mod palpation;
 pub mod probe;
-pub mod tissue;
+/// The tissue law and its inversion, from [`seebelow_tissue`] (where they live).
+pub use seebelow_tissue::law as tissue;
 
 use thiserror::Error;
 

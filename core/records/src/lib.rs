@@ -267,6 +267,38 @@ pub struct TrialRecord {
     /// sampler without a model.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub sampler_model: BTreeMap<String, f64>,
+    /// Where the located tumor is (status `ok` with located points), before any score.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tumor: Option<LocatedTumor>,
+}
+
+/// Where the located tumor is: what a surgeon reads, with uncertainties, before any score
+/// against a ground truth. Base frame, SI units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LocatedTumor {
+    /// How far the located surface can be trusted: `calibrated`, `extrapolated` (many contacts
+    /// outside the calibrated range) or `uncalibrated` (no calibration for this tissue).
+    pub quality: String,
+    /// Why, in words.
+    pub quality_reason: String,
+    /// Located points.
+    pub points: usize,
+    /// Centroid of the located surface (the reconstructed mesh, area-weighted; the located
+    /// points' where the mesh has no area), base frame (m).
+    pub centroid_m: [f64; 3],
+    /// Its standard uncertainty per base axis (m): the points' spread over √n and their mean
+    /// depth uncertainty along the skin normal, which moves them all alike.
+    pub centroid_sigma_m: [f64; 3],
+    /// Extent of the located points along the registration plane's x and y and its normal
+    /// (m).
+    pub extent_m: [f64; 3],
+    /// Depth of the located surface's top below the undeformed skin (m): the shallowest
+    /// located point.
+    pub top_depth_m: f64,
+    /// Its standard uncertainty (m).
+    pub top_depth_sigma_m: f64,
+    /// Area of the reconstructed surface mesh (m²).
+    pub area_m2: f64,
 }
 
 impl TrialRecord {
@@ -282,6 +314,7 @@ impl TrialRecord {
             evaluation: None,
             evaluation_tip: None,
             sampler_model: BTreeMap::new(),
+            tumor: None,
         }
     }
 }

@@ -263,14 +263,63 @@ pub struct TissueCalibration {
     /// The known depths of the references' rigid surfaces below the skin, in their order (m).
     pub depths_m: Vec<f64>,
     /// The cover over the bulk, from two or more depths (`None` from one: one layer).
-    pub layers: Option<seebelow_control::tissue::LayerFit>,
+    pub layers: Option<seebelow_tissue::law::LayerFit>,
     /// The one-layer half force of the first reference's trial (N).
     pub half_force_n: Option<f64>,
+    /// The law-free map, from three or more depths (every probe's loading curve).
+    pub map: Option<seebelow_tissue::MapCalibration>,
+    /// Why the densifying-layer law's constants could not be measured, when the map was.
+    pub law_error: Option<String>,
 }
 
 impl TissueCalibration {
     /// The `[location]` lines to paste into an experiment file.
     pub fn toml_snippet(&self, source: &str) -> String {
+        let Some(cal) = &self.map else {
+            return self.law_snippet(source);
+        };
+        let m = &cal.map;
+        let depths: Vec<String> = m.depths_m.iter().map(|d| format!("{d}")).collect();
+        let held: Vec<String> = cal
+            .held_out
+            .iter()
+            .map(|(how, rms, max)| {
+                format!("{how:?} RMS {:.3} mm (max {:.3})", rms * 1e3, max * 1e3)
+            })
+            .collect();
+        let extra: Vec<String> = cal
+            .extrapolation
+            .iter()
+            .map(|(d, rms)| format!("{:.1} mm from the others {:.2} mm", d * 1e3, rms * 1e3))
+            .collect();
+        let mut out = format!(
+            "# From `seebelow calibrate-tissue {source} --inclusion-depth-m {}`: a law-free map over {} depths ({} curves), {:.2}–{:.2} N.\n\
+             # Leave-one-depth-out depth error: {}; chosen: {:?}. Extrapolated: {}. Curves' own drift (90th pct) {:.3} mm.\n",
+            depths.join(","),
+            m.depths_m.len(),
+            cal.curves.iter().sum::<usize>(),
+            m.forces_n[0],
+            m.forces_n[m.forces_n.len() - 1],
+            held.join(", "),
+            m.interpolation,
+            extra.join(", "),
+            m.drift_m * 1e3,
+        );
+        if let Some(e) = &self.law_error {
+            out += &format!("# The densifying-layer law's constants were not measured: {e}\n");
+        }
+        out += "[location]\nmethod = \"map\"\n";
+        #[derive(serde::Serialize)]
+        struct Wrap<'a> {
+            map: &'a seebelow_tissue::TissueMap,
+        }
+        let table = toml::to_string(&Wrap { map: m }).unwrap_or_default();
+        out += &table.replace("[map]", "[location.map]");
+        out
+    }
+
+    /// The law's `[location]` lines (fewer than three depths).
+    fn law_snippet(&self, source: &str) -> String {
         let depths: Vec<String> = self.depths_m.iter().map(|d| format!("{d}")).collect();
         let mut out = format!(
             "# From `seebelow calibrate-tissue {source} --inclusion-depth-m {}`: {} of {} probes, per-probe {:.4}..{:.4}",
@@ -320,7 +369,7 @@ struct Probe {
 /// Runs every reference (discrete probes over a phantom whose rigid surface lies at a known
 /// depth below the skin at every probed cell) and measures the tissue's constants for
 /// `[location]`: with two or more depths, the cover over the bulk (thickness, half-force
-/// ratio: [`seebelow_control::tissue::fit_layers`] on the recorded loading curves) and ε_m
+/// ratio: [`seebelow_tissue::law::fit_layers`] on the recorded loading curves) and ε_m
 /// from each probe's peak under that law; with one depth, ε_m alone (one layer: capacity /
 /// depth). The median over the probes. One reference runs into `opts.out_dir`, several into
 /// its sub-directories `<i>-<name>`.
@@ -333,6 +382,7 @@ pub fn calibrate_tissue(
         return Err(err("calibrate-tissue needs a reference phantom".into()));
     }
     let mut probes = Vec::new();
+    let mut curves = Vec::new();
     let (mut palpations, mut half_force_n, mut min_force) = (0, None, f64::INFINITY);
     for (i, r) in references.iter().enumerate() {
         let depth = r.inclusion_depth_m;
@@ -357,6 +407,15 @@ pub fn calibrate_tissue(
                 crate::records::read_json(&t.dir.join("location.json"))
                     .map_err(|e| err(e.to_string()))?;
             half_force_n = half_force_n.or(record.half_force_n);
+            curves.extend(
+                record
+                    .probes
+                    .iter()
+                    .map(|p| seebelow_tissue::ReferenceCurve {
+                        depth_m: depth,
+                        samples: p.curve.iter().map(|s| (s[0], s[1])).collect(),
+                    }),
+            );
             probes.extend(record.hits.iter().filter_map(|h| {
                 Some(Probe {
                     depth_m: depth,
@@ -366,13 +425,72 @@ pub fn calibrate_tissue(
             }));
         }
     }
-    if probes.is_empty() {
-        return Err(err("no probe of the reference phantoms was a hit with a fitted loading curve: probe over the inclusion (the ROI), with a discrete strategy whose thresholds classify it as tumor".into()));
-    }
     let depths_m: Vec<f64> = references.iter().map(|r| r.inclusion_depth_m).collect();
     let mut distinct = depths_m.clone();
     distinct.sort_by(f64::total_cmp);
     distinct.dedup();
+    // Three depths or more: the law-free map from every probe's curve (hits and misses).
+    let map = match distinct.len() >= 3 {
+        false => None,
+        true => Some(
+            seebelow_tissue::TissueMap::calibrate(
+                &curves,
+                &seebelow_tissue::MapOptions {
+                    min_force_n: min_force,
+                    ..Default::default()
+                },
+            )
+            .map_err(|e| err(format!("calibrate-tissue: {e}")))?,
+        ),
+    };
+    match law_constants(&probes, &depths_m, &distinct, min_force) {
+        Ok((compressible_fraction, range, n, layers)) => Ok(TissueCalibration {
+            compressible_fraction,
+            range,
+            probes: n,
+            palpations,
+            depths_m,
+            layers,
+            half_force_n,
+            map,
+            law_error: None,
+        }),
+        Err(e) if map.is_some() => Ok(TissueCalibration {
+            compressible_fraction: f64::NAN,
+            range: (f64::NAN, f64::NAN),
+            probes: 0,
+            palpations,
+            depths_m,
+            layers: None,
+            half_force_n,
+            map,
+            law_error: Some(e.to_string()),
+        }),
+        Err(e) => Err(e),
+    }
+}
+
+/// The densifying-layer law's constants from the hits' peaks and curves: ε_m, its per-probe
+/// range, the probes that gave it, and the cover over the bulk (two depths or more).
+#[allow(clippy::type_complexity)]
+fn law_constants(
+    probes: &[Probe],
+    depths_m: &[f64],
+    distinct: &[f64],
+    min_force: f64,
+) -> Result<
+    (
+        f64,
+        (f64, f64),
+        usize,
+        Option<seebelow_tissue::law::LayerFit>,
+    ),
+    RuntimeError,
+> {
+    let err = |m: String| RuntimeError::Internal(m);
+    if probes.is_empty() {
+        return Err(err("no probe of the reference phantoms was a hit with a fitted loading curve: probe over the inclusion (the ROI), with a discrete strategy whose thresholds classify it as tumor".into()));
+    }
     let layers = match distinct.len() > 1 {
         false => None,
         true => {
@@ -380,7 +498,7 @@ pub fn calibrate_tissue(
                 .iter()
                 .map(|p| (p.depth_m, p.curve.as_slice()))
                 .collect();
-            let fit = seebelow_control::tissue::fit_layers(&curves, min_force).ok_or_else(|| {
+            let fit = seebelow_tissue::law::fit_layers(&curves, min_force).ok_or_else(|| {
                 err(format!(
                     "the reference curves give no physical cover over a bulk (a cover thinner than the shallowest depth, ε_m in (0, 1]): are the depths {depths_m:?} m right, and do they differ by 1 mm or more?"
                 ))
@@ -405,7 +523,7 @@ pub fn calibrate_tissue(
         })
         .filter(|v| v.is_finite())
         .collect();
-    let compressible_fraction = seebelow_control::tissue::median(values.iter().copied())
+    let compressible_fraction = seebelow_tissue::law::median(values.iter().copied())
         .ok_or_else(|| err("no reference probe gave a compressible fraction".into()))?;
     let range = values
         .iter()
@@ -417,13 +535,5 @@ pub fn calibrate_tissue(
             "the probes give a compressible fraction of {compressible_fraction:.3}, outside (0, 1]: are the inclusion depths right ({depths_m:?} m below the skin)?"
         )));
     }
-    Ok(TissueCalibration {
-        compressible_fraction,
-        range,
-        probes: values.len(),
-        palpations,
-        depths_m,
-        layers,
-        half_force_n,
-    })
+    Ok((compressible_fraction, range, values.len(), layers))
 }

@@ -72,6 +72,9 @@ pub struct TrialSummary {
     pub sampler_model: BTreeMap<String, f64>,
     /// Lateness of every control tick on a wall clock (s), for `timing.json`.
     pub lateness: Vec<f32>,
+    /// Where the located tumor is, with the location's quality (`None` when nothing was
+    /// located).
+    pub tumor: Option<seebelow_records::LocatedTumor>,
 }
 
 impl TrialSummary {
@@ -86,6 +89,7 @@ impl TrialSummary {
             evaluation_tip: None,
             sampler_model: BTreeMap::new(),
             lateness: Vec::new(),
+            tumor: None,
         }
     }
 }
@@ -245,6 +249,7 @@ fn finished_trial(dir: &Path) -> Result<Option<TrialSummary>, RuntimeError> {
         evaluation_tip: record.evaluation_tip,
         sampler_model: record.sampler_model,
         lateness: Vec::new(),
+        tumor: record.tumor,
     }))
 }
 

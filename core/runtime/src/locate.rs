@@ -20,6 +20,12 @@
 //! wall for the deep tissue beyond; the contacts that have lost most of the trace's steepest
 //! slope over a deeper column than the steepest contact's are left out ([`rim_cut`]).
 //!
+//! With `method = "map"` the column comes instead from a calibrated map that assumes no law
+//! ([`seebelow_tissue::map`], `seebelow calibrate-tissue` with three or more reference depths):
+//! each contact's `(δ, F)` is interpolated between reference curves of known depth, with an
+//! uncertainty and an extrapolation flag, and every palpation's loading curve is inverted at
+//! each of its forces to tell whether the trial's tissue is the calibrated one ([`Quality`]).
+//!
 //! Healthy tissue the tumor test let through (a thin fat layer reaches f_thres before
 //! d_thres): every palpation's peak, misses too, is inverted to its column, the deepest is
 //! healthy tissue's floor, and a hit that never met a wall with a column that deep is left out
@@ -27,8 +33,9 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use schemars::JsonSchema;
-use seebelow_control::tissue::{Cover, LoadingFit, column_m, felt_slope, fit_covered, quantile};
 use seebelow_sdk::{Grid, GridCell, Vec3};
+use seebelow_tissue::law::{Cover, LoadingFit, column_m, felt_slope, fit_covered, quantile};
+use seebelow_tissue::{Quality, TissueMap};
 use serde::{Deserialize, Serialize};
 
 use crate::control::{Contact, PalpationReport};
@@ -38,6 +45,12 @@ use crate::validate::{Invalid, Validate, positive_up_to, show, within};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LocationSection {
+    /// How a contact is inverted to the column under it: `law` (the densifying-layer law
+    /// with the keys below) or `map` (the calibrated [`TissueMap`] in `map`, no law assumed).
+    pub method: LocateMethod,
+    /// The calibrated map (`method = "map"`; `seebelow calibrate-tissue` writes it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map: Option<TissueMap>,
     /// Radius of the spherical tip (m): the probe's geometry.
     pub tip_radius_m: f64,
     /// ε_m: the fraction of the tissue's thickness that can compress at all, in (0, 1]
@@ -76,6 +89,8 @@ pub struct LocationSection {
 impl Default for LocationSection {
     fn default() -> Self {
         Self {
+            method: LocateMethod::Law,
+            map: None,
             tip_radius_m: 0.0025,
             compressible_fraction: 1.0,
             cover_thickness_m: 0.0,
@@ -91,6 +106,17 @@ impl Default for LocationSection {
     }
 }
 
+/// How the locator inverts a contact.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum LocateMethod {
+    /// The densifying-layer law, its constants from `[location]`.
+    #[default]
+    Law,
+    /// The calibrated map in `[location] map`.
+    Map,
+}
+
 impl LocationSection {
     /// The cover layer the contact law has (none when `cover_thickness_m` is 0).
     pub fn cover(&self) -> Cover {
@@ -104,6 +130,19 @@ impl LocationSection {
 impl Validate for LocationSection {
     fn validate(&self) -> Result<(), Invalid> {
         positive_up_to("tip_radius_m", self.tip_radius_m, 0.05, "m")?;
+        match (&self.method, &self.map) {
+            (LocateMethod::Map, None) => {
+                return Err(Invalid {
+                    key: "map",
+                    message: "`method = \"map\"` needs the calibrated `map` that `seebelow calibrate-tissue` writes (three or more reference depths)".into(),
+                });
+            }
+            (_, Some(map)) => map.validate().map_err(|e| Invalid {
+                key: "map",
+                message: format!("the calibrated map is not usable: {e}"),
+            })?,
+            _ => {}
+        }
         if !(self.compressible_fraction > 0.0 && self.compressible_fraction <= 1.0) {
             return Err(Invalid {
                 key: "compressible_fraction",
@@ -158,8 +197,9 @@ pub struct Hit {
     pub contacts: Vec<Contact>,
     /// The contact at the loading curve's peak force.
     pub peak: Option<Contact>,
-    /// The loading curve's final rise as fitted: travel along the cell's normal from the cell
-    /// point (m) and force along it (N), samples at or above `fit_min_force_n`.
+    /// The loading curve's final rise: travel along the cell's normal from the cell point (m)
+    /// and force along it (N), from the last sample under `fit_min_force_n` (which the fit
+    /// leaves out) to the peak.
     pub curve: Vec<(f64, f64)>,
 }
 
@@ -184,11 +224,13 @@ impl Hit {
             .filter(|(_, p)| p.1.is_finite())
             .max_by(|a, b| a.1.1.total_cmp(&b.1.1))
             .map(|(i, _)| i);
+        // The last sample under the floor stays in (the fit leaves it out): a curve resampled
+        // at the floor's force is then bracketed.
         let rise: Vec<(f64, f64)> = peak.map_or_else(Vec::new, |peak| {
             let start = curve[..peak]
                 .iter()
                 .rposition(|p| p.1.is_nan() || p.1 < sec.fit_min_force_n)
-                .map_or(0, |i| i + 1);
+                .map_or(0, |i| i + usize::from(curve[i].1.is_nan()));
             curve[start..=peak].to_vec()
         });
         let fit = peak.and_then(|_| {
@@ -313,6 +355,37 @@ pub struct LocationRecord {
     pub unfitted: usize,
     /// Mean tissue left under the tip over the located contacts (m).
     pub mean_residual_m: f64,
+    /// How far the located surface can be trusted.
+    #[serde(default)]
+    pub quality: Quality,
+    /// Why, in words.
+    #[serde(default)]
+    pub quality_reason: String,
+    /// Located contacts outside the calibrated forces or depths (`map`).
+    #[serde(default)]
+    pub extrapolated: usize,
+    /// Loading curves inverted along their forces to judge the tissue (`map`).
+    #[serde(default)]
+    pub drift_curves: usize,
+    /// The median over them of how far the inverted column drifts with the force (m; `map`).
+    #[serde(default)]
+    pub median_drift_m: Option<f64>,
+    /// Every palpation's loading curve, `[indentation from the skin m, force N]` (only with
+    /// `record_curves`: what `seebelow calibrate-tissue` reads).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub probes: Vec<ProbeCurve>,
+}
+
+/// One palpation's loading curve, as recorded for the calibration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ProbeCurve {
+    /// Palpation number.
+    pub palpation: u32,
+    /// Whether the strategy's tumor test called it a hit.
+    pub hit: bool,
+    /// `[indentation from the undeformed skin (tip's lowest point) m, force along the normal
+    /// N]`, from the last sample under `fit_min_force_n` to the peak force.
+    pub curve: Vec<[f64; 2]>,
 }
 
 /// One hit's fit, as recorded.
@@ -353,19 +426,27 @@ pub struct Peak {
     /// Force along the skin normal (N).
     pub force_n: f64,
     /// What of the column can compress, `ε_m·t`, with `t` its thickness under the contact
-    /// law (m).
+    /// law (m); under the map, the column's thickness `t`.
     pub capacity_m: f64,
     /// Tissue left under the tip, `t − δ` (m).
     pub residual_m: f64,
     /// Felt slope: the force's part across the skin normal over its part along it.
     #[serde(default)]
     pub slope: f64,
+    /// Standard uncertainty of the located depth (m; `map` only, 0 under the law).
+    #[serde(default)]
+    pub sigma_m: f64,
+    /// Outside the calibrated forces or depths (`map` only).
+    #[serde(default)]
+    pub extrapolated: bool,
 }
 
 /// The located points and what was done.
 pub struct Location {
     /// Points on the estimated rigid surface (m).
     pub points: Vec<Vec3>,
+    /// Each point's standard uncertainty along the skin normal (m; 0 under the law).
+    pub sigmas: Vec<f64>,
     /// The record.
     pub record: LocationRecord,
 }
@@ -413,23 +494,44 @@ pub fn rim_cut(trace: &[(f64, f64)], drop: f64, min_slope: f64) -> Vec<bool> {
     }
 }
 
+/// How a trial inverts its contacts to the columns under them.
+#[derive(Clone, Copy)]
+enum Inverter<'a> {
+    /// The densifying-layer law with the trial's half force (N).
+    Law(f64),
+    /// The calibrated map.
+    Map(&'a TissueMap),
+}
+
 /// One contact located: the point on the rigid surface under it and what led there.
 fn seen(
     skin: &Skin,
-    half_force_n: f64,
+    inverter: Inverter,
     sec: &LocationSection,
     c: &Contact,
 ) -> Result<(Vector3<f64>, Peak), Skip> {
     let (delta, force, n) = indentation(skin, sec, c)?;
-    let em = sec.compressible_fraction;
-    let column = column_m(delta, force, half_force_n, em, sec.cover()).ok_or(Skip::OffSkin)?;
+    let (column, capacity, sigma, extrapolated) = match inverter {
+        Inverter::Law(half_force_n) => {
+            let em = sec.compressible_fraction;
+            let column =
+                column_m(delta, force, half_force_n, em, sec.cover()).ok_or(Skip::OffSkin)?;
+            (column, em * column, 0.0, false)
+        }
+        Inverter::Map(map) => {
+            let inv = map.invert(delta, force).ok_or(Skip::OffSkin)?;
+            (inv.column_m, inv.column_m, inv.sigma_m, inv.extrapolated)
+        }
+    };
     let residual = (column - delta).max(0.0);
     let peak = Peak {
         indentation_m: delta,
         force_n: force,
-        capacity_m: em * column,
+        capacity_m: capacity,
         residual_m: residual,
         slope: felt_slope(&c.force.na(), &n),
+        sigma_m: sigma,
+        extrapolated,
     };
     Ok((c.tip.na() - n * (sec.tip_radius_m + residual), peak))
 }
@@ -459,15 +561,18 @@ pub fn usable(fit: &LoadingFit, sec: &LocationSection) -> bool {
 /// column, m): a hit whose contacts never met a wall (felt slope under `rim_min_slope`) and
 /// whose peak column is within `healthy_margin_m` of the deepest, in a trial where some hit's
 /// column is shallower than the deepest by twice that (a rigid body nearer the skin than
-/// healthy tissue's floor). Per palpation, with the trial's half force `b`.
+/// healthy tissue's floor). Per palpation, with the trial's inverter.
 fn healthy(
     palpations: &[Hit],
     skin: &Skin,
-    b: f64,
+    inverter: Inverter,
     sec: &LocationSection,
 ) -> (Vec<bool>, Option<f64>) {
-    let em = sec.compressible_fraction;
-    let seen_at = |c: &Contact| seen(skin, b, sec, c).ok().map(|s| s.1);
+    let em = match inverter {
+        Inverter::Law(_) => sec.compressible_fraction,
+        Inverter::Map(_) => 1.0,
+    };
+    let seen_at = |c: &Contact| seen(skin, inverter, sec, c).ok().map(|s| s.1);
     let columns: Vec<Option<f64>> = palpations
         .iter()
         .map(|h| h.peak.as_ref().and_then(seen_at).map(|p| p.capacity_m / em))
@@ -523,13 +628,22 @@ pub fn locate(palpations: &[Hit], grid: &Grid, sec: &LocationSection) -> Locatio
             quantile(fits.iter().copied(), HALF_FORCE_QUANTILE),
         )
     };
+    let map = match sec.method {
+        LocateMethod::Map => sec.map.as_ref(),
+        LocateMethod::Law => None,
+    };
+    let inverter = |b: Option<f64>| match map {
+        Some(m) => Some(Inverter::Map(m)),
+        None => b.map(Inverter::Law),
+    };
     // Healthy tissue the tumor test let through (a thin fat layer reaches f_thres before
     // d_thres) is told by the first half force, then left out of the second.
-    let (flags, healthy_depth_m) = match half_force(&|_| true).1 {
-        Some(b) => healthy(palpations, &skin, b, sec),
+    let (flags, healthy_depth_m) = match inverter(half_force(&|_| true).1) {
+        Some(inv) => healthy(palpations, &skin, inv, sec),
         None => (vec![false; palpations.len()], None),
     };
     let (fits_used, half_force_n) = half_force(&|i| !flags[i]);
+    let inverter = inverter(half_force_n);
     let hits: Vec<(&Hit, bool)> = palpations
         .iter()
         .zip(flags)
@@ -561,25 +675,40 @@ pub fn locate(palpations: &[Hit], grid: &Grid, sec: &LocationSection) -> Locatio
         healthy: hits.iter().filter(|h| h.1).count(),
         ..Default::default()
     };
+    if sec.record_curves {
+        record.probes = palpations
+            .iter()
+            .map(|h| ProbeCurve {
+                palpation: h.palpation,
+                hit: h.hit,
+                curve: h
+                    .curve
+                    .iter()
+                    .map(|&(s, f)| [s + sec.tip_radius_m, f])
+                    .collect(),
+            })
+            .collect();
+    }
     let mut points = Vec::new();
+    let mut sigmas = Vec::new();
     let mut residual_sum = 0.0;
-    if let Some(b) = half_force_n {
+    if let Some(inv) = inverter {
         for ((h, _), r) in hits.iter().zip(&mut record.hits) {
             r.peak = h
                 .peak
-                .and_then(|c| seen(&skin, b, sec, &c).ok())
+                .and_then(|c| seen(&skin, inv, sec, &c).ok())
                 .map(|s| s.1);
         }
     }
     for ((h, healthy), r) in hits.iter().zip(&mut record.hits) {
         record.contacts += h.contacts.len();
-        let Some(b) = half_force_n else {
+        let Some(inv) = inverter else {
             record.unfitted += h.contacts.len();
             continue;
         };
         let mut trace = Vec::with_capacity(h.contacts.len());
         for c in &h.contacts {
-            match seen(&skin, b, sec, c) {
+            match seen(&skin, inv, sec, c) {
                 Ok(s) => trace.push(s),
                 Err(Skip::LowForce) => record.low_force += 1,
                 Err(Skip::OffSkin) => record.off_skin += 1,
@@ -598,7 +727,9 @@ pub fn locate(palpations: &[Hit], grid: &Grid, sec: &LocationSection) -> Locatio
                 record.past_rim += 1;
             } else {
                 residual_sum += peak.residual_m;
+                record.extrapolated += usize::from(peak.extrapolated);
                 points.push(Vec3::from(point));
+                sigmas.push(peak.sigma_m);
             }
         }
     }
@@ -606,7 +737,135 @@ pub fn locate(palpations: &[Hit], grid: &Grid, sec: &LocationSection) -> Locatio
     if record.located > 0 {
         record.mean_residual_m = residual_sum / record.located as f64;
     }
-    Location { points, record }
+    (record.quality, record.quality_reason) = match map {
+        None => (
+            Quality::Uncalibrated,
+            "the law locator inverts the densifying-layer law and cannot tell whether this tissue follows it; calibrate a map (`seebelow calibrate-tissue`, three or more depths) and set `[location] method = \"map\"`".into(),
+        ),
+        Some(m) => {
+            // Every palpation's loading curve inverted at each of its forces.
+            let drifts: Vec<f64> = palpations
+                .iter()
+                .filter_map(|h| {
+                    let samples: Vec<(f64, f64)> = h
+                        .curve
+                        .iter()
+                        .map(|&(s, f)| (s + sec.tip_radius_m, f))
+                        .collect();
+                    m.drift(&samples)
+                })
+                .collect();
+            record.drift_curves = drifts.len();
+            record.median_drift_m = seebelow_sdk::stats::median(drifts.iter().map(|d| d.abs()));
+            let share = match record.located {
+                0 => 0.0,
+                n => record.extrapolated as f64 / n as f64,
+            };
+            let quality = m.quality(&drifts, share);
+            let reason = match (quality, record.median_drift_m) {
+                (Quality::Uncalibrated, None) => {
+                    "no loading curve spans four of the map's forces: nothing tells whether this is the calibrated tissue".to_string()
+                }
+                (Quality::Uncalibrated, Some(d)) => format!(
+                    "not calibrated for this tissue: the columns inverted along the trial's loading curves drift by {:.2} mm (median over {} curves) against the calibrated tissue's {:.2} mm (tolerance {:.2} mm)",
+                    d * 1e3,
+                    drifts.len(),
+                    m.drift_m * 1e3,
+                    m.drift_tolerance_m() * 1e3
+                ),
+                (Quality::Extrapolated, _) => format!(
+                    "{} of {} located contacts lie outside the calibrated forces ({:.2}–{:.2} N) or depths ({:.1}–{:.1} mm)",
+                    record.extrapolated,
+                    record.located,
+                    m.forces_n[0],
+                    m.forces_n[m.forces_n.len() - 1],
+                    m.depths_m[0] * 1e3,
+                    m.depths_m[m.depths_m.len() - 1] * 1e3
+                ),
+                (Quality::Calibrated, d) => format!(
+                    "the trial's curves match the calibrated tissue (median drift {:.2} mm, tolerance {:.2} mm)",
+                    d.unwrap_or(0.0) * 1e3,
+                    m.drift_tolerance_m() * 1e3
+                ),
+            };
+            (quality, reason)
+        }
+    };
+    Location {
+        points,
+        sigmas,
+        record,
+    }
+}
+
+/// Where the located tumor is, from the located points (their uncertainties), the mesh
+/// reconstructed from them and the registered skin; `None` without a located point.
+pub fn located_tumor(
+    located: &Location,
+    mesh: &seebelow_sdk::Mesh,
+    grid: &Grid,
+) -> Option<seebelow_records::LocatedTumor> {
+    let pts: Vec<Vector3<f64>> = located.points.iter().map(|p| p.na()).collect();
+    if pts.is_empty() {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let centroid = pts.iter().sum::<Vector3<f64>>() / n;
+    let frame = grid.info.frame;
+    let to_plane = frame.orientation.na().inverse();
+    let normal = frame.orientation.na() * Vector3::z();
+    // The points' spread over √n, and their mean depth uncertainty along the normal (alike
+    // for all of them, so it does not average out).
+    let var = pts
+        .iter()
+        .map(|p| (p - centroid).component_mul(&(p - centroid)))
+        .sum::<Vector3<f64>>()
+        / (n - 1.0).max(1.0);
+    let depth_sigma = located.sigmas.iter().sum::<f64>() / located.sigmas.len().max(1) as f64;
+    let centroid_sigma: [f64; 3] =
+        std::array::from_fn(|i| (var[i] / n + (depth_sigma * normal[i]).powi(2)).sqrt());
+    let local: Vec<Vector3<f64>> = pts.iter().map(|p| to_plane * p).collect();
+    let extent: [f64; 3] = std::array::from_fn(|i| {
+        let (lo, hi) = local
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p[i]), hi.max(p[i]))
+            });
+        hi - lo
+    });
+    let skin = Skin::new(grid);
+    let top = pts
+        .iter()
+        .zip(located.sigmas.iter().chain(std::iter::repeat(&0.0)))
+        .filter_map(|(p, &s)| skin.at(p).map(|(surface, n)| ((surface - p).dot(&n), s)))
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    // The surface's area and its area-weighted centroid (the points' where it has no area).
+    let (area, moment) = mesh
+        .triangles
+        .iter()
+        .filter_map(|t| {
+            let v = |i: u32| mesh.vertices.get(i as usize).map(|v| v.na());
+            let (a, b, c) = (v(t[0])?, v(t[1])?, v(t[2])?);
+            let area = (b - a).cross(&(c - a)).norm() / 2.0;
+            Some((area, (a + b + c) * (area / 3.0)))
+        })
+        .fold((0.0, Vector3::zeros()), |(s, m), (a, c)| (s + a, m + c));
+    let centroid = match area > 0.0 {
+        true => moment / area,
+        false => centroid,
+    };
+    let r = &located.record;
+    Some(seebelow_records::LocatedTumor {
+        quality: r.quality.to_string(),
+        quality_reason: r.quality_reason.clone(),
+        points: pts.len(),
+        centroid_m: centroid.into(),
+        centroid_sigma_m: centroid_sigma,
+        extent_m: extent,
+        top_depth_m: top.map_or(f64::NAN, |t| t.0),
+        top_depth_sigma_m: top.map_or(f64::NAN, |t| t.1),
+        area_m2: area,
+    })
 }
 
 #[cfg(test)]
@@ -744,6 +1003,119 @@ mod tests {
             peak: Some(contact),
             curve: Vec::new(),
         }
+    }
+
+    /// A Hertz contact of the 2.5 mm tip on a bonded incompressible layer `h` thick
+    /// (Dimitriadis et al. 2002, 20 kPa) stiffening as it thins: force at indentation `d` —
+    /// neither the map's assumption nor the densifying law.
+    fn hertz(h: f64, d: f64) -> f64 {
+        let chi = (0.0025 * d).sqrt() / h;
+        let corr = 1.0 + 1.133 * chi + 1.283 * chi.powi(2) + 0.769 * chi.powi(3);
+        16.0 / 9.0 * 20e3 * 0.05 * d.powf(1.5) * corr / (1.0 - d / h).powi(2)
+    }
+
+    /// A palpation over a flat column `h` thick of tissue `law`, pressed to `f_max`: its
+    /// loading curve (travel from the skin, force) and its contact at the peak.
+    fn pressed(x: f64, h: f64, f_max: f64, law: &dyn Fn(f64, f64) -> f64) -> Hit {
+        let mut curve = Vec::new();
+        let mut d: f64 = 0.0;
+        while law(h, d) < f_max && d < h {
+            d += 2e-5;
+            curve.push((d - 0.0025, law(h, d)));
+        }
+        let mut hit = palpation(x, 0.01, h, 0.0, true);
+        let f = law(h, d);
+        let contact = Contact {
+            tip: Vec3::new(x, 0.01, -(d - 0.0025)),
+            force: Vec3::new(0.0, 0.0, f),
+        };
+        hit.contacts = vec![contact];
+        hit.peak = Some(contact);
+        hit.curve = curve;
+        hit
+    }
+
+    #[test]
+    fn the_map_locates_a_law_it_was_not_built_from_and_tells_another_tissue() {
+        let refs: Vec<seebelow_tissue::ReferenceCurve> = [0.006, 0.009, 0.013, 0.018, 0.029]
+            .iter()
+            .map(|&h| {
+                let hit = pressed(0.0, h, 6.0, &hertz);
+                seebelow_tissue::ReferenceCurve {
+                    depth_m: h,
+                    samples: hit.curve.iter().map(|&(s, f)| (s + 0.0025, f)).collect(),
+                }
+            })
+            .collect();
+        let cal = TissueMap::calibrate(&refs, &Default::default()).unwrap();
+        let sec = LocationSection {
+            method: LocateMethod::Map,
+            map: Some(cal.map.clone()),
+            ..Default::default()
+        };
+        sec.validate().unwrap();
+        let grid = Grid::flat(11, 11, 0.002, |_, _| true);
+        let columns = [0.008, 0.011, 0.015, 0.021];
+        // And a miss over healthy tissue, 29 mm deep (the deepest column is healthy tissue's).
+        let mut healthy = pressed(0.002, 0.029, 4.0, &hertz);
+        healthy.hit = false;
+        let hits: Vec<Hit> = columns
+            .iter()
+            .enumerate()
+            .map(|(i, &h)| pressed(0.004 + 0.004 * i as f64, h, 4.0, &hertz))
+            .chain([healthy])
+            .collect();
+        let loc = locate(&hits, &grid, &sec);
+        assert_eq!(loc.points.len(), 4, "{:?}", loc.record);
+        for ((p, s), h) in loc.points.iter().zip(&loc.sigmas).zip(columns) {
+            // The rigid surface lies `h` under the skin at z = 0.
+            assert!(
+                (p.z + h).abs() < 2.0 * cal.map.held_out_max_m + 2e-4,
+                "{h}: {p:?}"
+            );
+            assert!(*s >= cal.map.held_out_rms_m && *s < 0.003, "{s}");
+        }
+        assert_eq!(
+            loc.record.quality,
+            Quality::Calibrated,
+            "{}",
+            loc.record.quality_reason
+        );
+        // Another tissue (densifying layers, δ = 0.9·t·F/(1.2 + F)) under the same map.
+        let densifying = |h: f64, d: f64| {
+            let x = d / (0.9 * h);
+            if x < 1.0 {
+                1.2 * x / (1.0 - x)
+            } else {
+                f64::INFINITY
+            }
+        };
+        let other: Vec<Hit> = columns
+            .iter()
+            .enumerate()
+            .map(|(i, &h)| pressed(0.004 + 0.004 * i as f64, h, 4.0, &densifying))
+            .collect();
+        let loc = locate(&other, &grid, &sec);
+        assert_eq!(
+            loc.record.quality,
+            Quality::Uncalibrated,
+            "{:?}",
+            loc.record
+        );
+        assert!(
+            loc.record
+                .quality_reason
+                .contains("not calibrated for this tissue")
+        );
+        // The law never claims to know.
+        let law = locate(&hits, &grid, &LocationSection::default());
+        assert_eq!(law.record.quality, Quality::Uncalibrated);
+        // A map method without a map is a config error naming the key.
+        let none = LocationSection {
+            method: LocateMethod::Map,
+            ..Default::default()
+        };
+        assert_eq!(none.validate().unwrap_err().key, "map");
     }
 
     #[test]

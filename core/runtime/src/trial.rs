@@ -22,7 +22,7 @@ use crate::config::Experiment;
 use crate::control::{self, ControlLoop, PalpationReport, PalpationRequest};
 use crate::error::RuntimeError;
 use crate::experiment::{Progress, ProgressFn, TrialSummary};
-use crate::locate::{Hit, Location, locate};
+use crate::locate::{Hit, Location, locate, located_tumor};
 use crate::plugin::*;
 use crate::recorder::{Cloud, Record, Recorder, Surface};
 use crate::records::{self, Event, Status, TrialRecord};
@@ -84,6 +84,7 @@ fn summary_record(
             record.evaluation = s.evaluation.clone();
             record.evaluation_tip = s.evaluation_tip.clone();
             record.sampler_model = s.sampler_model.clone();
+            record.tumor = s.tumor.clone();
         }
         Err(e) => {
             record.status = match e {
@@ -189,7 +190,10 @@ impl Trial<'_> {
             self.estimate(&search.addr).await?;
             let located = self.locate(&hits, &grid).await?;
             let rec = ReconstructionActor(reconstructor).start();
-            let mesh = self.reconstruct(&rec, &located, &grid, false).await?;
+            let mesh = self
+                .reconstruct(&rec, &located.points, &grid, false)
+                .await?;
+            self.summary.tumor = located_tumor(&located, &mesh, &grid);
             if let Some(gt) = &ground_truth {
                 self.summary.evaluation = Some(self.evaluate(&mesh, gt, false).await?);
             }
@@ -494,8 +498,9 @@ impl Trial<'_> {
     }
 
     /// Locate: the hits' contacts moved down to the rigid surface under them (recorded).
-    async fn locate(&self, hits: &[Hit], grid: &Grid) -> Result<Vec<Vec3>, RuntimeError> {
-        let Location { points, record } = locate(hits, grid, &self.exp.location);
+    async fn locate(&self, hits: &[Hit], grid: &Grid) -> Result<Location, RuntimeError> {
+        let located = locate(hits, grid, &self.exp.location);
+        let record = &located.record;
         self.event(Event::Locate {
             contacts: record.contacts,
             located: record.located,
@@ -503,8 +508,9 @@ impl Trial<'_> {
             mean_residual_m: record.mean_residual_m,
         })
         .await?;
-        self.record(Record::Location(Box::new(record))).await?;
-        Ok(points)
+        self.record(Record::Location(Box::new(record.clone())))
+            .await?;
+        Ok(located)
     }
 
     /// Reconstruct: points become a tumor surface (points and mesh recorded): the located

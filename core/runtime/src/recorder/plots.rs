@@ -84,7 +84,11 @@ impl Sink for PlotSink {
         }
         let path = self.dir.join("trajectories.png");
         let recon = self.reconstruction.as_ref().filter(|m| !m.is_empty());
-        plot_waypoints(&path, &self.waypoints, self.ground_truth.as_ref(), recon)
-            .map_err(|e| output(&path, e))
+        let truth = self.ground_truth.as_ref().filter(|m| !m.is_empty());
+        // Healthy tissue with no tumor (a calibration reference): no trajectory to draw.
+        if self.waypoints.is_empty() && truth.is_none() && recon.is_none() {
+            return Ok(());
+        }
+        plot_waypoints(&path, &self.waypoints, truth, recon).map_err(|e| output(&path, e))
     }
 }
