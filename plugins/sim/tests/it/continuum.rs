@@ -654,52 +654,70 @@ fn fem_table_curve_is_reproduced_by_a_slow_press_of_the_simulated_robot() {
     println!("slow press vs table: worst relative error {worst:.4}");
 }
 
+/// Prints the default continuum bench's felt numbers: the elastic (instantaneous) curve at the
+/// apex, off-centre, on a crescent's top and in healthy tissue, and constant-speed presses
+/// through the viscoelastic state (`cargo test … felt_numbers -- --ignored --nocapture`).
 #[test]
 #[ignore]
-fn debug_profile() {
+fn felt_numbers() {
     let w = world(continuum_cfg(), 1);
     let p = w.phantom();
     let apex = p.tumor_top(0).unwrap();
-    for dx in [
-        0.0, 0.002, 0.004, 0.006, 0.008, 0.01, 0.012, 0.015, 0.02, 0.03, 0.045,
+    let press = |x: f64, y: f64, speed: f64| -> [f64; 3] {
+        let (s, _) = p.surface_at(x, y).unwrap();
+        let dt = 1e-3;
+        let v = Vector3::new(0.0, 0.0, -speed);
+        let mut c = p.contact(&Vector3::new(x, y, s.z + R), &v, 0.0);
+        let mut out = [f64::NAN; 3];
+        for k in 1..=(0.03 / speed / dt) as usize {
+            let d = speed * k as f64 * dt;
+            c = p.contact_step(&Vector3::new(x, y, s.z + R - d), &v, &c, dt);
+            for (i, f) in [2.0, 5.0, 10.0].iter().enumerate() {
+                if out[i].is_nan() && c.force.z >= *f {
+                    out[i] = d;
+                }
+            }
+        }
+        out
+    };
+    let mut cres = continuum_cfg();
+    cres.tumors = vec![TumorConfig {
+        shape: TumorShape::Crescent,
+        ..TumorConfig::default()
+    }];
+    let wc = world(cres, 1);
+    let top = wc.phantom().tumor_top(0).unwrap();
+    for (name, w, x, y) in [
+        ("apex", &w, apex.x, apex.y),
+        ("7 mm off", &w, apex.x + 0.007, apex.y),
+        ("9 mm off", &w, apex.x + 0.009, apex.y),
+        ("crescent top", &wc, top.x, top.y),
+        ("healthy", &w, apex.x + 0.045, apex.y),
     ] {
-        let x = apex.x - 0.5 + dx;
-        let [h, gx, gy] = p.effective_thickness(x, apex.y).unwrap();
-        let (s, _) = p.surface_at(apex.x + dx, apex.y).unwrap();
-        let pos = Vector3::new(apex.x + dx, apex.y, s.z + R - 0.006);
-        let c = p.contact(&pos, &Vector3::zeros(), 0.0);
-        let d5 = depth_for_force(&w, apex.x + dx, apex.y, 5.0, 0.03).unwrap_or(f64::NAN);
+        let el =
+            [2.0, 5.0, 10.0].map(|f| depth_for_force(w, x, y, f, 0.03).unwrap_or(f64::NAN) * 1e3);
+        let (s, _) = w.phantom().surface_at(x, y).unwrap();
+        let f12 = fz_at(w, Vector3::new(x, y, s.z + R - 0.012));
+        let f21 = fz_at(w, Vector3::new(x, y, s.z + R - 0.021));
+        let h = w.phantom().effective_thickness(x - 0.5, y).unwrap()[0];
         println!(
-            "dx {:.1} mm: h {:.2} mm grad {gx:.3} {gy:.3}; at 6 mm F_e {:.3} lat {:.3} {:.3}; 5 N at {:.2} mm",
-            dx * 1e3,
+            "{name}: h_eff {:.2} mm; elastic 2/5/10 N at {:.1}/{:.1}/{:.1} mm, {f12:.1} N at 12 mm, {f21:.1} N at 21 mm",
             h * 1e3,
-            c.elastic_force,
-            c.force.x,
-            c.force.y,
-            d5 * 1e3
+            el[0],
+            el[1],
+            el[2]
         );
-    }
-    for beta in [0.4, 0.6, 0.8, 1.0, 1.3] {
-        println!("beta {beta}");
-        let l = Law::Hertz(law([40e3, 15e3, 80e3], beta));
-        for h in [0.0155, 0.017, 0.029] {
-            let d: Vec<String> = [2.0, 5.0, 10.0]
-                .iter()
-                .map(|f| {
-                    let mut d = 0.0;
-                    while l.force(d, h).0 < *f && d < 0.03 {
-                        d += 1e-5;
-                    }
-                    format!("{:.2}", d * 1e3)
-                })
-                .collect();
-            println!("h {:.1} mm: {:?}", h * 1e3, d);
+        if name != "crescent top" {
+            for speed in [0.002, 0.01] {
+                let pr = press(x, y, speed);
+                println!(
+                    "   press at {:.0} mm/s: 2/5/10 N at {:.1}/{:.1}/{:.1} mm",
+                    speed * 1e3,
+                    pr[0] * 1e3,
+                    pr[1] * 1e3,
+                    pr[2] * 1e3
+                );
+            }
         }
     }
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("fem.csv");
-    write_table(&path, &[0.01, 0.029], &WorldConfig::default());
-    let mut c = table_cfg(&path);
-    c.tissue.table.clear();
-    let _ = c;
 }
