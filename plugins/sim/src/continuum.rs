@@ -63,6 +63,22 @@ pub fn stress_weight_integral(z: f64, a: f64) -> f64 {
     2.0 * a - a * a / (z + r) - a * a / r
 }
 
+/// Half-width of the rounded corner of the layer cuts (m), as the column's.
+const SOFT_CORNER: f64 = 0.25e-3;
+
+/// The C¹ ramp max(x, 0) with its corner rounded over ±[`SOFT_CORNER`].
+#[inline]
+fn soft_ramp(x: f64) -> f64 {
+    let e = SOFT_CORNER;
+    if x <= -e {
+        0.0
+    } else if x >= e {
+        x
+    } else {
+        (x + e) * (x + e) / (4.0 * e)
+    }
+}
+
 /// The continuum model's elastic law.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HertzLaw {
@@ -86,7 +102,11 @@ impl HertzLaw {
         if a.is_nan() || a <= 0.0 || total.is_nan() || total <= 0.0 {
             return self.moduli[0];
         }
-        let z = [0.0, ts.min(h), (ts + tf).min(h), h];
+        // The layer interfaces cut at h, min(b, h), with the corner rounded over ±0.25 mm (C¹,
+        // as the column's layer clamps): a sharp cut would make ∂E/∂h, and with it the lateral
+        // force, jump where h crosses an interface (the new sliver's modulus changes there).
+        let cut = |b: f64| h - soft_ramp(h - b);
+        let z = [0.0, cut(ts), cut(ts + tf), h];
         let mut inv = 0.0;
         for i in 0..3 {
             let wi = stress_weight_integral(z[i + 1], a) - stress_weight_integral(z[i], a);

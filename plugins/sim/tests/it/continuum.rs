@@ -721,3 +721,40 @@ fn felt_numbers() {
         }
     }
 }
+
+#[test]
+fn continuum_force_is_continuous_across_a_crescent_wall() {
+    let mut c = continuum_cfg();
+    c.tumors = vec![TumorConfig {
+        shape: TumorShape::Crescent,
+        ..TumorConfig::default()
+    }];
+    let w = world(c, 1);
+    let p = w.phantom();
+    let top = p.tumor_top(0).unwrap();
+    let sweep = |step: f64| {
+        let n = (0.04 / step) as usize;
+        let mut max_jump: f64 = 0.0;
+        let mut prev: Option<Vector3<f64>> = None;
+        for i in 0..=n {
+            let x = top.x - 0.02 + i as f64 * step;
+            let (s, _) = p.surface_at(x, top.y).unwrap();
+            let f = p
+                .contact(
+                    &Vector3::new(x, top.y, s.z + R - 0.009),
+                    &Vector3::zeros(),
+                    0.0,
+                )
+                .force;
+            assert!(f.iter().all(|v| v.is_finite()));
+            if let Some(q) = prev {
+                max_jump = max_jump.max((f - q).norm());
+            }
+            prev = Some(f);
+        }
+        max_jump
+    };
+    let (j1, j2) = (sweep(1e-4), sweep(5e-5));
+    assert!(j1 < 0.2, "force jumps by {j1} N over 0.1 mm");
+    assert!(j2 < 0.7 * j1, "jump {j2} N at 0.05 mm vs {j1} N at 0.1 mm");
+}
