@@ -758,3 +758,18 @@ fn continuum_force_is_continuous_across_a_crescent_wall() {
     assert!(j1 < 0.2, "force jumps by {j1} N over 0.1 mm");
     assert!(j2 < 0.7 * j1, "jump {j2} N at 0.05 mm vs {j1} N at 0.1 mm");
 }
+
+#[test]
+fn tissue_model_keys_parse_from_toml() {
+    let c: WorldConfig = toml::from_str(
+        "[tissue]\nmodel = \"fem-table\"\ntable = \"fem.csv\"\nrelax_fractions = [0.3]\nrelax_times_s = [1.0]\nfriction = 0.1\nfriction_speed_m_s = 0.002\nstiffening = 0.2\nfield_resolution = 0.001\n",
+    )
+    .unwrap();
+    assert_eq!(c.tissue.model, TissueModel::FemTable);
+    assert_eq!(c.tissue.table, "fem.csv");
+    assert_eq!(c.tissue.relax_fractions, vec![0.3]);
+    let c: WorldConfig = toml::from_str("[tissue]\nmodel = \"continuum\"\n").unwrap();
+    assert_eq!(c.tissue.model, TissueModel::Continuum);
+    assert_eq!(WorldConfig::default().tissue.model, TissueModel::Column);
+    assert!(toml::from_str::<WorldConfig>("[tissue]\nmodel = \"fem\"\n").is_err());
+}
