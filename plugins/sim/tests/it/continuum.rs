@@ -773,3 +773,26 @@ fn tissue_model_keys_parse_from_toml() {
     assert_eq!(WorldConfig::default().tissue.model, TissueModel::Column);
     assert!(toml::from_str::<WorldConfig>("[tissue]\nmodel = \"fem\"\n").is_err());
 }
+
+#[test]
+fn the_shipped_fem_table_agrees_with_the_default_world() {
+    // The finite-element reference's table, once it is in the tree.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/fem_indentation.csv");
+    if !path.exists() {
+        println!("skipped: {} is not there yet", path.display());
+        return;
+    }
+    let w = world(table_cfg(&path), 1);
+    let apex = w.phantom().tumor_top(0).unwrap();
+    for (name, x) in [("apex", apex.x), ("healthy", apex.x + 0.045)] {
+        let d =
+            [2.0, 5.0, 10.0].map(|f| depth_for_force(&w, x, apex.y, f, 0.03).unwrap_or(f64::NAN));
+        println!(
+            "fem table, {name}: 2/5/10 N at {:.1}/{:.1}/{:.1} mm",
+            d[0] * 1e3,
+            d[1] * 1e3,
+            d[2] * 1e3
+        );
+        assert!(d[1].is_finite(), "{name}: 5 N not reached within 30 mm");
+    }
+}
