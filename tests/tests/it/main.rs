@@ -9,6 +9,7 @@ mod control_safety;
 mod deoxys;
 mod devices;
 mod failures;
+mod fem;
 mod graph;
 mod hardware;
 mod hostile;
