@@ -191,7 +191,7 @@ pub struct TissueConfig {
     /// Continuum and fem-table: spacing of the precomputed effective-thickness field (m).
     pub field_resolution: f64,
     /// Fem-table: path of the force–indentation table (CSV); empty takes the table shipped
-    /// with the simulator.
+    /// with the simulator (`plugins/sim/data/fem_indentation.csv`, embedded at compile time).
     pub table: String,
 }
 

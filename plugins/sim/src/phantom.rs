@@ -928,18 +928,21 @@ impl Phantom {
         })
     }
 
-    /// Reads the fem-table model's table and checks that its tip and layers are the world's.
+    /// Reads the fem-table model's table (`table`, or the shipped one when empty) and checks
+    /// that its tip and layers are the world's.
     fn load_table(&self, cfg: &WorldConfig) -> PluginResult<ForceTable> {
-        let path = &cfg.tissue.table;
-        if path.is_empty() {
-            return Err(PluginError::config(
-                "tissue.table",
-                "the fem-table model needs `table`, the path of a force–indentation CSV (`cover_m,indentation_m,force_n`)",
-            ));
-        }
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            PluginError::config("tissue.table", format!("cannot read `{path}`: {e}"))
-        })?;
+        let path: &str = if cfg.tissue.table.is_empty() {
+            "the shipped plugins/sim/data/fem_indentation.csv"
+        } else {
+            &cfg.tissue.table
+        };
+        let text = if cfg.tissue.table.is_empty() {
+            SHIPPED_FEM_TABLE.to_string()
+        } else {
+            std::fs::read_to_string(path).map_err(|e| {
+                PluginError::config("tissue.table", format!("cannot read `{path}`: {e}"))
+            })?
+        };
         let table = ForceTable::parse(&text, "tissue.table")?;
         let t = &cfg.tissue;
         for (meta, key, ours) in [
@@ -1618,6 +1621,10 @@ impl Phantom {
         mesh
     }
 }
+
+/// The finite-element reference's force–indentation table (`tests/python/fem/indent.py`),
+/// the fem-table model's default.
+const SHIPPED_FEM_TABLE: &str = include_str!("../data/fem_indentation.csv");
 
 /// Spacing of the lattice that stands for an analytic crescent's or blob's top as a ray target
 /// (m).

@@ -578,9 +578,6 @@ fn fem_table_config_errors_name_their_keys() {
         let e = seebelow_plugin_sim::SimWorld::new(c, &Context::new(1, 0)).unwrap_err();
         format!("{} {}", e.key.unwrap_or_default(), e.message)
     };
-    let mut c = table_cfg(&path);
-    c.tissue.table.clear();
-    assert!(err(c).starts_with("tissue.table "));
     let c = table_cfg(&dir.path().join("missing.csv"));
     assert!(err(c).starts_with("tissue.table "));
     let mut c = table_cfg(&path);
@@ -775,24 +772,55 @@ fn tissue_model_keys_parse_from_toml() {
 }
 
 #[test]
-fn the_shipped_fem_table_agrees_with_the_default_world() {
-    // The finite-element reference's table, once it is in the tree.
+fn the_shipped_fem_table_is_the_default_and_agrees_with_the_default_world() {
+    let mut c = WorldConfig::default();
+    c.tissue.model = TissueModel::FemTable;
+    assert!(c.tissue.table.is_empty());
+    let w = world(c, 1);
+    let p = w.phantom();
+    // Its nodes, read independently from the file the build embedded.
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/fem_indentation.csv");
-    if !path.exists() {
-        println!("skipped: {} is not there yet", path.display());
-        return;
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut rows = 0;
+    for line in text.lines().filter(|l| !l.starts_with('#')).skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.trim().parse().unwrap()).collect();
+        let got = p.elastic_law(v[1], v[0]).unwrap().0;
+        assert!((got - v[2]).abs() < 1e-9 * (1.0 + v[2]), "{line}: {got}");
+        rows += 1;
     }
-    let w = world(table_cfg(&path), 1);
-    let apex = w.phantom().tumor_top(0).unwrap();
-    for (name, x) in [("apex", apex.x), ("healthy", apex.x + 0.045)] {
+    assert!(rows > 20, "{rows}");
+    // The continuum law against the finite-element reference at its nodes (printed).
+    let cont = Law::Hertz(law([40e3, 15e3, 80e3], 0.45));
+    let mut last = (0.0, 0.0, 0.0);
+    for line in text.lines().filter(|l| !l.starts_with('#')).skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.trim().parse().unwrap()).collect();
+        if v[0] != last.0 && last.0 > 0.0 {
+            println!(
+                "cover {:.0} mm, deepest node δ = {:.2} mm: fem {:.3} N, continuum {:.3} N",
+                last.0 * 1e3,
+                last.1 * 1e3,
+                last.2,
+                cont.force(last.1, last.0).0
+            );
+        }
+        last = (v[0], v[1], v[2]);
+    }
+    let apex = p.tumor_top(0).unwrap();
+    for (name, x) in [
+        ("apex", apex.x),
+        ("7 mm off-centre", apex.x + 0.007),
+        ("healthy", apex.x + 0.045),
+    ] {
         let d =
-            [2.0, 5.0, 10.0].map(|f| depth_for_force(&w, x, apex.y, f, 0.03).unwrap_or(f64::NAN));
+            [0.5, 2.0, 5.0].map(|f| depth_for_force(&w, x, apex.y, f, 0.03).unwrap_or(f64::NAN));
+        // (The first shipped table is coarse: its curves stop below 1 N, and past its deepest
+        // node the last slope continues, so 5 N may not be reached within the stroke.)
         println!(
-            "fem table, {name}: 2/5/10 N at {:.1}/{:.1}/{:.1} mm",
+            "fem table, {name}: 0.5/2/5 N at {:.1}/{:.1}/{:.1} mm",
             d[0] * 1e3,
             d[1] * 1e3,
             d[2] * 1e3
         );
-        assert!(d[1].is_finite(), "{name}: 5 N not reached within 30 mm");
+        assert!(d[0].is_finite(), "{name}: 0.5 N not reached within 30 mm");
     }
 }
