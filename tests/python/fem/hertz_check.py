@@ -28,7 +28,7 @@ STEPS = 8
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--h-min", type=float, default=0.08e-3, help="element size at the tip (m)")
+    ap.add_argument("--h-min", type=float, default=0.15e-3, help="element size at the tip (m)")
     ap.add_argument("--depth", type=float, default=30e-3, help="block thickness (m)")
     args = ap.parse_args(argv)
 
