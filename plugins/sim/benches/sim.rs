@@ -86,6 +86,15 @@ fn contact_evaluation(c: &mut Criterion) {
     }
 }
 
+/// The process's user + system CPU time (s), from `/proc/self/stat` (Linux; 100 Hz ticks).
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 /// Building the continuum world (its effective-thickness field) for one tumor of each kind.
 fn continuum_world_build(c: &mut Criterion) {
     use seebelow_plugin_sim::config::{TissueModel, TumorConfig, TumorShape};
@@ -124,6 +133,18 @@ fn continuum_world_build(c: &mut Criterion) {
         let mut cfg = WorldConfig::default();
         cfg.tissue.model = TissueModel::Continuum;
         cfg.tumors = vec![tumor];
+        // CPU time of one build (all threads; wall time on a shared machine says little).
+        if let Some(t0) = cpu_seconds() {
+            let wall = std::time::Instant::now();
+            std::hint::black_box(SimWorld::new(cfg.clone(), &Context::new(1, 0)).unwrap());
+            if let Some(t1) = cpu_seconds() {
+                eprintln!(
+                    "continuum_world_build/{name}: {:.2} s CPU, {:.2} s wall",
+                    t1 - t0,
+                    wall.elapsed().as_secs_f64()
+                );
+            }
+        }
         g.bench_function(name, |b| {
             b.iter(|| {
                 std::hint::black_box(SimWorld::new(cfg.clone(), &Context::new(1, 0)).unwrap())
