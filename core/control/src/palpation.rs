@@ -3,9 +3,12 @@
 //! * **approach**: lift along the target's normal if the tip is below the approach plane, then a
 //!   minimum-jerk move to `approach_height_m` above the cell along its normal while the tool
 //!   turns so that its axis is `−n`; it ends once the tip is there and aligned.
-//! * **descend**: the set point moves along `−n` at `descend_speed_m_s` until `f_z` reaches
-//!   `contact_force_n` (first contact, recorded), or gives up after `approach_height_m +
-//!   max_displacement_m` of travel without contact.
+//! * **descend**: the tip first rests `tare_s` at the approach height, where the sensor's
+//!   reading in free air is measured (its mean `b` and standard deviation `σ`: the noise of this
+//!   sensor now, drift included); then the set point moves along `−n` at `descend_speed_m_s`
+//!   until `f_z` reaches `b + max(contact_noise_sigmas·σ, contact_force_n)` (first contact,
+//!   recorded), or gives up after `approach_height_m + max_displacement_m` of travel without
+//!   contact.
 //! * **indent**: the set point moves on at `indent_speed_m_s`; it stops at `f_z ≥ f_thres` or
 //!   `d_z ≥ max_displacement_m` (or when the tip stalls). The cell is a hit when
 //!   `f_z > f_thres` and `d_z < d_thres`; `k = f_z / d_z` at the stop.
@@ -47,8 +50,15 @@ pub struct ProbeConfig {
     pub indent_speed_m_s: f64,
     /// Peak speed of the retract move (m/s).
     pub retract_speed_m_s: f64,
-    /// Force along the tool axis that marks first contact (N).
+    /// Smallest rise of the force along the tool axis over its free-air level that marks
+    /// first contact (N): the floor under `contact_noise_sigmas`·σ, for a noiseless sensor.
     pub contact_force_n: f64,
+    /// First contact is a rise of `contact_noise_sigmas` standard deviations of the free-air
+    /// reading measured before the descent (dimensionless, ≥ 3).
+    pub contact_noise_sigmas: f64,
+    /// Time at rest at the approach height over which the free-air reading is measured before
+    /// each descent (s).
+    pub tare_s: f64,
     /// Force threshold f_thres (N).
     pub force_threshold_n: f64,
     /// Displacement threshold d_thres (m): hits stop before it.
@@ -73,7 +83,9 @@ impl Default for ProbeConfig {
             descend_speed_m_s: 0.01,
             indent_speed_m_s: 0.01,
             retract_speed_m_s: 0.05,
-            contact_force_n: 0.1,
+            contact_force_n: 0.05,
+            contact_noise_sigmas: 6.0,
+            tare_s: 0.1,
             force_threshold_n: 5.0,
             depth_threshold_m: DEFAULT_DEPTH_THRESHOLD_M,
             max_displacement_m: 0.021,
@@ -97,6 +109,19 @@ impl ProbeConfig {
         check_pos("probe.indent_speed_m_s", self.indent_speed_m_s)?;
         check_pos("probe.retract_speed_m_s", self.retract_speed_m_s)?;
         check_pos("probe.contact_force_n", self.contact_force_n)?;
+        let sigmas = self.contact_noise_sigmas;
+        check_in(
+            "probe.contact_noise_sigmas",
+            sigmas,
+            (3.0..=100.0).contains(&sigmas),
+            "[3, 100]",
+        )?;
+        check_in(
+            "probe.tare_s",
+            self.tare_s,
+            (0.005..=10.0).contains(&self.tare_s),
+            "[0.005, 10] s",
+        )?;
         check_pos("probe.force_threshold_n", self.force_threshold_n)?;
         check_pos("probe.depth_threshold_m", self.depth_threshold_m)?;
         check_pos("probe.max_displacement_m", self.max_displacement_m)?;
@@ -423,6 +448,66 @@ pub struct Palpation {
     off_tumor: u32,
     begun: u64,
     wall: Wall,
+    /// The free-air reading at rest before the descent.
+    tare: Tare,
+    /// Its mean and standard deviation (N), once measured.
+    free_air: Option<(f64, f64)>,
+}
+
+/// The free-air reading before a descent: its recent level and its noise, robust to a slow
+/// trend (drift, a tool still settling), to a sensor that holds samples between updates and to
+/// rare spikes.
+#[derive(Clone, Debug, Default)]
+struct Tare {
+    /// The last reading.
+    last: Option<f64>,
+    /// Exponential average of the readings (N).
+    level: Option<f64>,
+    /// |first difference| of every changed reading (N), sized at `begin` so that a tick never
+    /// allocates.
+    diffs: Vec<f64>,
+}
+
+impl Tare {
+    /// A tare with room for `ticks` readings.
+    fn with_capacity(ticks: usize) -> Self {
+        Self {
+            diffs: Vec::with_capacity(ticks),
+            ..Self::default()
+        }
+    }
+
+    /// Feeds one valid reading `f` (N); `weight` is the tick's share of the tare window: the
+    /// level averages over the last quarter of it.
+    fn add(&mut self, f: f64, weight: f64) {
+        if !f.is_finite() {
+            return;
+        }
+        if let Some(prev) = self.last
+            && f != prev
+            && self.diffs.len() < self.diffs.capacity()
+        {
+            self.diffs.push((f - prev).abs());
+        }
+        self.last = Some(f);
+        let a = (4.0 * weight).clamp(1e-6, 1.0);
+        self.level = Some(self.level.map_or(f, |l| l + a * (f - l)));
+    }
+
+    /// The level and the noise's standard deviation (N): white noise of deviation σ has
+    /// first differences of deviation √2·σ, whose median absolute value is 0.6745·√2·σ; a trend
+    /// barely moves them, a spike moves two of them.
+    fn level(&mut self) -> (f64, f64) {
+        let n = self.diffs.len();
+        let sigma = match n {
+            0 => 0.0,
+            _ => {
+                let (_, m, _) = self.diffs.select_nth_unstable_by(n / 2, f64::total_cmp);
+                *m / (0.6745 * std::f64::consts::SQRT_2)
+            }
+        };
+        (self.level.unwrap_or(0.0), sigma)
+    }
 }
 
 /// What a trace has felt of the tumor's wall: the steepest felt slope so far, the last
@@ -485,6 +570,8 @@ impl Palpation {
             off_tumor: 0,
             begun: 0,
             wall: Wall::default(),
+            tare: Tare::default(),
+            free_air: None,
         })
     }
 
@@ -517,6 +604,12 @@ impl Palpation {
     /// Why contour following ended, if it ran.
     pub fn contour_end(&self) -> Option<ContourEnd> {
         self.contour_end
+    }
+
+    /// The free-air reading measured before this palpation's descent: its mean and standard
+    /// deviation along the tool axis (N), once measured.
+    pub fn free_air(&self) -> Option<(f64, f64)> {
+        self.free_air
     }
 
     /// Waypoints emitted in this palpation.
@@ -582,6 +675,9 @@ impl Palpation {
         self.fit = None;
         self.off_tumor = 0;
         self.wall = Wall::default();
+        // Room for every reading of the tare window (with a margin): no tick allocates.
+        self.tare = Tare::with_capacity((2.0 * self.probe.tare_s / input.dt).ceil() as usize + 8);
+        self.free_air = None;
         self.set_point = p;
         self.phase = Phase::Approach;
         Ok(())
@@ -609,9 +705,27 @@ impl Palpation {
                 }
                 Law::Pd { p_d, v_d }
             }
+            Phase::Descend if t - self.t_phase < self.probe.tare_s => {
+                // At rest in free air: the sensor's level and noise, now.
+                if input.force.valid != 0 {
+                    self.tare.add(f_z, input.dt / self.probe.tare_s);
+                }
+                self.set_point = self.above;
+                Law::Pd {
+                    p_d: self.above,
+                    v_d: Vector3::zeros(),
+                }
+            }
             Phase::Descend => {
                 let axis = -self.normal;
-                let s = self.probe.descend_speed_m_s * (t - self.t_phase);
+                if self.free_air.is_none() {
+                    let level = self.tare.level();
+                    self.free_air = Some(level);
+                    let margin =
+                        (self.probe.contact_noise_sigmas * level.1).max(self.probe.contact_force_n);
+                    self.ind.contact_force = level.0 + margin;
+                }
+                let s = self.probe.descend_speed_m_s * (t - self.t_phase - self.probe.tare_s);
                 self.set_point = self.above + axis * s;
                 let v_d = axis * self.probe.descend_speed_m_s;
                 self.ind.update(&p, f_z);
@@ -1175,6 +1289,142 @@ mod tests {
         r.feel_wall(&reaction(0.9), 0.3, &cfg);
         assert!(r.start_rim(0.4, &cfg));
         assert_eq!(r.wall.rim_since, Some(0.4));
+    }
+
+    /// Drives one palpation's approach and descent over a spring surface at z = 0 (300 N/m
+    /// under it) with an ideal robot (the tip is where the set point was) and a sensor reading
+    /// `bias + drift·t + N(0, σ²)`; the tip's height at first contact, `None` without one.
+    fn first_contact(
+        probe: ProbeConfig,
+        bias: f64,
+        drift: f64,
+        sigma: f64,
+        seed: u64,
+    ) -> Option<f64> {
+        let mut palp = Palpation::new(probe, None).unwrap();
+        let cell = GridCell {
+            u: 0,
+            v: 0,
+            point: Vec3::ZERO,
+            normal: Vec3::Z,
+            valid: 1,
+        };
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut gauss = || {
+            let (u1, u2) = (uniform().max(1e-300), uniform());
+            (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+        };
+        let mut input = ControlInput {
+            t: 0.0,
+            dt: 1e-3,
+            ..Default::default()
+        };
+        input.robot.pose.position = Vec3::new(0.0, 0.0, 0.03);
+        input.robot.pose.orientation =
+            UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0).into();
+        palp.begin(&cell, &input).unwrap();
+        for _ in 0..20_000 {
+            let z = input.robot.pose.position.z;
+            let f_z = 300.0 * (-z).max(0.0) + bias + drift * input.t + sigma * gauss();
+            input.force.force = Vec3::new(0.0, 0.0, -f_z);
+            input.force.valid = 1;
+            let step = palp.step(&input);
+            if let Some(c) = palp.ind.contact {
+                return Some(c.z);
+            }
+            if palp.phase() == Phase::Done {
+                return None;
+            }
+            input.t += input.dt;
+            input.robot.t = input.t;
+            input.robot.pose.position = step.command.target.position;
+            input.robot.pose.orientation = step.command.target.orientation;
+        }
+        None
+    }
+
+    #[test]
+    fn the_tare_measures_noise_through_a_trend_and_held_samples() {
+        // σ = 0.03 N white noise (a fixed pseudo-random sequence) on a ramp of 0.5 N/s, sampled
+        // at half the loop's rate and held between samples, 400 ticks.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut gauss = || {
+            let mut u = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let (a, b) = (u().max(1e-300), u());
+            (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+        };
+        let mut tare = Tare::with_capacity(400);
+        let mut held = 0.0;
+        for i in 0..400 {
+            if i % 2 == 0 {
+                held = 0.3 + 0.5 * (i as f64 * 1e-3) + 0.03 * gauss();
+            }
+            // Two spikes (a glitch of 1.3 N) do not count as noise.
+            let spike = if i == 51 || i == 121 { 1.3 } else { 0.0 };
+            tare.add(held + spike, 1.0 / 400.0);
+        }
+        let (level, sigma) = tare.level();
+        assert!((sigma - 0.03).abs() < 0.008, "{sigma}");
+        // The level is recent: the ramp's end (0.3 + 0.2 N) less the average's lag of a quarter
+        // window (0.5 N/s · 0.1 s), not the ramp's mean (0.4 N).
+        assert!((level - 0.45).abs() < 0.015, "{level}");
+        // A plain standard deviation would have taken the ramp for noise.
+        let mut quiet = Tare::default();
+        assert_eq!(quiet.level(), (0.0, 0.0));
+    }
+
+    #[test]
+    fn first_contact_rises_over_the_sensors_own_noise_and_level_measured_at_rest() {
+        let probe = ProbeConfig::default();
+        // A noisy sensor (0.03 N) whose free-air level is 0.4 N off and drifts: 20 descents,
+        // none touches in free air, each within a millimetre of the surface (6σ = 0.18 N
+        // over 300 N/m is 0.6 mm, plus the drift over the descent).
+        for seed in 0..20 {
+            let z = first_contact(probe.clone(), 0.4, 0.03, 0.03, seed).expect("a contact");
+            assert!(z <= 0.0 && z > -1e-3, "seed {seed}: contact at {z} m");
+        }
+        // A quiet sensor: the floor, 0.05 N, i.e. 0.17 mm in.
+        let z = first_contact(probe.clone(), 0.0, 0.0, 0.0, 1).unwrap();
+        assert!((z + 0.05 / 300.0).abs() < 2e-5, "{z}");
+        // A fixed 0.1 N threshold (no tare) fires in free air on that offset sensor.
+        let mut palp = Palpation::new(probe, None).unwrap();
+        palp.ind.contact_force = 0.1;
+        assert!(palp.ind.update(&Vector3::new(0.0, 0.0, 0.02), 0.4) == 0.0);
+        assert!(
+            palp.ind.contact.is_some(),
+            "the old rule: contact 20 mm above the skin"
+        );
+        // Out-of-range keys are refused by name.
+        for (bad, key) in [
+            (
+                ProbeConfig {
+                    contact_noise_sigmas: 1.0,
+                    ..Default::default()
+                },
+                "contact_noise_sigmas",
+            ),
+            (
+                ProbeConfig {
+                    tare_s: 0.0,
+                    ..Default::default()
+                },
+                "tare_s",
+            ),
+        ] {
+            let err = bad.validate().unwrap_err().to_string();
+            assert!(err.contains(key), "{err}");
+        }
     }
 
     #[test]

@@ -478,33 +478,52 @@ fn load_chain(path: &Path, sources: &mut SourceMap, depth: usize) -> Result<Tabl
     if let Ok(spanned) = toml::de::DeTable::parse(&text) {
         collect_spans(path, &text, "", spanned.get_ref(), &mut own);
     }
-    let base = match table.remove("extends") {
-        None => None,
-        Some(Value::String(rel)) => {
-            let base_path = path.parent().unwrap_or(Path::new(".")).join(&rel);
-            if !base_path.exists() {
-                return Err(ConfigError::Invalid {
-                    location: own
-                        .get("extends")
-                        .cloned()
-                        .unwrap_or_else(|| Location::file(path)),
-                    key: "extends".into(),
-                    message: format!("extended file `{}` does not exist", base_path.display()),
-                });
-            }
-            Some(load_chain(&base_path, sources, depth + 1)?)
-        }
+    let location = own
+        .get("extends")
+        .cloned()
+        .unwrap_or_else(|| Location::file(path));
+    let invalid = |message: String| ConfigError::Invalid {
+        location: location.clone(),
+        key: "extends".into(),
+        message,
+    };
+    // One base file, or several merged in order (each overriding the ones before it).
+    let rels: Vec<String> = match table.remove("extends") {
+        None => Vec::new(),
+        Some(Value::String(rel)) => vec![rel],
+        Some(Value::Array(items)) => items
+            .into_iter()
+            .map(|v| match v {
+                Value::String(rel) => Ok(rel),
+                _ => Err(invalid(
+                    "`extends` must be a path string or an array of path strings".into(),
+                )),
+            })
+            .collect::<Result<_, _>>()?,
         Some(_) => {
-            return Err(ConfigError::Invalid {
-                location: own
-                    .get("extends")
-                    .cloned()
-                    .unwrap_or_else(|| Location::file(path)),
-                key: "extends".into(),
-                message: "`extends` must be a path string".into(),
-            });
+            return Err(invalid(
+                "`extends` must be a path string or an array of path strings".into(),
+            ));
         }
     };
+    let mut base: Option<Table> = None;
+    for rel in rels {
+        let base_path = path.parent().unwrap_or(Path::new(".")).join(&rel);
+        if !base_path.exists() {
+            return Err(invalid(format!(
+                "extended file `{}` does not exist",
+                base_path.display()
+            )));
+        }
+        let next = load_chain(&base_path, sources, depth + 1)?;
+        base = Some(match base {
+            Some(mut b) => {
+                merge_experiment(&mut b, next);
+                b
+            }
+            None => next,
+        });
+    }
     sources.files.push(path.to_path_buf());
     sources.keys.extend(own);
     Ok(match base {
@@ -660,6 +679,50 @@ plugin = "t"
 [reconstructor]
 plugin = "c"
 "#;
+
+    #[test]
+    fn extends_several_files_merges_them_in_order() {
+        let dir = tempfile::tempdir().unwrap();
+        write(
+            dir.path(),
+            "base.toml",
+            &format!("[experiment]\nname = \"b\"\npalpations = 5\nseed = 3\n{ROLES}"),
+        );
+        write(
+            dir.path(),
+            "calibration.toml",
+            "[experiment]\npalpations = 9\n[location]\nmin_force_n = 1.5\n",
+        );
+        let child = write(
+            dir.path(),
+            "child.toml",
+            "extends = [\"base.toml\", \"calibration.toml\"]\n[experiment]\nname = \"c\"\n",
+        );
+        let e = Experiment::load(&child, &[]).unwrap();
+        assert_eq!(e.experiment.name, "c");
+        assert_eq!(
+            e.experiment.palpations, 9,
+            "the later base overrides the earlier"
+        );
+        assert_eq!(e.experiment.seed, 3, "the earlier base's own keys survive");
+        assert_eq!(e.location.min_force_n, 1.5);
+        let bad = write(dir.path(), "bad.toml", "extends = [\"base.toml\", 3]\n");
+        let err = Experiment::load(&bad, &[]).unwrap_err().to_string();
+        assert!(
+            err.contains("array of path strings") && err.contains("bad.toml"),
+            "{err}"
+        );
+        let missing = write(
+            dir.path(),
+            "missing.toml",
+            "extends = [\"base.toml\", \"no.toml\"]\n",
+        );
+        let err = Experiment::load(&missing, &[]).unwrap_err().to_string();
+        assert!(
+            err.contains("no.toml") && err.contains("does not exist"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn extends_and_set_override_in_order() {

@@ -248,7 +248,14 @@ impl ControlLoop {
         let mut ticks = 0;
         let mut max_force: f64 = 0.0;
         let backed = |p: &nalgebra::Vector3<f64>| -(p - start).dot(&axis);
-        while backed(&input.robot.pose.position.na()) < distance * 0.95 && input.t < end {
+        // The last target, kept inside the workspace (`retract_command_by`).
+        let goal = self
+            .safety
+            .retract_command_by(&from, distance)
+            .target
+            .position
+            .na();
+        while (input.robot.pose.position.na() - goal).norm() > 0.05 * distance && input.t < end {
             let s = (speed * (input.t - t0 + self.clock.dt())).min(distance);
             let cmd = self.safety.retract_command_by(&from, s);
             input = self

@@ -40,6 +40,8 @@ pub const CONTACT_FORCE_N: f64 = 1.0;
 pub const PRESS_SPEED_M_S: f64 = 0.02;
 /// Damping of the braking force applied above the speed limit (N·s/m).
 pub const BRAKE_DAMPING: f64 = 200.0;
+/// How far inside the workspace a retract's target is kept (m).
+pub const RETRACT_INSET_M: f64 = 0.002;
 /// Default wall-clock budget of one strategy tick (s), `[safety] watchdog_s`.
 pub const DEFAULT_WATCHDOG_S: f64 = 0.25;
 
@@ -82,6 +84,22 @@ impl Workspace {
             p.y.max(self.min.y).min(self.max.y),
             p.z.max(self.min.z).min(self.max.z),
         )
+    }
+    /// The box shrunk by `inset` (m) on every side, never past its centre.
+    pub fn inset(&self, inset: f64) -> Self {
+        let shrink = |lo: f64, hi: f64| {
+            let d = inset.max(0.0).min(0.5 * (hi - lo).max(0.0));
+            (lo + d, hi - d)
+        };
+        let (x, y, z) = (
+            shrink(self.min.x, self.max.x),
+            shrink(self.min.y, self.max.y),
+            shrink(self.min.z, self.max.z),
+        );
+        Self {
+            min: Vec3::new(x.0, y.0, z.0),
+            max: Vec3::new(x.1, y.1, z.1),
+        }
     }
     /// The box around the grid's valid cells, grown by `margin` (m) and by `above` upward.
     pub fn around_grid(grid: &GridView<'_>, margin: f64, above: f64) -> Option<Self> {
@@ -488,13 +506,19 @@ impl SafetyStage {
         self.retract_command_by(from, self.cfg.retract_distance_m)
     }
 
-    /// The command that backs the tip off along the tool axis from `from` by `distance` (m).
+    /// The command that backs the tip off along the tool axis from `from` by `distance` (m),
+    /// its target kept [`RETRACT_INSET_M`] inside the workspace: whatever a trace did, the
+    /// retract ends where the next palpation may start.
     pub fn retract_command_by(&self, from: &Pose, distance: f64) -> RobotCommand {
         let axis = from.z_axis();
         let p = from.position;
         let d = distance;
+        let mut target = Vec3::new(p.x - axis.x * d, p.y - axis.y * d, p.z - axis.z * d);
+        if let Some(ws) = &self.workspace {
+            target = ws.inset(RETRACT_INSET_M).clamp(&target);
+        }
         RobotCommand::pose(Pose {
-            position: Vec3::new(p.x - axis.x * d, p.y - axis.y * d, p.z - axis.z * d),
+            position: target,
             orientation: from.orientation,
         })
     }
@@ -609,6 +633,38 @@ mod tests {
         i.robot.twist.linear = Vec3::new(0.01, 0.0, 0.0);
         assert_eq!(s.filter(&back, &i), Verdict::Retract);
         assert_eq!(s.events.len(), 2);
+    }
+
+    #[test]
+    fn a_retract_ends_inside_the_workspace_whatever_the_trace_did() {
+        let s = stage();
+        let ws = s.workspace().unwrap();
+        // A tip pressed past the workspace's side and below it, the tool tilted 0.5 rad: the
+        // tool axis alone would back it off outside.
+        let tilted =
+            nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI - 0.5, 0.0, 0.0);
+        for p in [
+            Vec3::new(ws.max.x + 0.004, 0.0, ws.min.z - 0.001),
+            Vec3::new(0.0, ws.min.y - 0.01, 0.0),
+            Vec3::new(ws.max.x, ws.max.y, ws.max.z),
+        ] {
+            let from = Pose {
+                position: p,
+                orientation: tilted.into(),
+            };
+            let target = s.retract_command(&from).target.position;
+            assert!(
+                ws.inset(RETRACT_INSET_M - 1e-12).contains(&target),
+                "{p:?} → {target:?}"
+            );
+        }
+        // Inside and far from the walls, it is the plain back-off along the tool axis.
+        let from = Pose {
+            position: Vec3::ZERO,
+            orientation: Quat::IDENTITY,
+        };
+        let target = s.retract_command_by(&from, 0.01).target.position;
+        assert!((target.na() - nalgebra::Vector3::new(0.0, 0.0, -0.01)).norm() < 1e-15);
     }
 
     #[test]
