@@ -270,6 +270,34 @@ pub struct TissueCalibration {
     pub map: Option<seebelow_tissue::MapCalibration>,
     /// Why the densifying-layer law's constants could not be measured, when the map was.
     pub law_error: Option<String>,
+    /// The median displacement d_z (since first contact) at which the strategy stopped on the
+    /// deepest reference, healthy tissue (m), and over how many probes.
+    pub healthy_displacement_m: Option<(f64, usize)>,
+}
+
+/// The tumor test's d_thres is this fraction of healthy tissue's displacement to f_thres
+/// (or to the stroke's end): a cell is a hit when it reaches f_thres in a tenth less travel
+/// than healthy tissue. On the column simulator's defaults it gives the 15 mm the paper's
+/// bench was tuned to (0.9 × 16.7 mm).
+pub const HEALTHY_DISPLACEMENT_FRACTION: f64 = 0.9;
+
+impl TissueCalibration {
+    /// d_thres from the healthy reference (m), when there was one.
+    pub fn depth_threshold_m(&self) -> Option<f64> {
+        self.healthy_displacement_m
+            .map(|(d, _)| HEALTHY_DISPLACEMENT_FRACTION * d)
+    }
+
+    /// The `[strategy.probe]` lines for d_thres.
+    fn threshold_snippet(&self) -> String {
+        match (self.depth_threshold_m(), self.healthy_displacement_m) {
+            (Some(t), Some((d, n))) => format!(
+                "# d_thres: {HEALTHY_DISPLACEMENT_FRACTION} × the median displacement at which healthy tissue (the deepest reference, {n} probes) stopped, {:.2} mm.\n[strategy.probe]\ndepth_threshold_m = {t:.5}\n",
+                d * 1e3
+            ),
+            _ => String::new(),
+        }
+    }
 }
 
 impl TissueCalibration {
@@ -315,6 +343,7 @@ impl TissueCalibration {
         }
         let table = toml::to_string(&Wrap { map: m }).unwrap_or_default();
         out += &table.replace("[map]", "[location.map]");
+        out += &self.threshold_snippet();
         out
     }
 
@@ -355,6 +384,7 @@ impl TissueCalibration {
                 )
             }
         }
+        out += &self.threshold_snippet();
         out
     }
 }
@@ -383,6 +413,11 @@ pub fn calibrate_tissue(
     }
     let mut probes = Vec::new();
     let mut curves = Vec::new();
+    let deepest = references
+        .iter()
+        .map(|r| r.inclusion_depth_m)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let mut healthy = Vec::new();
     let (mut palpations, mut half_force_n, mut min_force) = (0, None, f64::INFINITY);
     for (i, r) in references.iter().enumerate() {
         let depth = r.inclusion_depth_m;
@@ -407,6 +442,16 @@ pub fn calibrate_tissue(
                 crate::records::read_json(&t.dir.join("location.json"))
                     .map_err(|e| err(e.to_string()))?;
             half_force_n = half_force_n.or(record.half_force_n);
+            if depth == deepest && references.len() > 1 {
+                let rows: Vec<seebelow_records::PalpationRow> =
+                    crate::records::read_csv(&t.dir.join("palpations.csv"))
+                        .map_err(|e| err(e.to_string()))?;
+                healthy.extend(
+                    rows.iter()
+                        .filter(|r| r.aborted == 0 && r.max_force_n > 0.0)
+                        .map(|r| r.displacement_m),
+                );
+            }
             curves.extend(
                 record
                     .probes
@@ -443,6 +488,8 @@ pub fn calibrate_tissue(
             .map_err(|e| err(format!("calibrate-tissue: {e}")))?,
         ),
     };
+    let healthy_displacement_m =
+        seebelow_tissue::law::median(healthy.iter().copied()).map(|d| (d, healthy.len()));
     match law_constants(&probes, &depths_m, &distinct, min_force) {
         Ok((compressible_fraction, range, n, layers)) => Ok(TissueCalibration {
             compressible_fraction,
@@ -454,6 +501,7 @@ pub fn calibrate_tissue(
             half_force_n,
             map,
             law_error: None,
+            healthy_displacement_m,
         }),
         Err(e) if map.is_some() => Ok(TissueCalibration {
             compressible_fraction: f64::NAN,
@@ -465,6 +513,7 @@ pub fn calibrate_tissue(
             half_force_n,
             map,
             law_error: Some(e.to_string()),
+            healthy_displacement_m,
         }),
         Err(e) => Err(e),
     }

@@ -225,13 +225,18 @@ impl Hit {
             .max_by(|a, b| a.1.1.total_cmp(&b.1.1))
             .map(|(i, _)| i);
         // The last sample under the floor stays in (the fit leaves it out): a curve resampled
-        // at the floor's force is then bracketed.
+        // at the floor's force is then bracketed. A lost sample (a sensor dropout, NaN) is
+        // left out, not taken for the curve's start.
         let rise: Vec<(f64, f64)> = peak.map_or_else(Vec::new, |peak| {
             let start = curve[..peak]
                 .iter()
-                .rposition(|p| p.1.is_nan() || p.1 < sec.fit_min_force_n)
-                .map_or(0, |i| i + usize::from(curve[i].1.is_nan()));
-            curve[start..=peak].to_vec()
+                .rposition(|p| p.1 < sec.fit_min_force_n)
+                .unwrap_or(0);
+            curve[start..=peak]
+                .iter()
+                .filter(|p| p.0.is_finite() && p.1.is_finite())
+                .copied()
+                .collect()
         });
         let fit = peak.and_then(|_| {
             let (s, f): (Vec<f64>, Vec<f64>) = rise.iter().copied().unzip();
@@ -370,6 +375,10 @@ pub struct LocationRecord {
     /// The median over them of how far the inverted column drifts with the force (m; `map`).
     #[serde(default)]
     pub median_drift_m: Option<f64>,
+    /// Every palpated cell was a hit (and there were [`ALL_HITS_MIN`] or more): the tumor test
+    /// does not tell healthy tissue apart, and the location is not calibrated.
+    #[serde(default)]
+    pub all_hits: bool,
     /// Every palpation's loading curve, `[indentation from the skin m, force N]` (only with
     /// `record_curves`: what `seebelow calibrate-tissue` reads).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -791,12 +800,26 @@ pub fn locate(palpations: &[Hit], grid: &Grid, sec: &LocationSection) -> Locatio
             (quality, reason)
         }
     };
+    // Every cell a hit: the tumor test does not tell healthy tissue apart here (a depth
+    // threshold from another tissue), whatever the inversion says.
+    record.all_hits = palpations.len() >= ALL_HITS_MIN && palpations.iter().all(|h| h.hit);
+    if record.all_hits {
+        record.quality = Quality::Uncalibrated;
+        record.quality_reason = format!(
+            "every one of the {} palpated cells was a hit: the tumor test's depth threshold does not tell healthy tissue apart here (calibrate it on this tissue: `seebelow calibrate-tissue` with a healthy reference); {}",
+            palpations.len(),
+            record.quality_reason
+        );
+    }
     Location {
         points,
         sigmas,
         record,
     }
 }
+
+/// Palpations from which a trial whose every cell was a hit is flagged.
+pub const ALL_HITS_MIN: usize = 5;
 
 /// Where the located tumor is, from the located points (their uncertainties), the mesh
 /// reconstructed from them and the registered skin; `None` without a located point.
@@ -1107,6 +1130,15 @@ mod tests {
                 .quality_reason
                 .contains("not calibrated for this tissue")
         );
+        // Five cells, every one a hit: not calibrated, whatever the curves say.
+        let all: Vec<Hit> = (0..5)
+            .map(|i| pressed(0.002 + 0.003 * i as f64, 0.011, 4.0, &hertz))
+            .collect();
+        let loc = locate(&all, &grid, &sec);
+        assert!(loc.record.all_hits);
+        assert_eq!(loc.record.quality, Quality::Uncalibrated);
+        assert!(loc.record.quality_reason.contains("every one of the 5"));
+        assert!(!locate(&hits, &grid, &sec).record.all_hits);
         // The law never claims to know.
         let law = locate(&hits, &grid, &LocationSection::default());
         assert_eq!(law.record.quality, Quality::Uncalibrated);

@@ -223,7 +223,9 @@ impl Trial<'_> {
             let mesh = mesh.clone();
             self.record(Record::Mesh { surface, mesh }).await?;
         }
-        Ok(truth)
+        // A world with no tumor (healthy tissue, a calibration reference) has nothing to score
+        // against: no evaluation, whatever was located.
+        Ok(truth.filter(|m| !m.vertices.is_empty()))
     }
 
     /// The trial's `[calibration]`.

@@ -648,9 +648,10 @@ impl TissueMap {
     }
 }
 
-/// The smallest tolerance on a trial's median drift (m): below it, a mismatch would move
-/// located points by less than the reconstruction's own spacing.
-pub const MIN_DRIFT_TOLERANCE_M: f64 = 0.001;
+/// The smallest tolerance on a trial's median drift (m). Measured in the simulator: trials on
+/// the calibrated tissue drift by 0.03–0.10 mm (median over their curves), the column and
+/// continuum tissues under each other's map by 0.77–1.4 mm.
+pub const MIN_DRIFT_TOLERANCE_M: f64 = 0.0004;
 
 /// The share of located contacts above which a trial's surface is [`Quality::Extrapolated`].
 pub const MAX_EXTRAPOLATED_SHARE: f64 = 0.2;

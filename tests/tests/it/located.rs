@@ -282,6 +282,58 @@ fn tissue_calibration_recovers_the_strain_limit_and_the_skin() {
 }
 
 #[test]
+fn four_reference_depths_give_a_law_free_map_and_healthy_tissue_gives_d_thres() {
+    // Plates 8, 12 and 16 mm below the skin and healthy tissue (the base 29 mm below): the map
+    // puts each plate's own curves at its depth, its held-out error is that of a depth between
+    // two others, and d_thres is 0.9 × healthy tissue's displacement to 5 N (16.7–17.3 mm on
+    // the column simulator, docs/control.md).
+    let dir = tempfile::tempdir().unwrap();
+    let reference = |config: &str, depth: f64| seebelow_runtime::calibrate::Reference {
+        experiment: load(config, &["experiment.palpations=4", "recorder.plots=false"]).unwrap(),
+        inclusion_depth_m: depth,
+    };
+    let opts = RunOptions {
+        out_dir: dir.path().to_path_buf(),
+        plugin_dirs: vec![artifacts()],
+        ..Default::default()
+    };
+    let refs = [
+        reference("configs/calibrate-tissue-sim-shallow.toml", 0.008),
+        reference("configs/calibrate-tissue-sim.toml", 0.012),
+        reference("configs/calibrate-tissue-sim-deep.toml", 0.016),
+        reference("configs/calibrate-tissue-sim-healthy.toml", 0.029),
+    ];
+    let cal = seebelow_runtime::calibrate::calibrate_tissue(&refs, &opts).unwrap();
+    let map = &cal.map.as_ref().expect("a map from four depths").map;
+    eprintln!("{:?}", cal.map);
+    assert_eq!(map.depths_m, vec![0.008, 0.012, 0.016, 0.029]);
+    assert!(map.forces_n[0] == 1.0 && map.forces_n.last().is_some_and(|f| *f >= 4.75));
+    assert!(
+        map.held_out_rms_m > 0.0 && map.held_out_rms_m < 2e-3,
+        "{map:?}"
+    );
+    for (j, &d) in map.depths_m.iter().enumerate() {
+        let inv = map
+            .invert(map.indentations_m[j][8], map.forces_n[8])
+            .unwrap();
+        assert!((inv.column_m - d).abs() < 1e-6, "{d}: {inv:?}");
+    }
+    let (healthy, n) = cal.healthy_displacement_m.unwrap();
+    assert_eq!(n, 4);
+    assert!((0.0165..0.0175).contains(&healthy), "{healthy}");
+    let t = cal.depth_threshold_m().unwrap();
+    assert!((t - 0.9 * healthy).abs() < 1e-12);
+    let snippet = cal.toml_snippet("x");
+    assert!(snippet.contains("method = \"map\"") && snippet.contains("[location.map]"));
+    assert!(snippet.contains("[strategy.probe]\ndepth_threshold_m = 0.01"));
+    // The snippet is a config: it parses back, and the map in it is the map.
+    let table: toml::Table = toml::from_str(&snippet).unwrap();
+    let back: seebelow_runtime::config::LocationSection =
+        table["location"].clone().try_into().unwrap();
+    assert_eq!(back.map.as_ref(), Some(map));
+}
+
+#[test]
 fn the_shape_benches_check_and_the_peanut_is_a_closed_non_convex_mesh() {
     for config in [
         "configs/sim-ellipsoid.toml",
