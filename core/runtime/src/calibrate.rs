@@ -79,6 +79,9 @@ pub struct SensorCalibration {
     /// RMS of the compensated force over those readings with the new values (N): the fit's
     /// residual, sensor noise included.
     pub residual_rms_n: f64,
+    /// The sensor's noise at rest along the tool axis: the median over the poses of the raw
+    /// readings' standard deviation (N). The strategies measure it again before every descent.
+    pub noise_n: f64,
 }
 
 impl SensorCalibration {
@@ -88,6 +91,8 @@ impl SensorCalibration {
         let [ox, oy, oz] = s.offset_n;
         format!(
             "# From `seebelow calibrate-sensor {source}`: {} poses, {} readings, residual {:.4} N RMS.\n\
+             # Noise at rest {:.4} N along the tool axis: first contact is detected {:.3} N over the free-air level\n\
+             # (`[strategy.probe] contact_noise_sigmas` 6 × the noise each descent measures again, docs/control.md).\n\
              [sensing]\n\
              gravity_compensation = true\n\
              offset_n = [{ox:.6}, {oy:.6}, {oz:.6}]\n\
@@ -96,6 +101,8 @@ impl SensorCalibration {
             self.poses,
             self.samples.len(),
             self.residual_rms_n,
+            self.noise_n,
+            6.0 * self.noise_n,
             s.tip_mass_kg,
             s.gravity_m_s2
         )
@@ -202,6 +209,7 @@ pub fn calibrate_sensor(
     let lifted = Vec3::from(start.pose.position.na() + Vector3::z() * plan.lift_m);
     let tilts = plan.tilts();
     let mut samples = Vec::new();
+    let mut noise = Vec::new();
     for tilt in &tilts {
         let orientation = (start.pose.orientation.na() * tilt).into();
         let rest = rig.hold_at(
@@ -217,6 +225,10 @@ pub fn calibrate_sensor(
                 "calibration: the sensor gave no valid reading at a pose".into(),
             ));
         }
+        // The noise at rest along the tool axis at this pose: the spread of the raw z readings.
+        let z: Vec<f64> = rest.iter().map(|r| r.force.z).collect();
+        let mean = z.iter().sum::<f64>() / z.len() as f64;
+        noise.push((z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / z.len() as f64).sqrt());
         samples.extend(rest);
     }
     rig.hold_at(start.pose, plan, false)?;
@@ -230,6 +242,7 @@ pub fn calibrate_sensor(
         .sum();
     Ok(SensorCalibration {
         sensing,
+        noise_n: seebelow_tissue::law::median(noise.iter().copied()).unwrap_or(0.0),
         poses: tilts.len(),
         residual_rms_n: (sq / samples.len() as f64).sqrt(),
         samples,

@@ -380,7 +380,17 @@ fn calibrate_sensor_recovers_the_sim_load_cell_with_and_without_an_imu() {
             "imu = {imu}: {found:?}"
         );
         assert_eq!(found.poses, 5);
+        // The sim load cell's noise: 0.01 N per axis (its `noise` default).
+        assert!(
+            (found.noise_n - 0.01).abs() < 0.002,
+            "imu = {imu}: {}",
+            found.noise_n
+        );
         let snippet = found.toml_snippet("sim-hemisphere.toml");
+        assert!(
+            snippet.contains(&format!("# Noise at rest {:.4} N", found.noise_n)),
+            "{snippet}"
+        );
         let table: seebelow_sdk::toml::Table = seebelow_sdk::toml::from_str(&snippet).unwrap();
         assert_eq!(
             table["sensing"]["gravity_compensation"].as_bool(),
