@@ -1028,21 +1028,7 @@ impl Phantom {
         }
         let bodies = self.ray_bodies()?;
         let nominal = self.nominal_depth();
-        let mut bb = [
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        ];
-        for t in &self.tumors {
-            let b = t.bbox();
-            bb = [
-                bb[0].min(b[0]),
-                bb[1].max(b[1]),
-                bb[2].min(b[2]),
-                bb[3].max(b[3]),
-            ];
-        }
+        let bb = self.tumors_bbox();
         let margin = nominal;
         let x0 = bb[0] - margin;
         let y0 = bb[2] - margin;
@@ -1266,25 +1252,29 @@ impl Phantom {
         self.skin + self.fat + self.muscle
     }
 
-    fn build_grid(&self, res: f64, sigma: f64) -> PluginResult<Option<DepthGrid>> {
-        if self.tumors.is_empty() {
-            return Ok(None);
-        }
-        let mut bb = [
+    /// The box `[x_min, x_max, y_min, y_max]` around every tumor's plan (phantom frame, m).
+    fn tumors_bbox(&self) -> [f64; 4] {
+        let empty = [
             f64::INFINITY,
             f64::NEG_INFINITY,
             f64::INFINITY,
             f64::NEG_INFINITY,
         ];
-        for t in &self.tumors {
-            let b = t.bbox();
-            bb = [
+        self.tumors.iter().map(Tumor::bbox).fold(empty, |bb, b| {
+            [
                 bb[0].min(b[0]),
                 bb[1].max(b[1]),
                 bb[2].min(b[2]),
                 bb[3].max(b[3]),
-            ];
+            ]
+        })
+    }
+
+    fn build_grid(&self, res: f64, sigma: f64) -> PluginResult<Option<DepthGrid>> {
+        if self.tumors.is_empty() {
+            return Ok(None);
         }
+        let bb = self.tumors_bbox();
         let margin = 4.0 * sigma + 3.0 * res;
         let x0 = bb[0] - margin;
         let y0 = bb[2] - margin;

@@ -146,35 +146,8 @@ class TriModel(indent.Model):
         self.depth = depth
         self.h_min = h_min
         self.mesh, e_mod = build_mesh(depth, sphere, h_min, h_max, radius)
-        self.basis = skfem.Basis(self.mesh, skfem.ElementTriP2(), intorder=4)
+        self.operators(skfem.ElementTriP2(), e_mod, nu)
         b = self.basis
-        self.n_nodes = b.N
-        self.edofs = b.element_dofs
-        self.phi = np.array([f[0].value for f in b.basis])
-        self.dphi = np.array([f[0].grad for f in b.basis])
-        x = b.global_coordinates().value
-        self.r = x[0]
-        self.w = 2.0 * np.pi * self.r * b.dx
-        self.mu = (e_mod / (2 * (1 + nu)))[:, None]
-        self.lam = (e_mod * nu / ((1 + nu) * (1 - 2 * nu)))[:, None]
-        n_loc = 2 * self.phi.shape[0]
-        self.G = np.zeros((5, n_loc) + self.r.shape)
-        self.G[0, 0::2] = self.dphi[:, 0]
-        self.G[1, 0::2] = self.dphi[:, 1]
-        self.G[4, 0::2] = self.phi / self.r
-        self.G[2, 1::2] = self.dphi[:, 0]
-        self.G[3, 1::2] = self.dphi[:, 1]
-        self.gdofs = np.empty((n_loc, self.edofs.shape[1]), dtype=np.int64)
-        self.gdofs[0::2] = 2 * self.edofs
-        self.gdofs[1::2] = 2 * self.edofs + 1
-
-        top = self.mesh.facets_satisfying(lambda p: p[1] > -1e-12)
-        fb = skfem.FacetBasis(self.mesh, skfem.ElementTriP2(), facets=top, intorder=6)
-        self.fphi = np.array([f[0].value for f in fb.basis])
-        self.fdofs = fb.element_dofs
-        self.fx = fb.global_coordinates().value
-        self.fw = 2.0 * np.pi * self.fx[0] * fb.dx
-        self.penalty = indent.PENALTY_FACTOR * e_mod.max() / h_min
 
         loc = b.doflocs
         bottom = np.nonzero(np.isclose(loc[1], -depth, atol=1e-12, rtol=0))[0]
@@ -197,17 +170,7 @@ class TriModel(indent.Model):
         self.free = np.setdiff1d(np.arange(2 * self.n_nodes), fixed)
         self.u = np.zeros(2 * self.n_nodes)
 
-        rows = np.broadcast_to(self.gdofs[:, None, :], (n_loc, n_loc, self.gdofs.shape[1]))
-        self.rows = rows.ravel()
-        self.cols = np.swapaxes(rows, 0, 1).ravel()
-        nf = 2 * self.fphi.shape[0]
-        fg = np.empty((nf, self.fdofs.shape[1]), dtype=np.int64)
-        fg[0::2] = 2 * self.fdofs
-        fg[1::2] = 2 * self.fdofs + 1
-        self.fgdofs = fg
-        frows = np.broadcast_to(fg[:, None, :], (nf, nf, fg.shape[1]))
-        self.frows = frows.ravel()
-        self.fcols = np.swapaxes(frows, 0, 1).ravel()
+        self.sparsity()
 
     def indent_from(self, start, targets, max_force=np.inf, log=None):
         """indent.Model.indent, continued from the converged state `self.u` at depth `start`

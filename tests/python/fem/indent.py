@@ -87,8 +87,33 @@ class Model:
         self.mesh = skfem.MeshQuad.init_tensor(r, -d[::-1])
         self.h_min = h_min
 
-        # Volume basis: values and gradients of the 9 shape functions at the Gauss points.
-        self.basis = skfem.Basis(self.mesh, skfem.ElementQuad2(), intorder=4)
+        # Lamé parameters per element from the layer its centre lies in.
+        centre = -self.mesh.p[1, self.mesh.t].mean(axis=0)
+        e_mod = np.zeros(self.mesh.t.shape[1])
+        for top, bottom, e in stack:
+            e_mod[(centre >= top) & (centre <= bottom)] = e
+        self.operators(skfem.ElementQuad2(), e_mod, nu)
+        b = self.basis
+
+        # Dirichlet dofs: everything on the bottom, u_r on the axis and the far side.
+        loc = b.doflocs
+        bottom = np.nonzero(np.isclose(loc[1], -self.depth))[0]
+        axis = np.nonzero(np.isclose(loc[0], 0.0))[0]
+        side = np.nonzero(np.isclose(loc[0], radius))[0]
+        fixed = np.unique(np.concatenate([2 * bottom, 2 * bottom + 1, 2 * axis, 2 * side]))
+        self.bottom_z = 2 * bottom + 1
+        self.free = np.setdiff1d(np.arange(2 * self.n_nodes), fixed)
+        self.u = np.zeros(2 * self.n_nodes)
+
+        self.sparsity()
+
+    def operators(self, element, e_mod, nu):
+        """The volume and top-facet operators of `element` on `self.mesh` (shape functions at
+        the Gauss points, axisymmetric weights, virtual deformation gradients, contact
+        quadrature), with Lamé parameters from the per-element moduli `e_mod` (Pa)."""
+        # Volume basis: values and gradients of the element's shape functions at the Gauss
+        # points (9 for the quadratic quadrilateral, 6 for the quadratic triangle).
+        self.basis = skfem.Basis(self.mesh, element, intorder=4)
         b = self.basis
         self.n_nodes = b.N
         self.edofs = b.element_dofs  # (9, elements)
@@ -98,11 +123,6 @@ class Model:
         self.r = x[0]  # (E, Q), > 0 at Gauss points
         self.w = 2.0 * np.pi * self.r * b.dx  # axisymmetric volume weights
 
-        # Lamé parameters per element from the layer its centre lies in.
-        centre = -self.mesh.p[1, self.mesh.t].mean(axis=0)
-        e_mod = np.zeros(self.mesh.t.shape[1])
-        for top, bottom, e in stack:
-            e_mod[(centre >= top) & (centre <= bottom)] = e
         self.mu = (e_mod / (2 * (1 + nu)))[:, None]
         self.lam = (e_mod * nu / ((1 + nu) * (1 - 2 * nu)))[:, None]
 
@@ -120,23 +140,16 @@ class Model:
 
         # Contact: facet quadrature on the top surface.
         top = self.mesh.facets_satisfying(lambda p: p[1] > -1e-12)
-        fb = skfem.FacetBasis(self.mesh, skfem.ElementQuad2(), facets=top, intorder=6)
+        fb = skfem.FacetBasis(self.mesh, element, facets=top, intorder=6)
         self.fphi = np.array([f[0].value for f in fb.basis])  # (9, facets, Q)
         self.fdofs = fb.element_dofs
         self.fx = fb.global_coordinates().value  # (2, facets, Q)
         self.fw = 2.0 * np.pi * self.fx[0] * fb.dx
-        self.penalty = PENALTY_FACTOR * e_mod.max() / h_min
+        self.penalty = PENALTY_FACTOR * e_mod.max() / self.h_min
 
-        # Dirichlet dofs: everything on the bottom, u_r on the axis and the far side.
-        loc = b.doflocs
-        bottom = np.nonzero(np.isclose(loc[1], -self.depth))[0]
-        axis = np.nonzero(np.isclose(loc[0], 0.0))[0]
-        side = np.nonzero(np.isclose(loc[0], radius))[0]
-        fixed = np.unique(np.concatenate([2 * bottom, 2 * bottom + 1, 2 * axis, 2 * side]))
-        self.bottom_z = 2 * bottom + 1
-        self.free = np.setdiff1d(np.arange(2 * self.n_nodes), fixed)
-        self.u = np.zeros(2 * self.n_nodes)
-
+    def sparsity(self):
+        """The global rows and columns of the element and contact matrices."""
+        n_loc = self.gdofs.shape[0]
         rows = np.broadcast_to(self.gdofs[:, None, :], (n_loc, n_loc, self.gdofs.shape[1]))
         self.rows = rows.ravel()
         self.cols = np.swapaxes(rows, 0, 1).ravel()
