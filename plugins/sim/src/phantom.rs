@@ -1094,17 +1094,7 @@ impl Phantom {
                 });
             }
         });
-        let mut values = vec![[0.0; 3]; nx * ny];
-        for j in 0..ny {
-            for i in 0..nx {
-                let k = j * nx + i;
-                let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
-                let (jl, jr) = (j.saturating_sub(1), (j + 1).min(ny - 1));
-                let gx = (h[j * nx + ir] - h[j * nx + il]) / ((ir - il) as f64 * res);
-                let gy = (h[jr * nx + i] - h[jl * nx + i]) / ((jr - jl) as f64 * res);
-                values[k] = [h[k], gx, gy];
-            }
-        }
+        let values = with_gradient(&h, nx, ny, res);
         Ok(Some(DepthGrid { spec, values }))
     }
 
@@ -1337,17 +1327,7 @@ impl Phantom {
             .zip(&blurred)
             .map(|(&raw, &b)| smooth_min(raw, b, RIGID_BLEND))
             .collect();
-        let mut values = vec![[0.0; 3]; nx * ny];
-        for j in 0..ny {
-            for i in 0..nx {
-                let k = j * nx + i;
-                let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
-                let (jl, jr) = (j.saturating_sub(1), (j + 1).min(ny - 1));
-                let gx = (depth[j * nx + ir] - depth[j * nx + il]) / ((ir - il) as f64 * res);
-                let gy = (depth[jr * nx + i] - depth[jl * nx + i]) / ((jr - jl) as f64 * res);
-                values[k] = [depth[k], gx, gy];
-            }
-        }
+        let values = with_gradient(&depth, nx, ny, res);
         Ok(Some(DepthGrid { spec, values }))
     }
 
@@ -1731,6 +1711,23 @@ const RIGID_SIGMA: f64 = 0.0015;
 
 /// Width over which the felt depth blends from the blurred depth into the rigid one (m).
 const RIGID_BLEND: f64 = 0.0002;
+
+/// Each node's value of a field on an `nx × ny` lattice of spacing `res` (m) with its gradient
+/// by central differences (one-sided at the edges): `[value, ∂/∂x, ∂/∂y]`.
+fn with_gradient(field: &[f64], nx: usize, ny: usize, res: f64) -> Vec<[f64; 3]> {
+    let mut values = vec![[0.0; 3]; nx * ny];
+    for j in 0..ny {
+        for i in 0..nx {
+            let k = j * nx + i;
+            let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
+            let (jl, jr) = (j.saturating_sub(1), (j + 1).min(ny - 1));
+            let gx = (field[j * nx + ir] - field[j * nx + il]) / ((ir - il) as f64 * res);
+            let gy = (field[jr * nx + i] - field[jl * nx + i]) / ((jr - jl) as f64 * res);
+            values[k] = [field[k], gx, gy];
+        }
+    }
+    values
+}
 
 /// A C¹ minimum of the rigid depth `a` and the blurred depth `b`: `b` where `b ≤ a`, `a + k/2`
 /// where `b ≥ a + k`, a quadratic blend between (so it equals both where they agree, as over a

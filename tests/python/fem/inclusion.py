@@ -172,33 +172,6 @@ class TriModel(indent.Model):
 
         self.sparsity()
 
-    def indent_from(self, start, targets, max_force=np.inf, log=None):
-        """indent.Model.indent, continued from the converged state `self.u` at depth `start`
-        (a resumed run): load steps through `targets` (> start), halving a failing step."""
-        min_step = 0.02 * self.h_min
-        current, previous = start, None
-        for target in targets:
-            step = target - current
-            while current < target - 1e-15:
-                trial = min(target, current + step)
-                before = self.u
-                guess = before
-                if previous is not None:
-                    guess = before + (trial - current) / (current - previous[0]) * (
-                        before - previous[1])
-                force = self.solve(trial, guess)
-                if force is None:
-                    step *= 0.5
-                    if step < min_step:
-                        return
-                    continue
-                previous = (current, before)
-                current = trial
-            if log:
-                log(target, force, self)
-            if force > max_force:
-                return
-
     def quality(self):
         """Smallest triangle angle (degrees) of the mesh."""
         p = self.mesh.p[:, self.mesh.t]
@@ -231,7 +204,8 @@ def run(model, label, max_force, targets=TARGETS, save=None, resume=None):
         model.indent(targets, max_force=max_force, log=log)
     else:
         last = pts[-1][0]
-        model.indent_from(last, [t for t in targets if t > last + 1e-12], max_force, log)
+        model.indent([t for t in targets if t > last + 1e-12], max_force=max_force, log=log,
+                     start=last)
     return pts, spent + time.time() - start
 
 

@@ -306,13 +306,14 @@ class Model:
         g, _, _ = self.gap(self.u, delta)
         return float(max(0.0, -g.min()))
 
-    def indent(self, targets, max_force=np.inf, min_step=None, log=None):
-        """Load steps through the depths `targets` (ascending, m), halving a step that fails.
-        Returns the converged [(delta, force)], stopping at the first depth that cannot be
-        reached (a step below `min_step`, by default 2 % of h_min) or once the force exceeds
-        `max_force`."""
+    def indent(self, targets, max_force=np.inf, min_step=None, log=None, start=0.0):
+        """Load steps through the depths `targets` (ascending, m), halving a step that fails,
+        from the converged state `self.u` at depth `start` (0: undeformed; a resumed run gives
+        its last depth). Returns the converged [(delta, force)], stopping at the first depth
+        that cannot be reached (a step below `min_step`, by default 2 % of h_min) or once the
+        force exceeds `max_force`."""
         min_step = 0.02 * self.h_min if min_step is None else min_step
-        done, current = [], 0.0
+        done, current = [], start
         previous = None  # the converged (delta, u) before the current one, for the predictor
         for target in targets:
             step = target - current
