@@ -190,6 +190,10 @@ pub struct TissueConfig {
     pub friction_speed_m_s: f64,
     /// Continuum and fem-table: spacing of the precomputed effective-thickness field (m).
     pub field_resolution: f64,
+    /// Continuum and fem-table: power p of the stress-bulb mean `h_eff = ⟨ℓ⁻ᵖ⟩^(−1/p)` that
+    /// sets how far laterally a rigid body is felt (1–6; 1 the harmonic mean; the default 3 is
+    /// a thin bonded incompressible layer's h⁻³, checked against FEM, docs/fem-inclusion.md).
+    pub bulb_power: f64,
     /// Fem-table: path of the force–indentation table (CSV); empty takes the table shipped
     /// with the simulator (`plugins/sim/data/fem_indentation.csv`, embedded at compile time).
     pub table: String,
@@ -227,6 +231,7 @@ impl Default for TissueConfig {
             friction: 0.3,
             friction_speed_m_s: 1e-3,
             field_resolution: 0.75e-3,
+            bulb_power: crate::continuum::DEFAULT_BULB_POWER,
             table: String::new(),
         }
     }

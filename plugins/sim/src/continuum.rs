@@ -373,17 +373,30 @@ impl Relaxation {
 }
 
 /// Panels of μ = cos θ for the stress-bulb rays, each with 8 Gauss–Legendre nodes: finer
-/// toward the normal, where the weight cos²θ·cos θ is largest.
-pub const RAY_PANELS: [f64; 4] = [0.0, 0.5, 0.8, 1.0];
+/// toward the normal, where the integrands are largest, and narrow enough that the jump of the ray
+/// length at a body's silhouette costs ≤ 0.13 mm of h_eff (docs/simulator.md).
+pub const RAY_PANELS: [f64; 10] = [0.0, 0.5, 0.7, 0.8, 0.86, 0.9, 0.93, 0.96, 0.98, 1.0];
 /// Azimuths per polar node of the stress-bulb rays.
 pub const RAY_AZIMUTH: usize = 48;
+/// Default power p of the stress-bulb mean `h = (⟨ℓ⁻ᵖ⟩)^(−1/p)`: 3, the thickness scaling of a
+/// thin bonded incompressible layer's stiffness (∝ h⁻³); checked against a finite-element model
+/// over rigid spheres (docs/fem-inclusion.md). 1 is the plain harmonic mean.
+pub const DEFAULT_BULB_POWER: f64 = 3.0;
 
-/// The directions (in a frame whose z is the inward normal) and weights of the stress-bulb
-/// quadrature: per ray `(direction, μ, weight dΩ)`, μ by composite Gauss–Legendre over
-/// [`RAY_PANELS`] (exact for polynomials in μ up to degree 15 on each), the azimuth uniform
-/// ([`RAY_AZIMUTH`], half a step off the frame's x axis, so mirror-symmetric about it).
-pub fn bulb_rays() -> Vec<([f64; 3], f64, f64)> {
-    let mut out = Vec::new();
+/// One ray of the stress-bulb quadrature.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BulbRay {
+    /// Unit direction in a frame whose z is the inward normal.
+    pub dir: [f64; 3],
+    /// Its Boussinesq weight `cos²θ dΩ`.
+    pub weight: f64,
+}
+
+/// The stress-bulb quadrature: μ = cos θ by composite 8-point Gauss–Legendre over
+/// [`RAY_PANELS`], the azimuth uniform ([`RAY_AZIMUTH`], half a step off the frame's x axis, so
+/// mirror-symmetric about it), each ray weighted by the Boussinesq `cos²θ dΩ`.
+pub fn bulb_rays() -> Vec<BulbRay> {
+    let mut out = Vec::with_capacity((RAY_PANELS.len() - 1) * GL8.len() * RAY_AZIMUTH);
     let dphi = std::f64::consts::TAU / RAY_AZIMUTH as f64;
     for p in RAY_PANELS.windows(2) {
         let (lo, hi) = (p[0], p[1]);
@@ -392,34 +405,33 @@ pub fn bulb_rays() -> Vec<([f64; 3], f64, f64)> {
             let s = (1.0 - mu * mu).max(0.0).sqrt();
             for j in 0..RAY_AZIMUTH {
                 let phi = (j as f64 + 0.5) * dphi;
-                out.push((
-                    [s * phi.cos(), s * phi.sin(), mu],
-                    mu,
-                    0.5 * (hi - lo) * w * dphi,
-                ));
+                out.push(BulbRay {
+                    dir: [s * phi.cos(), s * phi.sin(), mu],
+                    weight: 0.5 * (hi - lo) * w * dphi * mu * mu,
+                });
             }
         }
     }
     out
 }
 
-/// The effective thickness of the stress bulb under a point: `h = ∫ w·cos θ dΩ / ∫ w/ℓ dΩ`
-/// with the Boussinesq weight `w = cos²θ` (ν = 0.5) and `ℓ(dir)` the distance along each ray
-/// to the first rigid surface (`rays` from [`bulb_rays`], `length` called with each direction
-/// in the frame whose z is the inward normal). A rigid plane at depth `d` parallel to the skin
-/// gives exactly `d`.
+/// The effective thickness of the stress bulb under a point:
+/// `h = (∫ w·cosᵖθ dΩ / ∫ w·ℓ⁻ᵖ dΩ)^(1/p)` with the Boussinesq weight `w = cos²θ` of `rays`
+/// ([`bulb_rays`]), `power` p ≥ 1 and `ℓ(dir)` the distance along each ray to the first rigid
+/// surface (`length` called with each direction in the frame whose z is the inward normal).
+/// A rigid plane at depth `d` parallel to the skin gives exactly `d` (there `ℓ = d/cos θ`).
 pub fn effective_thickness(
-    rays: &[([f64; 3], f64, f64)],
+    rays: &[BulbRay],
+    power: f64,
     mut length: impl FnMut(&[f64; 3]) -> f64,
 ) -> f64 {
     let mut num = 0.0;
     let mut den = 0.0;
-    for (dir, mu, w) in rays {
-        let l = length(dir);
-        num += w * mu * mu * mu;
-        den += w * mu * mu / l;
+    for r in rays {
+        num += r.weight * r.dir[2].powf(power);
+        den += r.weight * length(&r.dir).powf(-power);
     }
-    num / den
+    (num / den).powf(1.0 / power)
 }
 
 /// One cover's tabulated curve, a monotone piecewise-cubic Hermite (PCHIP) interpolant.

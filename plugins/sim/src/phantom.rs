@@ -908,6 +908,13 @@ impl Phantom {
                 format!("must lie in [5e-5, 2e-3] m, got {res}"),
             ));
         }
+        let power = t.bulb_power;
+        if !(1.0..=MAX_BULB_POWER).contains(&power) {
+            return Err(PluginError::config(
+                "tissue.bulb_power",
+                format!("must lie in [1, {MAX_BULB_POWER}], got {power}"),
+            ));
+        }
         let relax = Relaxation::new(&t.relax_fractions, &t.relax_times_s)?;
         let law = match t.model {
             TissueModel::FemTable => Law::Table(self.load_table(cfg)?),
@@ -924,7 +931,7 @@ impl Phantom {
             relax,
             friction,
             friction_speed,
-            field: self.build_thickness_field(res)?,
+            field: self.build_thickness_field(res, power)?,
         })
     }
 
@@ -1019,10 +1026,10 @@ impl Phantom {
         Ok(out)
     }
 
-    /// The effective thickness h_eff of the stress bulb ([`continuum::effective_thickness`])
-    /// on a lattice of spacing `res` over the tumors plus a margin of D₀, tapered to D₀ over the
+    /// The effective thickness h_eff of the stress bulb ([`continuum::effective_thickness`],
+    /// mean of power `power`) on a lattice of spacing `res` over the tumors plus a margin of D₀, tapered to D₀ over the
     /// lattice's outer `FIELD_TAPER`, with its gradient by central differences.
-    fn build_thickness_field(&self, res: f64) -> PluginResult<Option<DepthGrid>> {
+    fn build_thickness_field(&self, res: f64, power: f64) -> PluginResult<Option<DepthGrid>> {
         if self.tumors.is_empty() {
             return Ok(None);
         }
@@ -1062,7 +1069,7 @@ impl Phantom {
             let t1 = (ex - n * ex.dot(&n)).normalize();
             let t2 = inward.cross(&t1);
             let o = Point3::new(x, y, s);
-            let h = continuum::effective_thickness(&rays, |d| {
+            let h = continuum::effective_thickness(&rays, power, |d| {
                 let dir = t1 * d[0] + t2 * d[1] + inward * d[2];
                 let mut l = nominal / d[2];
                 for b in &bodies {
@@ -1602,6 +1609,10 @@ const RAY_LATTICE: f64 = 0.25e-3;
 
 /// Width of the effective-thickness field's outer band over which it is tapered to D₀ (m).
 const FIELD_TAPER: f64 = 0.005;
+
+/// Largest `tissue.bulb_power`: beyond it the mean is nearly the shortest ray's length, which
+/// the quadrature ([`continuum::RAY_PANELS`]) does not resolve.
+const MAX_BULB_POWER: f64 = 6.0;
 
 /// A rigid body as a target of the stress-bulb rays, phantom frame.
 enum RayBody {

@@ -58,6 +58,15 @@ MESHES = {  # h_min at the tip, h_max elsewhere (m); growth 1.15 per element as 
 RADIUS = 40e-3  # m, the disk radius (rollers), as indent.py's default
 
 
+def set_sphere(radius, centre):
+    """Set the rigid sphere (radius and centre depth below the skin, m) for the next mesh."""
+    global SPHERE_RADIUS, SPHERE_CENTRE
+    if not (0 < radius and radius < centre and centre + radius <= COLUMN + 1e-12):
+        raise SystemExit(f"sphere radius {radius} m centred {centre} m deep does not fit "
+                         f"between the skin and the base plate ({COLUMN} m)")
+    SPHERE_RADIUS, SPHERE_CENTRE = radius, centre
+
+
 def points_1d(length, h_min, fine, growth, h_max, breaks):
     return indent.graded(length, h_min, fine, growth, h_max, breaks=breaks)
 
@@ -289,10 +298,12 @@ def report(paths):
     data = load(paths)
     by = {}
     for c in data:
-        by.setdefault((c["kind"], c["mesh"]), {})[round(c["depth"] * 1e3, 3)] = c
+        key = (c["geom"], round(c["depth"] * 1e3, 3), round(c.get("sphere_radius", 0) * 1e3, 3),
+               round(c.get("sphere_centre", 0) * 1e3, 3))
+        by.setdefault((c["kind"], c["mesh"]), {})[key] = c
     for (kind, mesh), cases in sorted(by.items()):
         print(f"[{kind} / {mesh}]")
-        for h, c in sorted(cases.items()):
+        for (_, h, _, _), c in sorted(cases.items()):
             s = "  ".join(f"{d * 1e3:.2f}:{f:.4f}" for d, f in c["curve"])
             print(f"  {c['geom']:6s} h={h:5.1f} mm  ({c['seconds']:.0f} s, "
                   f"{c['dofs']} dofs)  {s}")
@@ -301,24 +312,34 @@ def report(paths):
             sph = [c for c in data if c["geom"] == geom and c["mesh"] == mesh]
             plates = {c["depth"]: {round(d, 6): f for d, f in c["curve"]} for c in data
                       if c["geom"] == "plate" and c["mesh"] == mesh and c["kind"] == "tri"}
-            if not sph or not plates:
+            if not plates:
                 continue
-            sphere = {round(d, 6): f for d, f in sph[0]["curve"]}
-            hs = sorted(round(h * 1e3) for h in plates)
-            print(f"felt depth of the {geom} apex, mesh {mesh} (plates {hs} mm):")
-            for d, res in felt(sphere, plates).items():
-                txt = "outside the plate range" if res is None else \
-                    f"{res[0] * 1e3:6.2f} mm (between {res[1][0] * 1e3:.0f} and " \
-                    f"{res[1][1] * 1e3:.0f})"
-                q = felt_quadratic(sphere, plates)[d]
-                qt = "" if q is None else f"; quadratic in 1/h: {q * 1e3:6.2f} mm"
-                print(f"  delta={d * 1e3:5.2f} mm  F_{geom}={sphere[d]:.4f} N  felt {txt}{qt}")
-            print(f"felt depth at fixed force, mesh {mesh}:")
-            forces = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
-            for force, res in felt_at_force(sphere, plates, forces).items():
-                txt = "outside the range" if res is None else \
-                    f"delta_{geom}={res[0] * 1e3:5.3f} mm  felt {res[1] * 1e3:6.2f} mm"
-                print(f"  F={force:4.2f} N  {txt}")
+            for case in sph:
+                report_felt(geom, mesh, case, plates)
+
+
+def report_felt(geom, mesh, case, plates):
+    """Print the felt depth of one sphere or dome case against the plates of its mesh."""
+    radius = case.get("sphere_radius", 10e-3)
+    centre = case.get("sphere_centre", 19e-3)
+    sphere = {round(d, 6): f for d, f in case["curve"]}
+    hs = sorted(round(h * 1e3) for h in plates)
+    print(f"felt depth of the {geom} apex (R {radius * 1e3:g} mm, centre "
+          f"{centre * 1e3:g} mm, apex {(centre - radius) * 1e3:g} mm), mesh {mesh} "
+          f"(plates {hs} mm):")
+    for d, res in felt(sphere, plates).items():
+        txt = "outside the plate range" if res is None else \
+            f"{res[0] * 1e3:6.2f} mm (between {res[1][0] * 1e3:.0f} and " \
+            f"{res[1][1] * 1e3:.0f})"
+        q = felt_quadratic(sphere, plates)[d]
+        qt = "" if q is None else f"; quadratic in 1/h: {q * 1e3:6.2f} mm"
+        print(f"  delta={d * 1e3:5.2f} mm  F_{geom}={sphere[d]:.4f} N  felt {txt}{qt}")
+    print(f"felt depth at fixed force, mesh {mesh}:")
+    forces = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
+    for force, res in felt_at_force(sphere, plates, forces).items():
+        txt = "outside the range" if res is None else \
+            f"delta_{geom}={res[0] * 1e3:5.3f} mm  felt {res[1] * 1e3:6.2f} mm"
+        print(f"  F={force:4.2f} N  {txt}")
 
 
 def main(argv=None):
@@ -328,6 +349,11 @@ def main(argv=None):
     c.add_argument("--geom", choices=("sphere", "dome", "plate"), required=True)
     c.add_argument("--depth", type=float, default=COLUMN, help="plate depth (m)")
     c.add_argument("--mesh", choices=tuple(MESHES), default="coarse")
+    c.add_argument("--sphere-radius", type=float, default=SPHERE_RADIUS,
+                   help="radius of the rigid sphere (m), default 10 mm")
+    c.add_argument("--sphere-centre", type=float, default=SPHERE_CENTRE,
+                   help="depth of its centre below the skin (m), default 19 mm; the sphere "
+                        "must lie above the base plate or touch it")
     c.add_argument("--max-force", type=float, default=1.0)
     c.add_argument("--out", required=True)
     c.add_argument("--targets", help="comma-separated indentations (mm), default " +
@@ -347,6 +373,7 @@ def main(argv=None):
         report(args.files)
         return 0
     if args.cmd == "case":
+        set_sphere(args.sphere_radius, args.sphere_centre)
         depth = args.depth if args.geom == "plate" else COLUMN
         m = MESHES[args.mesh]
         t0 = time.time()
@@ -359,6 +386,8 @@ def main(argv=None):
             np.array([float(t) for t in args.targets.split(",")]) * 1e-3
         meta = dict(kind="tri", geom=args.geom, depth=depth, mesh=args.mesh, **m,
                     dofs=int(2 * model.n_nodes))
+        if args.geom != "plate":
+            meta.update(sphere_radius=SPHERE_RADIUS, sphere_centre=SPHERE_CENTRE)
 
         def save(pts, secs):
             Path(args.out).write_text(json.dumps(dict(meta, curve=pts, seconds=secs)))

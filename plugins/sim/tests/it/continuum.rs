@@ -123,9 +123,11 @@ fn layered_modulus_reduces_to_e_and_weights_by_the_axial_stress() {
 #[test]
 fn effective_thickness_of_a_flat_plane_is_its_depth() {
     let rays = continuum::bulb_rays();
-    for h in [0.005, 0.013, 0.029] {
-        let got = continuum::effective_thickness(&rays, |d| h / d[2]);
-        assert!((got / h - 1.0).abs() < 1e-12, "{got} vs {h}");
+    for power in [1.0, 3.0, 4.5] {
+        for h in [0.005, 0.013, 0.029] {
+            let got = continuum::effective_thickness(&rays, power, |d| h / d[2]);
+            assert!((got / h - 1.0).abs() < 1e-12, "p = {power}: {got} vs {h}");
+        }
     }
     // In the phantom: without tumors, and far from one, the base plate at D₀.
     let w = world(flat(continuum_cfg()), 1);
@@ -136,44 +138,98 @@ fn effective_thickness_of_a_flat_plane_is_its_depth() {
     }
 }
 
+/// `∫ cos²θ·g(dir) dΩ` over the inner hemisphere by a dense midpoint rule in (θ, φ).
+fn dense_bulb_integral(g: impl Fn([f64; 3]) -> f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, TAU};
+    let (nt, np) = (2000, 1000);
+    let (dt, dp) = (FRAC_PI_2 / nt as f64, TAU / np as f64);
+    let mut sum = 0.0;
+    for it in 0..nt {
+        let th = (it as f64 + 0.5) * dt;
+        let (s, c) = th.sin_cos();
+        for ip in 0..np {
+            let ph = (ip as f64 + 0.5) * dp;
+            sum += c * c * g([s * ph.cos(), s * ph.sin(), c]) * s * dt * dp;
+        }
+    }
+    sum
+}
+
 #[test]
 fn effective_thickness_of_a_tilted_plane() {
     // A wide plane at distance d from the point, its normal m tilted by α from the inward
-    // normal: ℓ = d/(dir·m) where dir·m > 0, no hit elsewhere. The numerator is π/2 and the
-    // denominator (1/d)·∫ μ²·max(0, dir·m) dΩ = (1/d)·(π cos α/2 + J), J the integral of
-    // μ²·max(0, −dir·m) (the rays that go away from the plane), so h = d/(cos α + 2J/π).
+    // normal: ℓ = d/(dir·m) where dir·m > 0, no hit elsewhere, so
+    // h = d·(∫ μ²·μᵖ dΩ / ∫ μ²·max(0, dir·m)ᵖ dΩ)^(1/p), ∫ μ^(2+p) dΩ = 2π/(3 + p).
     let rays = continuum::bulb_rays();
     let d = 0.02;
-    for alpha in [0.1f64, 0.3, 0.5] {
-        let m = [alpha.sin(), 0.0, alpha.cos()];
-        let got = continuum::effective_thickness(&rays, |r| {
-            let c = r[0] * m[0] + r[1] * m[1] + r[2] * m[2];
-            if c > 0.0 { d / c } else { 1e9 }
-        });
-        // J by a dense midpoint rule over the hemisphere.
-        let (nt, np) = (2000, 2000);
-        let mut j = 0.0;
-        for it in 0..nt {
-            let th = (it as f64 + 0.5) / nt as f64 * std::f64::consts::FRAC_PI_2;
-            for ip in 0..np {
-                let ph = (ip as f64 + 0.5) / np as f64 * std::f64::consts::TAU;
-                let c = alpha.sin() * th.sin() * ph.cos() + alpha.cos() * th.cos();
-                if c < 0.0 {
-                    j += th.cos().powi(2)
-                        * (-c)
-                        * th.sin()
-                        * (std::f64::consts::FRAC_PI_2 / nt as f64)
-                        * (std::f64::consts::TAU / np as f64);
-                }
-            }
+    for power in [1.0, 3.0] {
+        for alpha in [0.1f64, 0.3, 0.5] {
+            let m = [alpha.sin(), 0.0, alpha.cos()];
+            let dot = |r: [f64; 3]| r[0] * m[0] + r[1] * m[1] + r[2] * m[2];
+            let got = continuum::effective_thickness(&rays, power, |r| {
+                let c = dot(*r);
+                if c > 0.0 { d / c } else { 1e9 }
+            });
+            let k = dense_bulb_integral(|r| dot(r).max(0.0).powf(power));
+            let expect = d * (std::f64::consts::TAU / (3.0 + power) / k).powf(1.0 / power);
+            assert!(
+                (got / expect - 1.0).abs() < 5e-3,
+                "p = {power}, α = {alpha}: {got} vs {expect} (vertical depth {})",
+                d / alpha.cos()
+            );
         }
-        let expect = d / (alpha.cos() + 2.0 * j / std::f64::consts::PI);
-        assert!(
-            (got / expect - 1.0).abs() < 5e-3,
-            "α = {alpha}: {got} vs {expect} (vertical depth {})",
-            d / alpha.cos()
-        );
     }
+}
+
+/// Felt depth (m) of the apex of a rigid bonded sphere (radius, centre depth; m) in the layered
+/// column over its base at 29 mm, by the axisymmetric finite-element model of
+/// `tests/python/fem/inclusion.py` at 1 mm indentation (docs/fem-inclusion.md, coarse mesh).
+const FEM_FELT_APEX: [(f64, f64, f64); 4] = [
+    (0.010, 0.019, 0.011_45),
+    (0.006, 0.015, 0.012_73),
+    (0.004, 0.011, 0.010_57),
+    (0.007, 0.022, 0.021_98),
+];
+
+#[test]
+fn effective_thickness_over_a_sphere_matches_the_finite_element_felt_depth() {
+    // Rays from the skin point above the sphere's centre: to the sphere where they meet it,
+    // else to the base plate at 29 mm.
+    let rays = continuum::bulb_rays();
+    let base = 0.029;
+    let over = |radius: f64, centre: f64, power: f64| {
+        continuum::effective_thickness(&rays, power, |d| {
+            let (mu, s2) = (d[2], d[0] * d[0] + d[1] * d[1]);
+            let disc = radius * radius - centre * centre * s2;
+            if disc > 0.0 {
+                centre * mu - disc.sqrt()
+            } else {
+                base / mu
+            }
+        })
+    };
+    let mut report = String::new();
+    for &(radius, centre, fem) in &FEM_FELT_APEX {
+        let h3 = over(radius, centre, continuum::DEFAULT_BULB_POWER);
+        let h1 = over(radius, centre, 1.0);
+        report += &format!(
+            "R {:.0} mm, apex {:.0} mm: FEM {:.2} mm, p = 3 {:.2} mm, p = 1 {:.2} mm\n",
+            radius * 1e3,
+            (centre - radius) * 1e3,
+            fem * 1e3,
+            h3 * 1e3,
+            h1 * 1e3
+        );
+        assert!((h3 - fem).abs() < 0.3e-3, "{report}");
+        // The harmonic mean (p = 1) puts every apex 3.2–6.6 mm too deep.
+        assert!(h1 - fem > 3e-3, "{report}");
+    }
+    println!("{report}");
+    // The default hemisphere on the muscle (R 10 mm, apex 9 mm) in the phantom itself.
+    let w = world(flat(continuum_cfg()), 1);
+    let apex = w.phantom().tumor_top(0).unwrap();
+    let [h, ..] = w.phantom().effective_thickness(apex.x - 0.5, apex.y).unwrap();
+    assert!((h - FEM_FELT_APEX[0].2).abs() < 0.4e-3, "phantom apex h_eff {h}");
 }
 
 /// A closed solid of revolution about z of the profile (r, z) (m, from the bottom centre
@@ -264,6 +320,7 @@ fn an_undercut_is_deeper_than_its_upper_envelope() {
             a * 1e3,
             b * 1e3
         );
+        assert!(a > b, "r = {r}: undercut {a} vs upper envelope {b}");
     }
 }
 
