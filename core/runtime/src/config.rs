@@ -94,6 +94,25 @@ pub const RERUN_SUPPORTED: bool = cfg!(feature = "rerun");
 /// Why `[recorder] rerun = true` is refused by a build without the `rerun` feature.
 pub const NO_RERUN: &str = "this seebelow was built without Rerun support; rebuild with `cargo build --release -p seebelow-cli --features rerun`";
 
+/// The discrete probe's tumor test as the strategy runs it: `[strategy.probe]`
+/// `force_threshold_n` and `depth_threshold_m`, each defaulting to the palpation strategy's.
+fn tumor_test(strategy: Option<&RoleTable>) -> crate::locate::TumorTest {
+    let default = seebelow_control::palpation::ProbeConfig::default();
+    let probe = strategy
+        .and_then(|t| t.config.get("probe"))
+        .and_then(|p| p.as_table());
+    let value = |key: &str, d: f64| {
+        probe
+            .and_then(|p| p.get(key))
+            .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+            .unwrap_or(d)
+    };
+    crate::locate::TumorTest {
+        force_threshold_n: value("force_threshold_n", default.force_threshold_n),
+        depth_threshold_m: value("depth_threshold_m", default.depth_threshold_m),
+    }
+}
+
 /// A role table: the plugin's name, optionally its library, and the plugin's own config.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RoleTable {
@@ -335,6 +354,8 @@ impl Experiment {
             };
             roles.insert(role, role_table(path, name, value, &sources, &err_at)?);
         }
+        let mut location = location;
+        location.tumor_test = Some(tumor_test(roles.get(&Role::PalpationStrategy)));
         Ok(Self {
             path: path.to_path_buf(),
             table,

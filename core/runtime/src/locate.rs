@@ -84,6 +84,31 @@ pub struct LocationSection {
     /// Record every hit's fitted loading curve in `location.json` (`curve`: travel m, force N);
     /// `seebelow calibrate-tissue` turns it on to fit the layers.
     pub record_curves: bool,
+    /// The discrete probe's tumor test (`[strategy.probe]` `force_threshold_n`,
+    /// `depth_threshold_m`), filled in from the strategy's config, not a `[location]` key:
+    /// under the map a contact whose column fails it is not on the tumor.
+    #[serde(skip)]
+    #[schemars(skip)]
+    pub tumor_test: Option<TumorTest>,
+}
+
+/// The discrete probe's tumor test: tumor where the indentation at `force_threshold_n` stays
+/// under `depth_threshold_m`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TumorTest {
+    /// f_thres (N).
+    pub force_threshold_n: f64,
+    /// d_thres (m).
+    pub depth_threshold_m: f64,
+}
+
+impl TumorTest {
+    /// The deepest column the test calls tumor under `map`: the one that reaches f_thres at
+    /// d_thres (m); `None` when the map cannot invert that point.
+    pub fn column_m(&self, map: &TissueMap) -> Option<f64> {
+        map.invert(self.depth_threshold_m, self.force_threshold_n)
+            .map(|i| i.column_m)
+    }
 }
 
 impl Default for LocationSection {
@@ -102,6 +127,7 @@ impl Default for LocationSection {
             rim_min_slope: 0.5,
             healthy_margin_m: 0.002,
             record_curves: false,
+            tumor_test: None,
         }
     }
 }
@@ -345,6 +371,13 @@ pub struct LocationRecord {
     /// Contacts left out as past the tumor's rim (`rim_slope_drop`).
     #[serde(default)]
     pub past_rim: usize,
+    /// The deepest column the tumor test calls tumor under the map (m; `null` under the law).
+    #[serde(default)]
+    pub tumor_column_m: Option<f64>,
+    /// Contacts left out because their column fails the tumor test (deeper than
+    /// `tumor_column_m`): healthy tissue the trace reached past the rim.
+    #[serde(default)]
+    pub not_tumor: usize,
     /// The deepest column under any palpation's peak, hits and misses (m; `null` without a
     /// half force): healthy tissue's floor.
     #[serde(default)]
@@ -701,6 +734,8 @@ pub fn locate(palpations: &[Hit], grid: &Grid, sec: &LocationSection) -> Locatio
     let mut points = Vec::new();
     let mut sigmas = Vec::new();
     let mut residual_sum = 0.0;
+    let tumor_column = map.zip(sec.tumor_test).and_then(|(m, t)| t.column_m(m));
+    record.tumor_column_m = tumor_column;
     if let Some(inv) = inverter {
         for ((h, _), r) in hits.iter().zip(&mut record.hits) {
             r.peak = h
@@ -734,6 +769,8 @@ pub fn locate(palpations: &[Hit], grid: &Grid, sec: &LocationSection) -> Locatio
             if past {
                 r.past_rim += 1;
                 record.past_rim += 1;
+            } else if tumor_column.is_some_and(|t| peak.capacity_m > t) {
+                record.not_tumor += 1;
             } else {
                 residual_sum += peak.residual_m;
                 record.extrapolated += usize::from(peak.extrapolated);
