@@ -203,6 +203,13 @@ pub struct ContourConfig {
     pub rim_aware: bool,
     /// Consecutive off-tumor waypoint slots that end the trace (`rim_aware`).
     pub rim_waypoints: u32,
+    /// The calibrated tissue map (`seebelow calibrate-tissue` writes it here as well as in
+    /// `[location.map]`): with it the rim test assumes no law; the tip's indentation and force
+    /// are inverted to the column under it and compared with the column the discrete probe's
+    /// test calls tumor (the one reaching f_thres at d_thres). Without it, the hit's fitted
+    /// densifying-layer law predicts the indentation at f_thres.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rim_map: Option<seebelow_tissue::TissueMap>,
     /// Reverse the sense in which the tip circles (the y oscillation leads instead of lags,
     /// `1 − phase_y`) on every other palpation: a trace drifts across the tumor with the sense
     /// of its circling, so one fixed sense covers one side of the tumor better than the other.
@@ -250,6 +257,7 @@ impl Default for ContourConfig {
             max_press_speed_m_s: 0.015,
             rim_aware: true,
             rim_waypoints: 8,
+            rim_map: None,
             alternate_rotation: true,
             follow_rim_s: 2.0,
             rim_slope_drop: 0.5,
@@ -306,6 +314,10 @@ impl ContourConfig {
         check_pos("contour.rim_speed_m_s", self.rim_speed_m_s)?;
         check_pos("contour.rim_reach_m", self.rim_reach_m)?;
         check_pos("contour.rim_lost_s", self.rim_lost_s)?;
+        if let Some(map) = &self.rim_map {
+            map.validate()
+                .map_err(|e| ControlError::config("contour.rim_map", e.to_string()))?;
+        }
         Ok(())
     }
 
@@ -992,16 +1004,25 @@ impl Palpation {
         }
     }
 
-    /// Whether a discrete probe at the tip's place would find tumor: from the hit's fitted
-    /// loading curve (its half force), the indentation since first touch `d − s₀` (m) and
-    /// force `f_z` (N) here predict the indentation at `f_thres`, compared with `d_thres`.
-    /// `None` (no verdict) below the fit's force floor; always true without `rim_aware` or
-    /// without a fit.
+    /// Whether a discrete probe at the tip's place would find tumor. With `rim_map`: the
+    /// column the map inverts from the indentation since first touch `d` (m) and the force
+    /// `f_z` (N) here, against the column that reaches f_thres at d_thres. Without it: from the
+    /// hit's fitted loading curve (its half force), `d − s₀` and `f_z` predict the indentation
+    /// at `f_thres`, compared with `d_thres`. `None` (no verdict) below the force floor;
+    /// always true without `rim_aware` or without a map or fit.
     fn on_tumor(&self, d: f64, f_z: f64, cfg: &ContourConfig) -> Option<bool> {
+        let f_t = self.probe.force_threshold_n;
+        if let Some(map) = cfg.rim_map.as_ref().filter(|_| cfg.rim_aware) {
+            if f_z.is_nan() || f_z < RIM_FIT_FLOOR * f_t {
+                return None;
+            }
+            let here = map.invert(d, f_z)?.column_m;
+            let limit = map.invert(self.probe.depth_threshold_m, f_t)?.column_m;
+            return Some(here < limit);
+        }
         let Some(fit) = self.fit.filter(|_| cfg.rim_aware) else {
             return Some(true);
         };
-        let f_t = self.probe.force_threshold_n;
         if f_z.is_nan() || f_z < RIM_FIT_FLOOR * f_t {
             return None;
         }
@@ -1347,6 +1368,79 @@ mod tests {
             input.robot.pose.orientation = step.command.target.orientation;
         }
         None
+    }
+
+    #[test]
+    fn with_a_map_the_rim_test_inverts_the_column_and_assumes_no_law() {
+        // A bonded Hertz layer h thick stiffening as it thins: not the densifying law.
+        let law = |h: f64, d: f64| {
+            let chi = (0.0025 * d).sqrt() / h;
+            16.0 / 9.0 * 20e3 * 0.05 * d.powf(1.5) * (1.0 + 1.133 * chi) / (1.0 - d / h).powi(2)
+        };
+        // Indentation at force f over column h, by bisection.
+        let at = |h: f64, f: f64| {
+            let (mut lo, mut hi) = (0.0, h * 0.999);
+            for _ in 0..100 {
+                let mid = 0.5 * (lo + hi);
+                if law(h, mid) < f { lo = mid } else { hi = mid }
+            }
+            0.5 * (lo + hi)
+        };
+        let refs: Vec<seebelow_tissue::ReferenceCurve> = [0.006, 0.009, 0.013, 0.018, 0.029]
+            .iter()
+            .map(|&h| seebelow_tissue::ReferenceCurve {
+                depth_m: h,
+                samples: (1..=600)
+                    .map(|k| {
+                        let f = 6.0 * k as f64 / 600.0;
+                        (at(h, f), f)
+                    })
+                    .collect(),
+            })
+            .collect();
+        let map = seebelow_tissue::TissueMap::calibrate(&refs, &Default::default())
+            .unwrap()
+            .map;
+        let probe = ProbeConfig {
+            depth_threshold_m: at(0.015, 5.0),
+            ..ProbeConfig::default()
+        };
+        let cfg = ContourConfig {
+            rim_map: Some(map),
+            ..ContourConfig::default()
+        };
+        cfg.validate().unwrap();
+        let p = Palpation::new(probe, Some(cfg.clone())).unwrap();
+        // No fit at all: the map alone decides, at any force over the floor.
+        for f in [1.5, 3.0, 5.0] {
+            assert_eq!(
+                p.on_tumor(at(0.012, f), f, &cfg),
+                Some(true),
+                "12 mm at {f} N"
+            );
+            assert_eq!(
+                p.on_tumor(at(0.020, f), f, &cfg),
+                Some(false),
+                "20 mm at {f} N"
+            );
+        }
+        assert_eq!(
+            p.on_tumor(at(0.012, 0.5), 0.5, &cfg),
+            None,
+            "under the floor"
+        );
+        let off = ContourConfig {
+            rim_aware: false,
+            ..cfg.clone()
+        };
+        assert_eq!(p.on_tumor(at(0.020, 3.0), 3.0, &off), Some(true));
+        // A map that is not one is refused by key.
+        let mut bad = cfg.clone();
+        if let Some(m) = bad.rim_map.as_mut() {
+            m.depths_m.reverse();
+        }
+        let err = bad.validate().unwrap_err().to_string();
+        assert!(err.contains("contour.rim_map"), "{err}");
     }
 
     #[test]

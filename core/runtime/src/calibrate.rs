@@ -357,6 +357,8 @@ impl TissueCalibration {
         let table = toml::to_string(&Wrap { map: m }).unwrap_or_default();
         out += &table.replace("[map]", "[location.map]");
         out += &self.threshold_snippet();
+        out += "# The same map for the contour-following rim test (docs/control.md).\n";
+        out += &table.replace("[map]", "[strategy.contour.rim_map]");
         out
     }
 

@@ -746,6 +746,34 @@ plugin = "c"
     }
 
     #[test]
+    fn the_locator_gets_the_strategys_tumor_test() {
+        let dir = tempfile::tempdir().unwrap();
+        let base = format!("[experiment]\nname = \"b\"\npalpations = 5\n{ROLES}");
+        let plain = write(dir.path(), "plain.toml", &base);
+        let d = seebelow_control::palpation::ProbeConfig::default();
+        let t = Experiment::load(&plain, &[])
+            .unwrap()
+            .location
+            .tumor_test
+            .unwrap();
+        assert_eq!(
+            (t.force_threshold_n, t.depth_threshold_m),
+            (d.force_threshold_n, d.depth_threshold_m)
+        );
+        let set = write(
+            dir.path(),
+            "set.toml",
+            &format!("{base}[strategy.probe]\ndepth_threshold_m = 0.0125\nforce_threshold_n = 4\n"),
+        );
+        let t = Experiment::load(&set, &[])
+            .unwrap()
+            .location
+            .tumor_test
+            .unwrap();
+        assert_eq!((t.force_threshold_n, t.depth_threshold_m), (4.0, 0.0125));
+    }
+
+    #[test]
     fn extends_and_set_override_in_order() {
         let dir = tempfile::tempdir().unwrap();
         write(

@@ -1096,6 +1096,60 @@ mod tests {
     }
 
     #[test]
+    fn under_the_map_a_contact_that_fails_the_tumor_test_is_not_located() {
+        let refs: Vec<seebelow_tissue::ReferenceCurve> = [0.006, 0.009, 0.013, 0.018, 0.029]
+            .iter()
+            .map(|&h| {
+                let hit = pressed(0.0, h, 6.0, &hertz);
+                seebelow_tissue::ReferenceCurve {
+                    depth_m: h,
+                    samples: hit.curve.iter().map(|&(s, f)| (s + 0.0025, f)).collect(),
+                }
+            })
+            .collect();
+        let map = TissueMap::calibrate(&refs, &Default::default())
+            .unwrap()
+            .map;
+        // The test: tumor where 4 N is reached within the 15 mm column's indentation at 4 N,
+        // so the deepest column it calls tumor is 15 mm (to the map's interpolation error).
+        let f_t = 4.0;
+        let d_15 = pressed(0.0, 0.015, f_t, &hertz).curve.last().unwrap().0 + 0.0025;
+        let test = TumorTest {
+            force_threshold_n: f_t,
+            depth_threshold_m: d_15,
+        };
+        let limit = test.column_m(&map).unwrap();
+        assert!((limit - 0.015).abs() < 0.5e-3, "{limit}");
+        let grid = Grid::flat(11, 11, 0.002, |_, _| true);
+        let columns = [0.008, 0.011, 0.0135, 0.017, 0.021];
+        let hits: Vec<Hit> = columns
+            .iter()
+            .enumerate()
+            .map(|(i, &h)| pressed(0.004 + 0.003 * i as f64, h, f_t, &hertz))
+            .collect();
+        let mut sec = LocationSection {
+            method: LocateMethod::Map,
+            map: Some(map),
+            healthy_margin_m: 0.0,
+            ..Default::default()
+        };
+        assert_eq!(locate(&hits, &grid, &sec).points.len(), 5);
+        sec.tumor_test = Some(test);
+        let loc = locate(&hits, &grid, &sec);
+        // The 17 and 21 mm columns fail the test: healthy tissue, not the tumor's surface.
+        assert_eq!(loc.points.len(), 3, "{:?}", loc.record);
+        assert_eq!(loc.record.not_tumor, 2);
+        assert_eq!(loc.record.tumor_column_m, Some(limit));
+        assert!(loc.points.iter().all(|p| p.z > -0.015), "{:?}", loc.points);
+        // Under the law the test is the strategy's alone: nothing cut.
+        let law = LocationSection {
+            tumor_test: Some(test),
+            ..Default::default()
+        };
+        assert_eq!(locate(&hits, &grid, &law).record.not_tumor, 0);
+    }
+
+    #[test]
     fn the_map_locates_a_law_it_was_not_built_from_and_tells_another_tissue() {
         let refs: Vec<seebelow_tissue::ReferenceCurve> = [0.006, 0.009, 0.013, 0.018, 0.029]
             .iter()

@@ -228,8 +228,14 @@ fn effective_thickness_over_a_sphere_matches_the_finite_element_felt_depth() {
     // The default hemisphere on the muscle (R 10 mm, apex 9 mm) in the phantom itself.
     let w = world(flat(continuum_cfg()), 1);
     let apex = w.phantom().tumor_top(0).unwrap();
-    let [h, ..] = w.phantom().effective_thickness(apex.x - 0.5, apex.y).unwrap();
-    assert!((h - FEM_FELT_APEX[0].2).abs() < 0.4e-3, "phantom apex h_eff {h}");
+    let [h, ..] = w
+        .phantom()
+        .effective_thickness(apex.x - 0.5, apex.y)
+        .unwrap();
+    assert!(
+        (h - FEM_FELT_APEX[0].2).abs() < 0.4e-3,
+        "phantom apex h_eff {h}"
+    );
 }
 
 /// A closed solid of revolution about z of the profile (r, z) (m, from the bottom centre
