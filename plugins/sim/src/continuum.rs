@@ -376,7 +376,8 @@ impl Relaxation {
 /// toward the normal, where the integrands are largest, and narrow enough that the jump of the ray
 /// length at a body's silhouette costs ≤ 0.13 mm of h_eff (docs/simulator.md).
 pub const RAY_PANELS: [f64; 10] = [0.0, 0.5, 0.7, 0.8, 0.86, 0.9, 0.93, 0.96, 0.98, 1.0];
-/// Azimuths per polar node of the stress-bulb rays.
+/// Azimuths of the stress-bulb rays on the equator; a ring at polar angle θ gets
+/// `RAY_AZIMUTH·sin θ` of them (an even number, at least a quarter of it).
 pub const RAY_AZIMUTH: usize = 48;
 /// Default power p of the stress-bulb mean `h = (⟨ℓ⁻ᵖ⟩)^(−1/p)`: 3, the thickness scaling of a
 /// thin bonded incompressible layer's stiffness (∝ h⁻³); checked against a finite-element model
@@ -392,46 +393,64 @@ pub struct BulbRay {
     pub weight: f64,
 }
 
-/// The stress-bulb quadrature: μ = cos θ by composite 8-point Gauss–Legendre over
-/// [`RAY_PANELS`], the azimuth uniform ([`RAY_AZIMUTH`], half a step off the frame's x axis, so
-/// mirror-symmetric about it), each ray weighted by the Boussinesq `cos²θ dΩ`.
-pub fn bulb_rays() -> Vec<BulbRay> {
-    let mut out = Vec::with_capacity((RAY_PANELS.len() - 1) * GL8.len() * RAY_AZIMUTH);
-    let dphi = std::f64::consts::TAU / RAY_AZIMUTH as f64;
+/// The stress-bulb quadrature for one power p of the mean: the rays and `∫ cos²θ·cosᵖθ dΩ`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BulbRays {
+    /// The rays.
+    pub rays: Vec<BulbRay>,
+    /// The power p (≥ 1).
+    pub power: f64,
+    /// `Σ weight·cosᵖθ`: the numerator, a plane's `∫ cos²θ·ℓ⁻ᵖ dΩ` times its depth to the p.
+    num: f64,
+}
+
+/// The stress-bulb quadrature for the mean of power `power` (p ≥ 1): μ = cos θ by composite
+/// 8-point Gauss–Legendre over [`RAY_PANELS`], the azimuth uniform on each ring ([`RAY_AZIMUTH`],
+/// half a step off the frame's x axis, so mirror-symmetric about it), each ray weighted by the
+/// Boussinesq `cos²θ dΩ`.
+pub fn bulb_rays(power: f64) -> BulbRays {
+    let mut rays = Vec::with_capacity((RAY_PANELS.len() - 1) * GL8.len() * RAY_AZIMUTH);
     for p in RAY_PANELS.windows(2) {
         let (lo, hi) = (p[0], p[1]);
         for &(x, w) in &GL8 {
             let mu = 0.5 * (lo + hi) + 0.5 * (hi - lo) * x;
             let s = (1.0 - mu * mu).max(0.0).sqrt();
-            for j in 0..RAY_AZIMUTH {
+            // As many azimuths as the ring's circumference needs, at least RAY_AZIMUTH / 4.
+            let n = ((RAY_AZIMUTH as f64 * s / 2.0).ceil() as usize * 2).max(RAY_AZIMUTH / 4);
+            let dphi = std::f64::consts::TAU / n as f64;
+            for j in 0..n {
                 let phi = (j as f64 + 0.5) * dphi;
-                out.push(BulbRay {
+                rays.push(BulbRay {
                     dir: [s * phi.cos(), s * phi.sin(), mu],
                     weight: 0.5 * (hi - lo) * w * dphi * mu * mu,
                 });
             }
         }
     }
-    out
+    let num = rays.iter().map(|r| r.weight * r.dir[2].powf(power)).sum();
+    BulbRays { rays, power, num }
 }
 
 /// The effective thickness of the stress bulb under a point:
-/// `h = (∫ w·cosᵖθ dΩ / ∫ w·ℓ⁻ᵖ dΩ)^(1/p)` with the Boussinesq weight `w = cos²θ` of `rays`
-/// ([`bulb_rays`]), `power` p ≥ 1 and `ℓ(dir)` the distance along each ray to the first rigid
-/// surface (`length` called with each direction in the frame whose z is the inward normal).
-/// A rigid plane at depth `d` parallel to the skin gives exactly `d` (there `ℓ = d/cos θ`).
-pub fn effective_thickness(
-    rays: &[BulbRay],
-    power: f64,
-    mut length: impl FnMut(&[f64; 3]) -> f64,
-) -> f64 {
-    let mut num = 0.0;
+/// `h = (∫ w·cosᵖθ dΩ / ∫ w·ℓ⁻ᵖ dΩ)^(1/p)` with the Boussinesq weight `w = cos²θ` and the
+/// power p of `rays` ([`bulb_rays`]) and `ℓ(dir)` the distance along each ray to the first
+/// rigid surface (`length` called with each direction in the frame whose z is the inward
+/// normal). A rigid plane at depth `d` parallel to the skin gives exactly `d` (there
+/// `ℓ = d/cos θ`).
+pub fn effective_thickness(rays: &BulbRays, mut length: impl FnMut(&[f64; 3]) -> f64) -> f64 {
+    let p = rays.power;
     let mut den = 0.0;
-    for r in rays {
-        num += r.weight * r.dir[2].powf(power);
-        den += r.weight * length(&r.dir).powf(-power);
+    if p == 3.0 {
+        for r in &rays.rays {
+            let l = length(&r.dir);
+            den += r.weight / (l * l * l);
+        }
+        return (rays.num / den).cbrt();
     }
-    (num / den).powf(1.0 / power)
+    for r in &rays.rays {
+        den += r.weight * length(&r.dir).powf(-p);
+    }
+    (rays.num / den).powf(1.0 / p)
 }
 
 /// One cover's tabulated curve, a monotone piecewise-cubic Hermite (PCHIP) interpolant.
@@ -640,6 +659,18 @@ impl ForceTable {
             curves,
             meta,
         })
+    }
+
+    /// The same table with every force multiplied by `k` (> 0): the table of a phantom whose
+    /// moduli are all `k` times the table's (a hyperelastic solution at fixed ν scales with a
+    /// common factor of the moduli, docs/fem-reference.md).
+    pub fn scaled(mut self, k: f64) -> ForceTable {
+        for c in &mut self.curves {
+            for v in c.f.iter_mut().chain(c.m.iter_mut()).chain(c.cum.iter_mut()) {
+                *v *= k;
+            }
+        }
+        self
     }
 
     /// A `# key = value` entry.

@@ -951,12 +951,34 @@ impl Phantom {
             })?
         };
         let table = ForceTable::parse(&text, "tissue.table")?;
-        let t = &cfg.tissue;
-        for (meta, key, ours) in [
+        let meta = |name: &str| {
+            table.meta(name).ok_or_else(|| {
+                PluginError::config(
+                    "tissue.table",
+                    format!("`{path}` has no `# {name} = …` line"),
+                )
+            })
+        };
+        for (name, key, ours) in [
             ("tip_radius_m", "tip_radius", cfg.tip_radius),
             ("skin_m", "layers.skin", cfg.layers.skin),
             ("fat_m", "layers.fat", cfg.layers.fat),
             ("muscle_m", "layers.muscle", cfg.layers.muscle),
+        ] {
+            let theirs = meta(name)?;
+            if (theirs - ours).abs() > 1e-6 * ours.abs() {
+                return Err(PluginError::config(
+                    key,
+                    format!(
+                        "is {ours}, but the fem table `{path}` was computed with {name} = {theirs}"
+                    ),
+                ));
+            }
+        }
+        // The moduli: the table's, or all the same multiple of them (the forces scale with it).
+        let t = &cfg.tissue;
+        let mut scale = None;
+        for (name, key, ours) in [
             ("skin_modulus_pa", "tissue.skin_modulus", t.skin_modulus),
             ("fat_modulus_pa", "tissue.fat_modulus", t.fat_modulus),
             (
@@ -965,21 +987,29 @@ impl Phantom {
                 t.muscle_modulus,
             ),
         ] {
-            let Some(theirs) = table.meta(meta) else {
-                return Err(PluginError::config(
-                    "tissue.table",
-                    format!("`{path}` has no `# {meta} = …` line"),
-                ));
-            };
-            if (theirs - ours).abs() > 1e-6 * ours.abs() {
-                return Err(PluginError::config(
-                    key,
-                    format!(
-                        "is {ours}, but the fem table `{path}` was computed with {meta} = {theirs}"
-                    ),
-                ));
+            let k = ours / meta(name)?;
+            match scale {
+                None => scale = Some(k),
+                Some(s) if (k - s).abs() <= 1e-6 * s => {}
+                Some(s) => {
+                    return Err(PluginError::config(
+                        key,
+                        format!(
+                            "is {ours}: {k:.6} times the fem table `{path}`'s {name}, but the skin's is {s:.6} times its own; the table fits moduli that are its own or all one multiple of them"
+                        ),
+                    ));
+                }
             }
         }
+        let table = match scale {
+            Some(k) if k.is_finite() && k > 0.0 => table.scaled(k),
+            _ => {
+                return Err(PluginError::config(
+                    "tissue.skin_modulus",
+                    format!("does not give a positive multiple of the fem table `{path}`'s moduli"),
+                ));
+            }
+        };
         Ok(table)
     }
 
@@ -1058,7 +1088,7 @@ impl Phantom {
             nx,
             ny,
         };
-        let rays = continuum::bulb_rays();
+        let rays = continuum::bulb_rays(power);
         let taper = FIELD_TAPER.min(0.5 * margin);
         let node_value = |i: usize, j: usize| -> f64 {
             let (x, y) = spec.node(i, j);
@@ -1069,7 +1099,7 @@ impl Phantom {
             let t1 = (ex - n * ex.dot(&n)).normalize();
             let t2 = inward.cross(&t1);
             let o = Point3::new(x, y, s);
-            let h = continuum::effective_thickness(&rays, power, |d| {
+            let h = continuum::effective_thickness(&rays, |d| {
                 let dir = t1 * d[0] + t2 * d[1] + inward * d[2];
                 let mut l = nominal / d[2];
                 for b in &bodies {

@@ -388,7 +388,13 @@ def main(argv=None):
     ap.add_argument("--radius", type=float, default=40e-3, help="disk radius (m)")
     ap.add_argument("--steps", type=int, default=40, help="load steps per curve")
     ap.add_argument("--max-force", type=float, default=12.0, help="stop a curve past this (N)")
+    ap.add_argument("--modulus-scale", type=float, default=1.0,
+                    help="multiply every layer's modulus by this (the forces scale with it)")
     args = ap.parse_args(argv)
+    if not args.modulus_scale > 0:
+        ap.error("--modulus-scale must be positive")
+    global E_SKIN, E_FAT, E_MUSCLE
+    E_SKIN, E_FAT, E_MUSCLE = (e * args.modulus_scale for e in (E_SKIN, E_FAT, E_MUSCLE))
 
     if args.table is None and args.cover is None:
         ap.error("give --table PATH or --cover H")

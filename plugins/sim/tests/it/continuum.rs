@@ -122,10 +122,10 @@ fn layered_modulus_reduces_to_e_and_weights_by_the_axial_stress() {
 
 #[test]
 fn effective_thickness_of_a_flat_plane_is_its_depth() {
-    let rays = continuum::bulb_rays();
     for power in [1.0, 3.0, 4.5] {
+        let rays = continuum::bulb_rays(power);
         for h in [0.005, 0.013, 0.029] {
-            let got = continuum::effective_thickness(&rays, power, |d| h / d[2]);
+            let got = continuum::effective_thickness(&rays, |d| h / d[2]);
             assert!((got / h - 1.0).abs() < 1e-12, "p = {power}: {got} vs {h}");
         }
     }
@@ -160,13 +160,13 @@ fn effective_thickness_of_a_tilted_plane() {
     // A wide plane at distance d from the point, its normal m tilted by α from the inward
     // normal: ℓ = d/(dir·m) where dir·m > 0, no hit elsewhere, so
     // h = d·(∫ μ²·μᵖ dΩ / ∫ μ²·max(0, dir·m)ᵖ dΩ)^(1/p), ∫ μ^(2+p) dΩ = 2π/(3 + p).
-    let rays = continuum::bulb_rays();
     let d = 0.02;
     for power in [1.0, 3.0] {
+        let rays = continuum::bulb_rays(power);
         for alpha in [0.1f64, 0.3, 0.5] {
             let m = [alpha.sin(), 0.0, alpha.cos()];
             let dot = |r: [f64; 3]| r[0] * m[0] + r[1] * m[1] + r[2] * m[2];
-            let got = continuum::effective_thickness(&rays, power, |r| {
+            let got = continuum::effective_thickness(&rays, |r| {
                 let c = dot(*r);
                 if c > 0.0 { d / c } else { 1e9 }
             });
@@ -195,10 +195,9 @@ const FEM_FELT_APEX: [(f64, f64, f64); 4] = [
 fn effective_thickness_over_a_sphere_matches_the_finite_element_felt_depth() {
     // Rays from the skin point above the sphere's centre: to the sphere where they meet it,
     // else to the base plate at 29 mm.
-    let rays = continuum::bulb_rays();
     let base = 0.029;
     let over = |radius: f64, centre: f64, power: f64| {
-        continuum::effective_thickness(&rays, power, |d| {
+        continuum::effective_thickness(&continuum::bulb_rays(power), |d| {
             let (mu, s2) = (d[2], d[0] * d[0] + d[1] * d[1]);
             let disc = radius * radius - centre * centre * s2;
             if disc > 0.0 {
@@ -649,9 +648,13 @@ fn fem_table_config_errors_name_their_keys() {
     let mut c = table_cfg(&path);
     c.layers.fat = 0.014;
     assert!(err(c).starts_with("layers.fat "));
+    // Moduli that are not one common multiple of the table's.
+    let mut c = table_cfg(&path);
+    c.tissue.fat_modulus = 16e3;
+    assert!(err(c).starts_with("tissue.fat_modulus "));
     let mut c = table_cfg(&path);
     c.tissue.skin_modulus = 41e3;
-    assert!(err(c).starts_with("tissue.skin_modulus "));
+    assert!(err(c).starts_with("tissue.fat_modulus "));
     let bad = dir.path().join("bad.csv");
     let text = std::fs::read_to_string(&path)
         .unwrap()
@@ -662,6 +665,35 @@ fn fem_table_config_errors_name_their_keys() {
     let mut c = continuum_cfg();
     c.tissue.relax_fractions = vec![0.5, 0.6];
     assert!(err(c).starts_with("tissue.relax_fractions "));
+}
+
+#[test]
+fn fem_table_scales_with_a_common_multiple_of_its_moduli() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fem.csv");
+    let mut c = flat(table_cfg(&path));
+    c.tumors.clear();
+    write_table(&path, &[0.012, 0.029], &c);
+    let base = world(c.clone(), 1);
+    for k in [0.7, 10.0] {
+        let mut s = c.clone();
+        s.tissue.skin_modulus *= k;
+        s.tissue.fat_modulus *= k;
+        s.tissue.muscle_modulus *= k;
+        let w = world(s, 1);
+        for (d, h) in [(0.002, 0.029), (0.004, 0.012), (0.006, 0.02)] {
+            let (f0, u0) = base.phantom().elastic_law(d, h).unwrap();
+            let (f1, u1) = w.phantom().elastic_law(d, h).unwrap();
+            assert!(
+                (f1 / f0 - k).abs() < 1e-9 * k,
+                "k {k}, δ {d}, h {h}: {f1} vs {f0}"
+            );
+            assert!(
+                (u1 / u0 - k).abs() < 1e-9 * k,
+                "k {k}, δ {d}, h {h}: {u1} vs {u0}"
+            );
+        }
+    }
 }
 
 #[test]
