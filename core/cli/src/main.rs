@@ -118,10 +118,11 @@ enum Command {
         /// Also write the `[sensing]` snippet to this file.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Height above the start position at which the tool is turned (m).
+        /// Height above the start position at which the tool is turned (m, upward, 0.005–0.2;
+        /// checked before the arm moves).
         #[arg(long, default_value_t = 0.03)]
         lift_m: f64,
-        /// Tilt of the tool at the tilted poses (rad).
+        /// Tilt of the tool at the tilted poses (rad, 0.05–π/3; checked before the arm moves).
         #[arg(long, default_value_t = 0.6)]
         tilt_rad: f64,
     },

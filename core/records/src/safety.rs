@@ -43,6 +43,12 @@ pub enum Cause {
     },
     /// The strategy produced a non-finite command.
     NonFiniteCommand,
+    /// The strategy commanded an orientation that is not a rotation (a quaternion whose norm
+    /// is not 1, e.g. all zeros).
+    NonUnitOrientation {
+        /// The quaternion's norm.
+        norm: f64,
+    },
     /// The strategy took longer than its tick budget to answer.
     Watchdog {
         /// Wall time the strategy's tick took (s).
@@ -94,6 +100,7 @@ impl Cause {
                 | Cause::SensorFault { .. }
                 | Cause::Hover { .. }
                 | Cause::NonFiniteCommand
+                | Cause::NonUnitOrientation { .. }
                 | Cause::Interrupted
                 | Cause::Watchdog { .. }
                 | Cause::StrategyFailed { .. }

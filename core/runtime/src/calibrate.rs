@@ -53,7 +53,44 @@ impl Default for CalibrationPlan {
     }
 }
 
+/// The lift calibrate-sensor accepts (m): up, out of the tissue, and within an arm's reach.
+pub const LIFT_RANGE_M: (f64, f64) = (0.005, 0.2);
+/// The tilt calibrate-sensor accepts (rad): enough to separate the tip's weight from the
+/// sensor's offset, and never past 60°.
+pub const TILT_RANGE_RAD: (f64, f64) = (0.05, std::f64::consts::FRAC_PI_3);
+
 impl CalibrationPlan {
+    /// Checks the moves before the arm makes any: the lift is upward (positive), finite and in
+    /// [`LIFT_RANGE_M`], the tilt in [`TILT_RANGE_RAD`], the times positive and finite.
+    pub fn validate(&self) -> Result<(), RuntimeError> {
+        let within = |key: &'static str, v: f64, (lo, hi): (f64, f64), unit: &str, why: &str| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(RuntimeError::Plan {
+                    key,
+                    message: format!("{v} {unit} is outside [{lo}, {hi}] {unit}{why}"),
+                })
+            }
+        };
+        within(
+            "lift-m",
+            self.lift_m,
+            LIFT_RANGE_M,
+            "m",
+            " (the tool rises by it, above where it starts, to calibrate in free air: a negative lift would press it into the tissue)",
+        )?;
+        within("tilt-rad", self.tilt_rad, TILT_RANGE_RAD, "rad", "")?;
+        for (key, v) in [
+            ("settle-s", self.settle_s),
+            ("average-s", self.average_s),
+            ("reach-timeout-s", self.reach_timeout_s),
+        ] {
+            within(key, v, (1e-3, 600.0), "s", "")?;
+        }
+        Ok(())
+    }
+
     /// The tool orientations, as rotations applied to the start orientation in the tool frame.
     pub fn tilts(&self) -> Vec<UnitQuaternion<f64>> {
         let a = self.tilt_rad;
@@ -187,6 +224,7 @@ pub fn calibrate_sensor(
     plugin_dirs: &[PathBuf],
     plan: &CalibrationPlan,
 ) -> Result<SensorCalibration, RuntimeError> {
+    plan.validate()?;
     let resolved = resolve(exp, plugin_dirs)?;
     let dir = std::env::temp_dir();
     let plugins = create_plugins(exp, &resolved, 0, exp.experiment.seed, &dir)?;

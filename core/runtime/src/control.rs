@@ -299,13 +299,19 @@ impl ControlLoop {
         // recorded, and the experiment stops.
         let fatal = events
             .iter()
-            .any(|e| e.cause == Cause::NonFiniteCommand)
-            .then(|| CallError {
+            .find_map(|e| match e.cause {
+                Cause::NonFiniteCommand => Some("command is not finite".to_string()),
+                Cause::NonUnitOrientation { norm } => Some(format!(
+                    "commanded orientation is not a rotation (quaternion norm {norm})"
+                )),
+                _ => None,
+            })
+            .map(|what| CallError {
                 plugin: self.strategy.name().to_string(),
                 role: Role::PalpationStrategy,
                 call: "step",
                 failure: crate::error::Failure::NonFinite,
-                message: "command is not finite; the safety stage retracted the robot".into(),
+                message: format!("{what}; the safety stage retracted the robot"),
                 key: None,
             });
         let mut observation = match fatal {

@@ -323,6 +323,14 @@ pub enum RuntimeError {
         /// Why.
         message: String,
     },
+    /// A calibration move was refused before the arm moved.
+    #[error("calibrate-sensor --{key}: {message}")]
+    Plan {
+        /// The option (`lift-m`, `tilt-rad`, …).
+        key: &'static str,
+        /// Why.
+        message: String,
+    },
     /// An actor or thread stopped unexpectedly.
     #[error("runtime failure: {0}")]
     Internal(String),

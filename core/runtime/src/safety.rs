@@ -328,7 +328,12 @@ impl SafetyStage {
             .or_else(|| self.too_close(input))
             .or_else(|| self.leaving_workspace(command, input))
             .or_else(|| (elapsed_s > self.watchdog_s).then_some(Cause::Watchdog { elapsed_s }))
-            .or_else(|| (!command.is_finite()).then_some(Cause::NonFiniteCommand));
+            .or_else(|| (!command.is_finite()).then_some(Cause::NonFiniteCommand))
+            .or_else(|| {
+                let q = command.target.orientation;
+                (command.mode != CommandMode::Hold && !q.is_unit())
+                    .then(|| Cause::NonUnitOrientation { norm: q.norm() })
+            });
         if let Some(cause) = cause {
             self.record(input.t, cause);
             return Verdict::Retract;
@@ -589,6 +594,70 @@ mod tests {
         assert!(matches!(causes[0], Cause::ForceLimit { force_n } if force_n == 16.0));
         assert_eq!(causes[1], Cause::NonFiniteCommand);
         assert!(matches!(causes[2], Cause::Workspace { .. }));
+    }
+
+    #[test]
+    fn an_orientation_that_is_not_a_rotation_retracts_in_every_moving_mode() {
+        let at = |q: Quat| Pose {
+            position: Vec3::ZERO,
+            orientation: q,
+        };
+        let zero = Quat {
+            w: 0.0,
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+        };
+        let long = Quat {
+            w: 1.0,
+            x: 1.0,
+            y: 0.0,
+            z: 0.0,
+        };
+        let imp = Impedance {
+            stiffness_n_per_m: Vec3::new(100.0, 100.0, 100.0),
+            ..Default::default()
+        };
+        for q in [zero, long] {
+            for cmd in [
+                RobotCommand::wrench(Vec3::ZERO, q),
+                RobotCommand::pose(at(q)),
+                RobotCommand::impedance(at(q), imp, Vec3::ZERO),
+            ] {
+                let mut s = stage();
+                assert_eq!(
+                    s.filter(&cmd, &input(Vec3::ZERO, Vec3::ZERO)),
+                    Verdict::Retract,
+                    "{cmd:?}"
+                );
+                assert!(
+                    matches!(s.events[0].cause, Cause::NonUnitOrientation { norm } if (norm - q.norm()).abs() < 1e-12),
+                    "{:?}",
+                    s.events
+                );
+            }
+        }
+        // A unit quaternion a little off 1 in its last digits passes; a hold has no target.
+        let mut s = stage();
+        let nearly = Quat {
+            w: (1.0 - 1e-7f64).sqrt(),
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+        };
+        assert!(matches!(
+            s.filter(
+                &RobotCommand::wrench(Vec3::ZERO, nearly),
+                &input(Vec3::ZERO, Vec3::ZERO)
+            ),
+            Verdict::Pass(_)
+        ));
+        let mut hold = RobotCommand::hold();
+        hold.target.orientation = zero;
+        assert!(matches!(
+            s.filter(&hold, &input(Vec3::ZERO, Vec3::ZERO)),
+            Verdict::Pass(_)
+        ));
     }
 
     #[test]

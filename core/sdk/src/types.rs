@@ -100,6 +100,16 @@ impl Quat {
     pub fn is_finite(&self) -> bool {
         self.w.is_finite() && self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
     }
+    /// Its norm, `√(w² + x² + y² + z²)`.
+    pub fn norm(&self) -> f64 {
+        (self.w * self.w + self.x * self.x + self.y * self.y + self.z * self.z).sqrt()
+    }
+    /// True when it is a rotation: finite and of unit norm within `UNIT_TOLERANCE`.
+    pub fn is_unit(&self) -> bool {
+        self.is_finite() && (self.norm() - 1.0).abs() <= Self::UNIT_TOLERANCE
+    }
+    /// How far from 1 the norm of a quaternion that stands for a rotation may be.
+    pub const UNIT_TOLERANCE: f64 = 1e-6;
     /// As a nalgebra unit quaternion (renormalised).
     pub fn na(&self) -> UnitQuaternion<f64> {
         UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(self.w, self.x, self.y, self.z))

@@ -214,6 +214,21 @@ struct OscGoal {
     rotational_stiffness: [f64; 3],
 }
 
+impl OscGoal {
+    /// Finite position and orientation (the quaternion itself: a NaN one has no axis, and its
+    /// axis-angle would read as the identity), finite non-negative stiffnesses.
+    fn is_sendable(&self) -> bool {
+        let q = self.orientation.quaternion().coords;
+        let unit = (q.norm() - 1.0).abs() <= 1e-6;
+        unit && self.position.iter().chain(q.iter()).all(|v| v.is_finite())
+            && self
+                .stiffness
+                .iter()
+                .chain(&self.rotational_stiffness)
+                .all(|v| v.is_finite() && *v >= 0.0)
+    }
+}
+
 /// A decoded robot state, and when it arrived.
 #[derive(Clone, Copy, Debug)]
 struct Received {
@@ -349,6 +364,16 @@ impl Deoxys {
     /// Sends `goal` as an OSC pose message.
     fn send_goal(&mut self, goal: &OscGoal) -> PluginResult<()> {
         let aa = goal.orientation.scaled_axis();
+        // The last line of defence on the wire: never send a goal the arm cannot follow.
+        if !goal.is_sendable() {
+            return Err(PluginError::new(format!(
+                "deoxys: refusing to send a goal that is not finite: position {:?}, axis-angle {:?}, stiffness {:?}, rotational {:?}",
+                goal.position.as_slice(),
+                aa.as_slice(),
+                goal.stiffness,
+                goal.rotational_stiffness
+            )));
+        }
         let osc = FrankaOscPoseControllerMessage {
             goal: Some(Goal {
                 is_delta: false,
@@ -666,6 +691,44 @@ mod tests {
         t.swap(1, 4);
         let (_, qt) = pose_from_column_major(&t).unwrap();
         assert!((qt * Vector3::x() + Vector3::y()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn only_finite_goals_are_sendable() {
+        let ok = OscGoal {
+            position: Vector3::new(0.4, 0.0, 0.3),
+            orientation: UnitQuaternion::identity(),
+            stiffness: [1000.0; 3],
+            rotational_stiffness: [30.0; 3],
+        };
+        assert!(ok.is_sendable());
+        // What a renormalised zero quaternion becomes.
+        let nan_q = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+            f64::NAN,
+            f64::NAN,
+            f64::NAN,
+            f64::NAN,
+        ));
+        for bad in [
+            OscGoal {
+                orientation: nan_q,
+                ..ok
+            },
+            OscGoal {
+                position: Vector3::new(f64::INFINITY, 0.0, 0.0),
+                ..ok
+            },
+            OscGoal {
+                stiffness: [1000.0, f64::NAN, 1000.0],
+                ..ok
+            },
+            OscGoal {
+                rotational_stiffness: [-1.0, 30.0, 30.0],
+                ..ok
+            },
+        ] {
+            assert!(!bad.is_sendable(), "{bad:?}");
+        }
     }
 
     #[test]

@@ -5,6 +5,8 @@
 //! * `huge-force`: commands `force_n` newtons straight into the tissue along the tool axis;
 //! * `leave-workspace`: commands `force_n` newtons sideways (base +x);
 //! * `nan`: returns a NaN command;
+//! * `zero-quaternion`: commands an all-zero orientation (finite, but no rotation);
+//! * `non-unit-quaternion`: commands an orientation of norm √2;
 //! * `stall`: sleeps `stall_s` seconds of wall time inside one tick, then behaves;
 //! * `error`: returns an error from `step`;
 //! * `never-done`: holds the tip above the cell and never reports done;
@@ -29,6 +31,10 @@ pub enum Behaviour {
     LeaveWorkspace,
     /// Return NaN commands.
     Nan,
+    /// Command the orientation (0, 0, 0, 0).
+    ZeroQuaternion,
+    /// Command the orientation (1, 1, 0, 0), norm √2.
+    NonUnitQuaternion,
     /// Sleep inside a tick.
     Stall,
     /// Fail in `step`.
@@ -165,6 +171,24 @@ impl PalpationStrategy for BadStrategy {
                 ),
                 orientation: DOWN,
             }),
+            (true, Behaviour::ZeroQuaternion) => RobotCommand::wrench(
+                force,
+                Quat {
+                    w: 0.0,
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                },
+            ),
+            (true, Behaviour::NonUnitQuaternion) => RobotCommand::wrench(
+                force,
+                Quat {
+                    w: 1.0,
+                    x: 1.0,
+                    y: 0.0,
+                    z: 0.0,
+                },
+            ),
             _ => RobotCommand::wrench(force, DOWN),
         };
         Ok(StrategyStep {

@@ -146,6 +146,46 @@ fn a_nan_command_retracts_then_stops_the_run_with_the_palpation_recorded() {
 }
 
 #[test]
+fn an_orientation_that_is_not_a_rotation_never_reaches_the_arm() {
+    // A zero quaternion is finite, so only a unit check stops it before the tip-to-flange
+    // transform normalises it to NaN; a norm-√2 one would be silently renormalised.
+    for (behaviour, norm) in [
+        ("zero-quaternion", 0.0),
+        ("non-unit-quaternion", 2f64.sqrt()),
+    ] {
+        let out = tempfile::tempdir().unwrap();
+        let b = format!("strategy.behaviour=\"{behaviour}\"");
+        let err = run_into("tests/configs/control-bad.toml", &[&b], out.path())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("plugin `mock-bad-strategy` (palpation strategy) failed in `step`: ")
+                && err.contains("commanded orientation is not a rotation"),
+            "{behaviour}: {err}"
+        );
+        let events = safety(out.path());
+        let bad: Vec<_> = events
+            .iter()
+            .filter(|e| e["cause"] == "non-unit-orientation")
+            .collect();
+        assert_eq!(bad.len(), 1, "{behaviour}: {events:?}");
+        assert!((bad[0]["norm"].as_f64().unwrap() - norm).abs() < 1e-12);
+        assert_retracted(&events, 0);
+        let rows = palpations(out.path());
+        assert_eq!(rows.len(), 1);
+        assert!(rows[0].aborted);
+        let summary: serde_json::Value =
+            serde_json::from_str(&read(out.path(), "summary.json")).unwrap();
+        assert_eq!(summary["status"], "failed");
+        // The simulated arm never saw a bad command (it would have faulted: BAD_COMMAND).
+        assert!(
+            !causes(&events).iter().any(|c| c == "robot-fault"),
+            "{events:?}"
+        );
+    }
+}
+
+#[test]
 fn a_stalling_strategy_trips_the_watchdog() {
     // One tick sleeps 0.4 s of wall time; the budget is 0.25 s. Wall time counts on the
     // real-time clock only (below: not on the virtual clock).

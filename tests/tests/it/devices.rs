@@ -365,6 +365,35 @@ fn a_bad_scan_file_is_a_located_error_at_check() {
 }
 
 #[test]
+fn calibrate_sensor_refuses_a_bad_lift_or_tilt_before_the_arm_moves() {
+    use seebelow_runtime::calibrate::{CalibrationPlan, calibrate_sensor};
+    let exp = load("configs/sim-hemisphere.toml", &[]).unwrap();
+    for (lift, tilt, key) in [
+        (-0.06, 0.6, "lift-m"),
+        (f64::NAN, 0.6, "lift-m"),
+        (100.0, 0.6, "lift-m"),
+        (0.0, 0.6, "lift-m"),
+        (0.03, f64::INFINITY, "tilt-rad"),
+        (0.03, 2.0, "tilt-rad"),
+        (0.03, -0.6, "tilt-rad"),
+    ] {
+        let plan = CalibrationPlan {
+            lift_m: lift,
+            tilt_rad: tilt,
+            ..Default::default()
+        };
+        // No plugin directory at all: the plan is refused before any plugin is looked for,
+        // let alone created or moved.
+        let err = calibrate_sensor(&exp, &[], &plan).unwrap_err().to_string();
+        assert!(
+            err.starts_with(&format!("calibrate-sensor --{key}: ")),
+            "{lift} {tilt}: {err}"
+        );
+    }
+    assert!(CalibrationPlan::default().validate().is_ok());
+}
+
+#[test]
 fn calibrate_sensor_recovers_the_sim_load_cell_with_and_without_an_imu() {
     use seebelow_runtime::calibrate::{CalibrationPlan, calibrate_sensor};
     for imu in ["true", "false"] {

@@ -1057,6 +1057,10 @@ fn the_header_compiles_as_cpp_with_the_same_layouts() {
         .output()
         .is_ok_and(|o| o.status.success());
     if !found {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI: no C++ compiler `{cxx}` (.ci/run installs g++)"
+        );
         eprintln!("skipped: no C++ compiler `{cxx}`; set CXX");
         return;
     }
