@@ -25,18 +25,27 @@ pub struct Unit<'a> {
 pub type UnitResult = (u32, Result<TrialSummary, RuntimeError>, f64);
 
 /// Runs units on a pool of worker threads (`jobs` of them, or one per core, never more than
-/// there are units); returns the results sorted by unit index and the number of workers.
+/// there are units; one when any unit runs on a wall clock, see [`serial`]); returns the
+/// results sorted by unit index and the number of workers.
 pub fn run_units(
     units: &[Unit<'_>],
     jobs: Option<std::num::NonZeroUsize>,
     progress: Option<ProgressFn>,
 ) -> (Vec<UnitResult>, usize) {
     let n = units.len() as u32;
-    let workers = jobs
-        .or_else(|| std::thread::available_parallelism().ok())
-        .map_or(1, |p| p.get())
-        .min(units.len())
-        .max(1);
+    let workers = match serial(units) {
+        Some(why) => {
+            if jobs.is_some_and(|j| j.get() > 1) {
+                tracing::warn!("--jobs ignored: {why}: trials run one after another");
+            }
+            1
+        }
+        None => jobs
+            .or_else(|| std::thread::available_parallelism().ok())
+            .map_or(1, |p| p.get())
+            .min(units.len())
+            .max(1),
+    };
     let next = std::sync::atomic::AtomicU32::new(0);
     let mut results: Vec<UnitResult> = Vec::new();
     std::thread::scope(|s| {
@@ -74,4 +83,72 @@ pub fn run_units(
     });
     results.sort_by_key(|r| r.0);
     (results, workers)
+}
+
+/// Why the units must run one after another, if they must: any of them paced by a wall clock
+/// (`realtime` or `device`). Hardware can run on no other clock (`check` refuses the virtual
+/// one for it), and one arm, sensor and phantom are shared by every trial; a simulated robot on
+/// a wall clock is serialised too, so that its trials keep real time.
+pub fn serial(units: &[Unit<'_>]) -> Option<String> {
+    units
+        .iter()
+        .find(|u| u.exp.experiment.clock != crate::config::ClockMode::Virtual)
+        .map(|u| {
+            let clock = match u.exp.experiment.clock {
+                crate::config::ClockMode::Device => "device",
+                _ => "realtime",
+            };
+            format!(
+                "`{}` runs on the {clock} clock (hardware, or paced in real time)",
+                u.exp.experiment.name
+            )
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn experiment(dir: &std::path::Path, clock: &str) -> Experiment {
+        let text = format!(
+            "[experiment]\nname = \"e\"\npalpations = 1\nclock = \"{clock}\"\n\
+             [scene]\nplugin = \"s\"\n[force_sensor]\nplugin = \"f\"\n[robot]\nplugin = \"r\"\n\
+             [registration]\nplugin = \"g\"\n[sampler]\nplugin = \"a\"\n[strategy]\nplugin = \"t\"\n\
+             [reconstructor]\nplugin = \"c\"\n"
+        );
+        let path = dir.join(format!("{clock}.toml"));
+        std::fs::write(&path, text).unwrap();
+        Experiment::load(&path, &[]).unwrap()
+    }
+
+    #[test]
+    fn trials_on_a_wall_clock_run_one_after_another() {
+        let dir = tempfile::tempdir().unwrap();
+        let resolved = Resolved {
+            plugins: Default::default(),
+            skipped: Vec::new(),
+        };
+        fn units<'a>(exp: &'a Experiment, resolved: &'a Resolved, dir: &Path) -> Vec<Unit<'a>> {
+            (0..3)
+                .map(|trial| Unit {
+                    exp,
+                    resolved,
+                    trial,
+                    dir: dir.join(trial.to_string()),
+                })
+                .collect()
+        }
+        let virt = experiment(dir.path(), "virtual");
+        assert_eq!(serial(&units(&virt, &resolved, dir.path())), None);
+        for clock in ["realtime", "device"] {
+            let exp = experiment(dir.path(), clock);
+            let why = serial(&units(&exp, &resolved, dir.path())).expect(clock);
+            assert!(why.contains("clock"), "{why}");
+            // A sweep with one wall-clock variant among virtual ones is serial too.
+            let mut mixed = units(&virt, &resolved, dir.path());
+            mixed.extend(units(&exp, &resolved, dir.path()));
+            assert!(serial(&mixed).is_some());
+        }
+    }
 }
