@@ -41,6 +41,17 @@ pub enum Cause {
         /// Speed of the tip toward the surface (m/s).
         approach_speed_m_s: f64,
     },
+    /// The dry run touched something: a measured force over the dry run's contact threshold
+    /// in hover mode, above the registered surface (the registration or the calibration is
+    /// off); the run stops.
+    DryRunContact {
+        /// Tip position (m).
+        position: [f64; 3],
+        /// The measured force (N).
+        force_n: f64,
+        /// Height of the tip above the registered surface then (m; `null` without a surface).
+        height_m: Option<f64>,
+    },
     /// The strategy produced a non-finite command.
     NonFiniteCommand,
     /// The strategy commanded an orientation that is not a rotation (a quaternion whose norm
@@ -99,6 +110,7 @@ impl Cause {
                 | Cause::SensorDropout { .. }
                 | Cause::SensorFault { .. }
                 | Cause::Hover { .. }
+                | Cause::DryRunContact { .. }
                 | Cause::NonFiniteCommand
                 | Cause::NonUnitOrientation { .. }
                 | Cause::Interrupted

@@ -90,6 +90,9 @@ pub struct PalpationReport {
     pub max_measured_force_n: f64,
     /// Set when the palpation ended the experiment (a non-finite command); recorded first.
     pub fatal: Option<CallError>,
+    /// Set when the dry run touched something: why, in words; recorded first, then the
+    /// experiment stops.
+    pub dry_run_contact: Option<String>,
     /// Largest force (norm, N) sent to the robot in wrench mode, after the safety stage.
     pub max_commanded_force_n: f64,
     /// Every control tick's input (robot state, compensated force), retract included, when
@@ -314,6 +317,20 @@ impl ControlLoop {
                 message: format!("{what}; the safety stage retracted the robot"),
                 key: None,
             });
+        let dry_run_contact = events.iter().find_map(|e| match e.cause {
+            Cause::DryRunContact {
+                force_n, height_m, ..
+            } => Some(match height_m {
+                Some(h) => format!(
+                    "the dry run touched something: {force_n:.2} N measured with the tip {:.1} mm above the registered surface; the registered surface lies about that far below the real one: check the scan, the camera extrinsic ([calibration] camera_to_base) and the tip offset; the robot was retracted",
+                    h * 1e3
+                ),
+                None => format!(
+                    "the dry run touched something: {force_n:.2} N measured; check the registration and the calibration; the robot was retracted"
+                ),
+            }),
+            _ => None,
+        });
         let mut observation = match fatal {
             Some(_) => Observation::default(),
             None => self.strategy.outcome()?,
@@ -330,6 +347,7 @@ impl ControlLoop {
             max_measured_force_n: self.safety.max_measured_force,
             max_commanded_force_n: self.safety.max_commanded_force,
             fatal,
+            dry_run_contact,
             samples: std::mem::take(&mut self.samples),
             hovered: run.hovered,
             lost_samples: self.lost_samples,

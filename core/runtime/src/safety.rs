@@ -23,7 +23,8 @@
 //!    spring and feed-forward lose their part along the motion (the damping brakes);
 //! 7. in hover mode (`[safety] mode = "hover"`, `seebelow run --dry-run`) a tip closer than
 //!    `hover_height_m` to the registered surface ends the palpation with a retract: the dry
-//!    run for hardware, which never touches the tissue.
+//!    run for hardware, which never touches the tissue; a measured force over
+//!    [`DRY_RUN_CONTACT_N`] there is a touch (`DryRunContact`), which retracts and stops the run.
 //!
 //! Every intervention is recorded with its cause (the recorder writes them to `safety.jsonl`).
 
@@ -36,6 +37,9 @@ use serde::Deserialize;
 
 /// Measured force (N) above which the tip counts as in contact for the speed limit.
 pub const CONTACT_FORCE_N: f64 = 1.0;
+/// Measured force (N) above which the dry run has touched something (ten times the noise of a
+/// 0.03 N sensor): it is stopped with a retract and the run fails.
+pub const DRY_RUN_CONTACT_N: f64 = 0.3;
 /// Limit of the tip's speed into a contact, against the measured reaction force (m/s).
 pub const PRESS_SPEED_M_S: f64 = 0.02;
 /// Damping of the braking force applied above the speed limit (N·s/m).
@@ -237,12 +241,21 @@ impl SafetyStage {
         Some((p.na() - cell.point.na()).dot(&cell.normal.na()))
     }
 
-    /// Hover mode's rule: the cause when the tip is closer to the surface than allowed.
+    /// Hover mode's rules: the cause when the tip touched something (a measured force over
+    /// [`DRY_RUN_CONTACT_N`]), or when it is closer to the surface than allowed.
     fn too_close(&self, input: &ControlInput) -> Option<Cause> {
         if !self.hovering() {
             return None;
         }
         let p = input.robot.pose.position;
+        let f = input.force.force.norm();
+        if input.force.valid != 0 && f > DRY_RUN_CONTACT_N {
+            return Some(Cause::DryRunContact {
+                position: [p.x, p.y, p.z],
+                force_n: f,
+                height_m: self.height_above_surface(&p),
+            });
+        }
         let height = self.height_above_surface(&p)?;
         (height.is_nan() || height < self.cfg.hover_height_m).then(|| Cause::Hover {
             position: [p.x, p.y, p.z],
@@ -919,6 +932,46 @@ mod tests {
         // In contact mode the same tip passes.
         let mut s = stage().with_surface(Grid::flat(10, 10, 0.002, |_, _| true));
         assert!(matches!(s.filter(&hold, &i), Verdict::Pass(_)));
+    }
+
+    #[test]
+    fn a_dry_run_that_feels_a_force_stops_wherever_the_tip_is() {
+        let cfg = SafetySection {
+            mode: SafetyMode::Hover,
+            hover_height_m: 0.01,
+            ..SafetySection::default()
+        };
+        let grid = Grid::flat(10, 10, 0.002, |_, _| true);
+        let hold = RobotCommand::hold();
+        // 25 mm above the registered surface, well over the hover height: noise passes, a touch
+        // does not.
+        let high = Vec3::new(0.01, 0.01, 0.025);
+        let mut s = SafetyStage::new(cfg.clone(), None)
+            .unwrap()
+            .with_surface(grid);
+        for f in [0.0, 0.2, DRY_RUN_CONTACT_N] {
+            assert!(
+                matches!(
+                    s.filter(&hold, &input(Vec3::new(0.0, 0.0, f), high)),
+                    Verdict::Pass(_)
+                ),
+                "{f} N"
+            );
+        }
+        let touch = input(Vec3::new(0.2, 0.0, 0.25), high);
+        assert_eq!(s.filter(&hold, &touch), Verdict::Retract);
+        match &s.events[0].cause {
+            Cause::DryRunContact {
+                force_n, height_m, ..
+            } => {
+                assert!((force_n - (0.2f64.powi(2) + 0.25f64.powi(2)).sqrt()).abs() < 1e-12);
+                assert!((height_m.unwrap() - 0.025).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(s.events[0].cause.retracts());
+        // Not a dry run: the same force is a palpation's.
+        assert!(matches!(stage().filter(&hold, &touch), Verdict::Pass(_)));
     }
 
     #[test]

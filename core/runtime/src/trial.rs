@@ -436,6 +436,7 @@ impl Trial<'_> {
         let obs = report.observation;
         let device_abort = report.device_abort();
         let fatal = report.fatal.clone();
+        let dry_run_contact = report.dry_run_contact.clone();
         let cell = report.observation.cell;
         // Queued at once (actix enqueues on `send`): the recorder writes the palpation while
         // the sampler refits, each on its own thread.
@@ -448,6 +449,13 @@ impl Trial<'_> {
         if let Some(e) = fatal {
             answer(recorded.await)?;
             return Err(e.into());
+        }
+        if let Some(cause) = dry_run_contact {
+            answer(recorded.await)?;
+            return Err(RuntimeError::Safety {
+                palpation: number,
+                cause,
+            });
         }
         if let Some(last) = abort.filter(|_| aborts_in_a_row >= limit) {
             answer(recorded.await)?;

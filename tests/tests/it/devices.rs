@@ -144,6 +144,52 @@ fn hover_mode_stops_every_approach_above_the_surface() {
 }
 
 #[test]
+fn a_dry_run_over_a_scan_20_mm_too_low_stops_at_the_first_touch() {
+    // The registered surface 20 mm below the phantom's skin (a miscalibrated camera): hovering
+    // 8 mm above it puts the tip 12 mm into the tissue, unless the touch stops it.
+    let out = tempfile::tempdir().unwrap();
+    let err = run_into(
+        "tests/configs/control-hemisphere.toml",
+        &[
+            "safety.mode=\"hover\"",
+            "safety.hover_height_m=0.008",
+            "scene.z_m=-0.02",
+            "experiment.palpations=3",
+        ],
+        out.path(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.starts_with("safety stop during palpation 0: the dry run touched something: ")
+            && err.contains("above the registered surface"),
+        "{err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&read(out.path(), "summary.json")).unwrap();
+    assert_eq!(summary["status"], "failed", "{summary}");
+    let events = safety(out.path());
+    let touch: Vec<_> = events
+        .iter()
+        .filter(|e| e["cause"] == "dry-run-contact")
+        .collect();
+    assert_eq!(touch.len(), 1, "{events:?}");
+    // Touched with the tip ≈ 20 mm above the registered surface (the skin's offset, less the
+    // indentation by the time 0.3 N is felt).
+    let h = touch[0]["height_m"].as_f64().unwrap();
+    assert!((0.015..0.0205).contains(&h), "{h}");
+    assert!(
+        events.iter().any(|e| e["cause"] == "retracted"),
+        "{events:?}"
+    );
+    // The palpation is recorded, aborted, and never pressed: under 0.5 N at any time.
+    let rows = palpations(out.path());
+    assert_eq!(rows.len(), 1);
+    assert!(rows[0].aborted && !rows[0].hit);
+    assert!(rows[0].max_force < 0.5, "{:?}", rows[0]);
+}
+
+#[test]
 fn impedance_commands_palpate_like_wrench_commands() {
     // The apex cell of the hemisphere (a hit) and a corner (a miss), once in each mode.
     let run = |mode: &str| {
