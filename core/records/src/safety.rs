@@ -41,6 +41,12 @@ pub enum Cause {
         /// Speed of the tip toward the surface (m/s).
         approach_speed_m_s: f64,
     },
+    /// The robot's own estimate of the external force on the tool (a joint-torque estimate,
+    /// independent of the force sensor) passed the hard limit.
+    ArmForceLimit {
+        /// Its norm (N).
+        force_n: f64,
+    },
     /// The dry run touched something: a measured force over the dry run's contact threshold
     /// in hover mode, above the registered surface (the registration or the calibration is
     /// off); the run stops.
@@ -106,6 +112,7 @@ impl Cause {
             self,
             Cause::RobotFault { .. }
                 | Cause::ForceLimit { .. }
+                | Cause::ArmForceLimit { .. }
                 | Cause::Workspace { .. }
                 | Cause::SensorDropout { .. }
                 | Cause::SensorFault { .. }

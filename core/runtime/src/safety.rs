@@ -26,6 +26,10 @@
 //!    run for hardware, which never touches the tissue; a measured force over
 //!    [`DRY_RUN_CONTACT_N`] there is a touch (`DryRunContact`), which retracts and stops the run.
 //!
+//! The arm's own estimate of the external force (`RobotState::wrench_ext`, independent of the
+//! force sensor) over the hard limit retracts too (`ArmForceLimit`): a stuck or disconnected
+//! sensor cannot hide a press the arm feels.
+//!
 //! Every intervention is recorded with its cause (the recorder writes them to `safety.jsonl`).
 
 use seebelow_sdk::*;
@@ -306,6 +310,11 @@ impl SafetyStage {
             return Some(Cause::SensorFault {
                 status: input.force.status,
             });
+        }
+        // A second, independent force check: the arm's own estimate (zero where it has none).
+        let arm = input.robot.wrench_ext.force.na().norm();
+        if arm.is_nan() || arm > self.cfg.hard_force_limit_n {
+            return Some(Cause::ArmForceLimit { force_n: arm });
         }
         if input.force.valid != 0 {
             self.last_valid_force_t = Some(t);
@@ -932,6 +941,24 @@ mod tests {
         // In contact mode the same tip passes.
         let mut s = stage().with_surface(Grid::flat(10, 10, 0.002, |_, _| true));
         assert!(matches!(s.filter(&hold, &i), Verdict::Pass(_)));
+    }
+
+    #[test]
+    fn the_arms_own_force_estimate_over_the_hard_limit_retracts() {
+        let mut s = stage();
+        let hold = RobotCommand::hold();
+        let mut i = input(Vec3::ZERO, Vec3::ZERO);
+        i.robot.wrench_ext.force = Vec3::new(0.0, 0.0, 14.0);
+        assert!(matches!(s.filter(&hold, &i), Verdict::Pass(_)));
+        // A stuck force sensor reads nothing while the arm feels 500 N.
+        i.robot.wrench_ext.force = Vec3::new(0.0, 0.0, 500.0);
+        assert_eq!(s.filter(&hold, &i), Verdict::Retract);
+        assert!(
+            matches!(s.events[0].cause, Cause::ArmForceLimit { force_n } if force_n == 500.0),
+            "{:?}",
+            s.events
+        );
+        assert!(s.events[0].cause.retracts());
     }
 
     #[test]

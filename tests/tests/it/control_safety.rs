@@ -87,10 +87,11 @@ fn a_lower_hard_limit_retracts_at_once_when_the_measured_force_passes_it() {
         ],
     );
     let c = causes(&events);
-    let first = events
-        .iter()
-        .find(|e| e["cause"] == "force-limit")
-        .expect("force-limit");
+    // Whichever of the two independent checks trips first: the force sensor's, or the arm's
+    // own estimate (the simulated arm's is the true contact force, the sensor's lags it).
+    let limit =
+        |e: &&serde_json::Value| e["cause"] == "force-limit" || e["cause"] == "arm-force-limit";
+    let first = events.iter().find(limit).expect("force-limit");
     assert!(first["force_n"].as_f64().unwrap() > 6.0);
     // one sample over the limit, then the retract: the overshoot is one control tick's worth
     assert!(first["force_n"].as_f64().unwrap() < 6.5, "{first}");
@@ -98,7 +99,7 @@ fn a_lower_hard_limit_retracts_at_once_when_the_measured_force_passes_it() {
     assert_retracted(&events, 0);
     let rows = palpations(out.path());
     assert!(rows[0].aborted);
-    assert!(c.iter().filter(|c| *c == "force-limit").count() >= 1);
+    assert!(events.iter().filter(limit).count() >= 1, "{c:?}");
 }
 
 #[test]
