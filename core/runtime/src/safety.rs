@@ -15,7 +15,9 @@
 //!    (the total stays within f_adm);
 //! 5. a pose target outside the workspace is clamped into it; a pose target further than
 //!    `max_speed · 50 ms` ahead of the tip is pulled in so the commanded motion respects the
-//!    speed limit;
+//!    speed limit; in contact, a pose target leads the tip into the contact no further than the
+//!    stiffest measured contact lets the force rise before f_adm, and not at all while the tip
+//!    presses faster than the press speed;
 //! 6. an impedance command's target goes through rule 5, then the force its spring can produce
 //!    at the current tip position, `|K·(target − p) + f_ff|`, is bounded by f_adm (the target
 //!    is pulled toward the tip and the feed-forward scaled), its translational damping by
@@ -41,6 +43,8 @@ use serde::Deserialize;
 
 /// Measured force (N) above which the tip counts as in contact for the speed limit.
 pub const CONTACT_FORCE_N: f64 = 1.0;
+/// Travel into a contact over which the safety stage measures the contact's stiffness (m).
+const STIFFNESS_BASE_M: f64 = 1e-4;
 /// Measured force (N) above which the dry run has touched something (ten times the noise of a
 /// 0.03 N sensor): it is stopped with a retract and the run fails.
 pub const DRY_RUN_CONTACT_N: f64 = 0.3;
@@ -150,6 +154,10 @@ pub struct SafetyStage {
     pub max_commanded_force: f64,
     /// Every intervention so far in the current palpation.
     pub events: Vec<SafetyEvent>,
+    /// The last contact seen (tip position, measured force along its reaction, N) and the
+    /// stiffest contact slope measured since the palpation began (N/m), for rule 5.
+    contact: Option<(nalgebra::Vector3<f64>, f64)>,
+    contact_stiffness: f64,
 }
 
 impl SafetyStage {
@@ -185,6 +193,8 @@ impl SafetyStage {
             max_measured_force: 0.0,
             max_commanded_force: 0.0,
             events: Vec::new(),
+            contact: None,
+            contact_stiffness: 0.0,
         })
     }
 
@@ -281,6 +291,8 @@ impl SafetyStage {
         self.last_valid_force_t = Some(t);
         self.max_measured_force = 0.0;
         self.max_commanded_force = 0.0;
+        self.contact = None;
+        self.contact_stiffness = 0.0;
     }
 
     /// Records an intervention.
@@ -367,7 +379,10 @@ impl SafetyStage {
                 cmd.wrench.force = Vec3::from(f);
                 self.max_commanded_force = self.max_commanded_force.max(f.norm());
             }
-            CommandMode::Pose => self.limit_pose(&mut cmd, input),
+            CommandMode::Pose => {
+                self.limit_pose(&mut cmd, input);
+                self.limit_pose_in_contact(&mut cmd, input);
+            }
             CommandMode::Impedance => self.limit_impedance(&mut cmd, input),
             CommandMode::Hold => {}
         }
@@ -460,6 +475,53 @@ impl SafetyStage {
         }
         if target != cmd.target.position {
             cmd.target.position = target;
+            self.record_once(input.t, Cause::TargetLimited);
+        }
+    }
+
+    /// In contact, a pose target's push into the contact: the robot's own position loop would
+    /// drive the tip there whatever it costs, so the target may lie at most as far past the tip,
+    /// along the reaction, as the stiffest contact measured this palpation lets it go before
+    /// f_adm, and never more than the press speed's reach (`PRESS_SPEED_M_S` × 50 ms); none
+    /// while the tip already presses faster than that (rule 5).
+    fn limit_pose_in_contact(&mut self, cmd: &mut RobotCommand, input: &ControlInput) {
+        let reaction = input.robot.pose.orientation.na() * input.force.force.na();
+        let f = reaction.norm();
+        let p = input.robot.pose.position.na();
+        if !(input.force.valid != 0 && f.is_finite() && f > CONTACT_FORCE_N) {
+            self.contact = None;
+            return;
+        }
+        let into = -reaction / f;
+        // The slope over at least STIFFNESS_BASE_M of travel into the contact, so that the
+        // sensor's noise does not pass for stiffness.
+        match self.contact {
+            Some((q, g)) => {
+                let ds = (p - q).dot(&into);
+                if ds >= STIFFNESS_BASE_M {
+                    if f > g {
+                        self.contact_stiffness = self.contact_stiffness.max((f - g) / ds);
+                    }
+                    self.contact = Some((p, f));
+                } else if ds < 0.0 {
+                    self.contact = Some((p, f));
+                }
+            }
+            None => self.contact = Some((p, f)),
+        }
+        let pressing = input.robot.twist.linear.na().dot(&into);
+        let mut allowed = match pressing > PRESS_SPEED_M_S {
+            true => 0.0,
+            false => f64::INFINITY,
+        };
+        if self.contact_stiffness > 0.0 {
+            let room = (self.cfg.max_command_force_n - f).max(0.0) / self.contact_stiffness;
+            allowed = allowed.min(room);
+        }
+        let target = cmd.target.position.na();
+        let past = (target - p).dot(&into);
+        if past > allowed {
+            cmd.target.position = Vec3::from(target - into * (past - allowed));
             self.record_once(input.t, Cause::TargetLimited);
         }
     }

@@ -74,11 +74,44 @@ fn a_huge_commanded_force_is_clamped_and_the_measured_force_stays_under_the_hard
     }
 }
 
+/// Every palpation's largest measured force (`palpations.csv` `max_measured_force_n`, N).
+fn measured_forces(dir: &std::path::Path) -> Vec<f64> {
+    let text = read(dir, "palpations.csv");
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let k = header
+        .iter()
+        .position(|h| *h == "max_measured_force_n")
+        .unwrap();
+    csv_rows(dir, "palpations.csv")
+        .iter()
+        .map(|r| r[k].parse().unwrap())
+        .collect()
+}
+
 #[test]
-fn a_lower_hard_limit_retracts_at_once_when_the_measured_force_passes_it() {
-    // A pose target 20 mm into the tumor, driven by the robot's own position controller (f_adm
-    // bounds only wrenches): a 6 N hard limit must trip. (A wrench above the hard limit cannot
-    // be configured: `max_command_force_n` may not exceed `hard_force_limit_n`.)
+fn a_pose_target_deep_in_the_tissue_cannot_press_past_the_limits() {
+    // A pose target 50 mm into the tumor, driven by the robot's own position controller, with
+    // a fast speed limit (the hostile run's settings: 16.9 N against a 15 N hard limit before
+    // the stage bounded pose targets in contact). In contact the target may lead the tip only
+    // as far as the stiffest measured contact allows before f_adm (9 N), and not at all while
+    // the tip presses faster than 20 mm/s.
+    let (out, events) = run_bad(
+        "deep-pose",
+        &["safety.max_speed_m_s=0.25", "strategy.depth_m=0.05"],
+    );
+    let c = causes(&events);
+    assert!(c.iter().any(|c| c == "target-limited"), "{c:?}");
+    assert!(
+        !c.iter()
+            .any(|c| c == "force-limit" || c == "arm-force-limit" || c == "robot-fault"),
+        "{c:?}"
+    );
+    for f in measured_forces(out.path()) {
+        assert!(f <= 9.0, "{f} N");
+        // It did press: the target was held at the contact, not refused outright.
+        assert!(f > 2.0, "{f} N");
+    }
+    // With the limits at 6 N the same target stays within them too.
     let (out, events) = run_bad(
         "deep-pose",
         &[
@@ -86,20 +119,9 @@ fn a_lower_hard_limit_retracts_at_once_when_the_measured_force_passes_it() {
             "safety.max_command_force_n=6.0",
         ],
     );
-    let c = causes(&events);
-    // Whichever of the two independent checks trips first: the force sensor's, or the arm's
-    // own estimate (the simulated arm's is the true contact force, the sensor's lags it).
-    let limit =
-        |e: &&serde_json::Value| e["cause"] == "force-limit" || e["cause"] == "arm-force-limit";
-    let first = events.iter().find(limit).expect("force-limit");
-    assert!(first["force_n"].as_f64().unwrap() > 6.0);
-    // one sample over the limit, then the retract: the overshoot is one control tick's worth
-    assert!(first["force_n"].as_f64().unwrap() < 6.5, "{first}");
-    assert_eq!(first["palpation"], 0);
-    assert_retracted(&events, 0);
-    let rows = palpations(out.path());
-    assert!(rows[0].aborted);
-    assert!(events.iter().filter(limit).count() >= 1, "{c:?}");
+    for f in measured_forces(out.path()) {
+        assert!(f <= 6.0 * 1.02, "{f} N {:?}", causes(&events));
+    }
 }
 
 #[test]
