@@ -235,6 +235,23 @@ enum Command {
     },
 }
 
+/// `println!` that never panics: a run whose stdout was closed (`seebelow run … | head`) goes
+/// on to finish its palpation and stop on SIGPIPE, instead of dying mid-palpation.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// `eprintln!` that never panics (a lost terminal, SIGHUP).
+macro_rules! say_err {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
 fn main() {
     // Output into a closed pipe (`seebelow schema | head`) ends the process quietly, as for
     // any Unix filter, instead of a panic on the failed write. A file-size limit (`ulimit -f`,
@@ -377,6 +394,7 @@ fn real_main() -> Result<()> {
                 });
             }
             let first = &references[0].experiment.experiment.name;
+            install_signal_handlers();
             let opts = RunOptions {
                 out_dir: run_dir.unwrap_or_else(|| PathBuf::from("runs").join(first)),
                 plugin_dirs: plugin_path,
@@ -599,7 +617,7 @@ fn emit_slurm(args: SweepArgs) -> Result<()> {
                 .with_context(|| path.display().to_string())?;
         }
     }
-    println!(
+    say!(
         "wrote {}/{{sweep.sbatch, merge.sbatch, submit.sh}}: {} shards into {}/shards; submit with {}/submit.sh",
         dir.display(),
         plan.shards,
@@ -607,6 +625,14 @@ fn emit_slurm(args: SweepArgs) -> Result<()> {
         dir.display()
     );
     Ok(())
+}
+
+/// SIGINT, SIGTERM, SIGHUP and SIGPIPE end a run, a sweep or a calibration cleanly (the current
+/// palpation finished or aborted with a retract, `interrupted`) instead of killing it.
+fn install_signal_handlers() {
+    if let Err(e) = seebelow_runtime::interrupt::install() {
+        tracing::warn!("cannot install the signal handlers: {e}");
+    }
 }
 
 fn progress_fn(total: u64) -> experiment::ProgressFn {
@@ -620,7 +646,7 @@ fn progress_fn(total: u64) -> experiment::ProgressFn {
     } else {
         Arc::new(|p: &Progress| {
             if p.palpations == p.budget || p.palpations.is_multiple_of(10) {
-                eprintln!("trial {} palpation {}/{}", p.trial, p.palpations, p.budget);
+                say_err!("trial {} palpation {}/{}", p.trial, p.palpations, p.budget);
             }
         })
     }
@@ -650,7 +676,8 @@ fn sweep_cmd(args: SweepArgs) -> Result<()> {
         .map(|v| u64::from(v.exp.experiment.trials) * u64::from(v.exp.experiment.palpations))
         .sum::<u64>()
         / u64::from(shard.count);
-    println!("sweep directory: {}", out.display());
+    say!("sweep directory: {}", out.display());
+    install_signal_handlers();
     let start = std::time::Instant::now();
     let existing = if force {
         Existing::Replace
@@ -665,7 +692,7 @@ fn sweep_cmd(args: SweepArgs) -> Result<()> {
         jobs,
         Some(progress_fn(total)),
     )?;
-    println!(
+    say!(
         "{ran} trials of {} variants in {:.1} s wall",
         variants.len(),
         start.elapsed().as_secs_f64()
@@ -674,15 +701,16 @@ fn sweep_cmd(args: SweepArgs) -> Result<()> {
         let summary = sweep::merge(std::slice::from_ref(&out))?;
         sweep::write_summary(&summary, &out)?;
         print!("{}", sweep::markdown(&summary));
-        println!("\nsummary: {}", out.join("summary.md").display());
+        say!("\nsummary: {}", out.join("summary.md").display());
     } else {
-        println!(
+        say!(
             "shard {}/{} done; combine the shards with `seebelow merge DIR... --out DIR`",
-            shard.index, shard.count
+            shard.index,
+            shard.count
         );
     }
     for f in &failures {
-        eprintln!("failed: {f}");
+        say_err!("failed: {f}");
     }
     anyhow::ensure!(failures.is_empty(), "{} trials failed", failures.len());
     Ok(())
@@ -757,13 +785,11 @@ fn run(
         existing,
         jobs,
     };
-    println!("run directory: {}", out_dir.display());
-    if let Err(e) = seebelow_runtime::interrupt::install() {
-        tracing::warn!("cannot install the SIGINT/SIGTERM handlers: {e}");
-    }
+    say!("run directory: {}", out_dir.display());
+    install_signal_handlers();
     let summary = experiment::run(&exp, &opts);
     if let Err(seebelow_runtime::RuntimeError::Interrupted { palpation }) = &summary {
-        eprintln!(
+        say_err!(
             "interrupted after {palpation} palpations (robot retracted); status = interrupted, partial results in {}",
             out_dir.display()
         );
@@ -787,7 +813,7 @@ fn run(
                 let mm = |v: [f64; 3]| {
                     format!("({:.1}, {:.1}, {:.1})", v[0] * 1e3, v[1] * 1e3, v[2] * 1e3)
                 };
-                println!(
+                say!(
                     "trial {}: tumor located ({}): centroid {} ± {} mm (base frame), top {:.1} ± {:.1} mm below the skin, extent {:.1} × {:.1} × {:.1} mm, area {:.0} mm²",
                     t.trial,
                     x.quality,
@@ -800,11 +826,11 @@ fn run(
                     x.extent_m[2] * 1e3,
                     x.area_m2 * 1e6
                 );
-                println!("  location {}: {}", x.quality, x.quality_reason);
+                say!("  location {}: {}", x.quality, x.quality_reason);
             }
-            None => println!("trial {}: no tumor located", t.trial),
+            None => say!("trial {}: no tumor located", t.trial),
         }
-        println!(
+        say!(
             "  {} palpations, {} hits, {} reconstruction points, {:.2} s palpating (clock), {} safety events",
             t.counts.palpations,
             t.counts.hits,
@@ -813,7 +839,7 @@ fn run(
             t.counts.safety_events
         );
         if let Some(e) = &t.evaluation {
-            println!(
+            say!(
                 "  located tumor surface, world frame (r = {:.1} mm): F {:.3} (P {:.3}, R {:.3}); centroid error {:.2} mm; Chamfer {:.2} mm",
                 e.radius_m * 1e3,
                 e.world.fscore,
@@ -823,7 +849,7 @@ fn run(
                 e.world.chamfer_m * 1e3
             );
             if let Some(x) = &e.exact {
-                println!(
+                say!(
                     "    exact (point to surface): F {:.3} (P {:.3}, R {:.3}); Chamfer {:.2} mm",
                     x.fscore,
                     x.precision,
@@ -831,13 +857,13 @@ fn run(
                     x.chamfer_m * 1e3
                 );
             }
-            println!(
+            say!(
                 "    centred (the paper's protocol, shape only): F {:.3}",
                 e.centred.fscore
             );
         }
         if let Some(e) = &t.evaluation_tip {
-            println!(
+            say!(
                 "  tip-centre surface (not located): world F {:.3} (P {:.3}, R {:.3}), centred {:.3}; centroid error {:.2} mm",
                 e.world.fscore,
                 e.world.precision,
@@ -857,10 +883,10 @@ fn run(
                     },
                 )
                 .collect();
-            println!("  sampler model: {}", values.join(", "));
+            say!("  sampler model: {}", values.join(", "));
         }
     }
-    println!(
+    say!(
         "done in {:.2} s wall; run directory: {}",
         summary.wall_s,
         summary.dir.display()

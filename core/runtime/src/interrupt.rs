@@ -1,5 +1,6 @@
-//! Interrupts (SIGINT, SIGTERM): the first ends the run after the current palpation, the second
-//! aborts the current palpation at once (the robot retracts), a third exits the process.
+//! Interrupts (SIGINT, SIGTERM, SIGHUP): the first ends the run after the current palpation, the
+//! second aborts the current palpation at once (the robot retracts), a third exits the process.
+//! SIGPIPE (the run's output closed) ends the run after the current palpation, however often.
 //!
 //! The level is process-wide: every trial running in the process sees it. The control loop
 //! polls it every tick, the pipeline before every palpation.
@@ -25,26 +26,54 @@ pub fn request() -> u32 {
     LEVEL.fetch_add(1, Ordering::SeqCst) + 1
 }
 
-/// Installs SIGINT and SIGTERM handlers that raise the level, printing one line each time;
-/// the third signal exits at once with status 130.
+/// Raises the interrupt level to at least [`FINISH`] without counting a repeat (what a closed
+/// output pipe does: every later write raises SIGPIPE again); returns the level.
+pub fn request_finish() -> u32 {
+    LEVEL.fetch_max(FINISH, Ordering::SeqCst).max(FINISH)
+}
+
+/// Installs the handlers: SIGINT, SIGTERM and SIGHUP (a lost terminal or ssh session) raise
+/// the level, printing one line each time, the third exits at once with status 130; SIGPIPE
+/// (the output went away: `run … | head`) finishes the current palpation and stops, however
+/// often it repeats. Nothing here fails when stderr is gone too.
 #[cfg(unix)]
 pub fn install() -> std::io::Result<()> {
-    use signal_hook::consts::{SIGINT, SIGTERM};
-    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM])?;
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGPIPE, SIGTERM};
+    use std::io::Write;
+    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP, SIGPIPE])?;
     std::thread::Builder::new()
         .name("signals".into())
         .spawn(move || {
+            let say = |line: String| {
+                let _ = writeln!(std::io::stderr(), "{line}");
+            };
+            let mut pipe_reported = false;
             for sig in signals.forever() {
-                let name = if sig == SIGINT { "SIGINT" } else { "SIGTERM" };
+                let name = match sig {
+                    SIGINT => "SIGINT",
+                    SIGTERM => "SIGTERM",
+                    SIGHUP => "SIGHUP",
+                    _ => "SIGPIPE",
+                };
+                if sig == SIGPIPE {
+                    request_finish();
+                    if !pipe_reported {
+                        pipe_reported = true;
+                        say(format!(
+                            "interrupted ({name}: the output is gone): finishing the current palpation, then stopping"
+                        ));
+                    }
+                    continue;
+                }
                 match request() {
-                    FINISH => eprintln!(
+                    FINISH => say(format!(
                         "interrupted ({name}): finishing the current palpation, then stopping; again to abort it"
-                    ),
-                    ABORT => eprintln!(
+                    )),
+                    ABORT => say(format!(
                         "interrupted ({name}) again: aborting the current palpation (retracting)"
-                    ),
+                    )),
                     _ => {
-                        eprintln!("interrupted ({name}) a third time: exiting now");
+                        say(format!("interrupted ({name}) a third time: exiting now"));
                         std::process::exit(130);
                     }
                 }

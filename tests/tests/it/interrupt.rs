@@ -209,6 +209,36 @@ fn a_second_signal_aborts_the_palpation_with_a_retract() {
 }
 
 #[test]
+fn sighup_and_sigpipe_end_the_run_cleanly_instead_of_killing_it() {
+    // A lost ssh session (SIGHUP) is an interrupt like SIGINT. A closed output pipe (SIGPIPE,
+    // raised again by every later write) finishes the palpation and stops, however often it
+    // comes: three of them do not escalate to an abort or an exit.
+    for (sig, times) in [("-HUP", 1), ("-PIPE", 3)] {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let out = tmp.path().join("run");
+        let mut child = start(&out, &[]);
+        wait_rows(&mut child, &out.join("palpations.csv"), seeded(3, 1, 6));
+        for _ in 0..times {
+            signal(&child, sig);
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let (code, stderr) = finish(child);
+        assert_eq!(code, Some(130), "{sig}: {stderr}");
+        assert!(stderr.contains("interrupted"), "{sig}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{sig}: {stderr}");
+        assert_eq!(status(&out), "interrupted", "{sig}");
+        let rows = complete_rows(&out.join("palpations.csv"));
+        assert!(rows < 24, "{sig}: {rows} palpations");
+        // The palpation under way finished: no abort was needed.
+        assert!(
+            !read(&out, "safety.jsonl").contains("\"cause\":\"interrupted\""),
+            "{sig}"
+        );
+        assert_parseable(&out);
+    }
+}
+
+#[test]
 fn sigkill_keeps_rows_parseable_and_resume_completes_every_trial() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let trials = ["--set", "experiment.trials=3"];
