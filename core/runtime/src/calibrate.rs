@@ -395,7 +395,7 @@ impl TissueCalibration {
         let table = toml::to_string(&Wrap { map: m }).unwrap_or_default();
         out += &table.replace("[map]", "[location.map]");
         out += &self.threshold_snippet();
-        out += "# The same map for the contour-following rim test (docs/control.md).\n";
+        out += "# The same map for the contour-following rim test (docs/control.md; contour-following only: a discrete-strategy experiment leaves this table out).\n";
         out += &table.replace("[map]", "[strategy.contour.rim_map]");
         out
     }
