@@ -367,7 +367,15 @@ fn real_main() -> Result<()> {
                 tilt_rad,
                 ..Default::default()
             };
-            let found = seebelow_runtime::calibrate::calibrate_sensor(&exp, &plugin_path, &plan)?;
+            install_signal_handlers();
+            let found =
+                match seebelow_runtime::calibrate::calibrate_sensor(&exp, &plugin_path, &plan) {
+                    Err(e @ seebelow_runtime::RuntimeError::CalibrationInterrupted { .. }) => {
+                        say_err!("{e}");
+                        std::process::exit(130);
+                    }
+                    other => other?,
+                };
             let snippet = found.toml_snippet(&config.display().to_string());
             emit_snippet(&snippet, out.as_deref())
         }

@@ -164,11 +164,18 @@ impl Rig {
         target: Pose,
         plan: &CalibrationPlan,
         average: bool,
+        (pose, poses): (usize, usize),
     ) -> Result<Vec<ForceSample>, RuntimeError> {
         let dt = self.clock.dt();
         let (t0, mut reached_at, mut rest) = (self.clock.now(), None, Vec::new());
         let hold_s = plan.settle_s + if average { plan.average_s } else { 0.0 };
         loop {
+            // A signal (SIGINT, SIGTERM, SIGHUP, SIGPIPE) stops the calibration where it is:
+            // in free air, so the robot holds there.
+            if crate::interrupt::level() >= crate::interrupt::FINISH {
+                self.robot.command(&RobotCommand::hold())?;
+                return Err(RuntimeError::CalibrationInterrupted { pose, poses });
+            }
             let state = self.calibration.tip_state(self.robot.state()?);
             let now = self.clock.now();
             let raw = self.sensor.read(now)?;
@@ -248,7 +255,8 @@ pub fn calibrate_sensor(
     let tilts = plan.tilts();
     let mut samples = Vec::new();
     let mut noise = Vec::new();
-    for tilt in &tilts {
+    let poses = tilts.len() + 1;
+    for (k, tilt) in tilts.iter().enumerate() {
         let orientation = (start.pose.orientation.na() * tilt).into();
         let rest = rig.hold_at(
             Pose {
@@ -257,6 +265,7 @@ pub fn calibrate_sensor(
             },
             plan,
             true,
+            (k + 1, poses),
         )?;
         if rest.is_empty() {
             return Err(internal(
@@ -269,7 +278,7 @@ pub fn calibrate_sensor(
         noise.push((z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / z.len() as f64).sqrt());
         samples.extend(rest);
     }
-    rig.hold_at(start.pose, plan, false)?;
+    rig.hold_at(start.pose, plan, false, (poses, poses))?;
     rig.robot.command(&RobotCommand::hold())?;
     let sensing = gravity::calibrate(&samples, exp.sensing.gravity_m_s2)
         .map_err(|e| internal(format!("calibration: {e}")))?;

@@ -323,6 +323,17 @@ pub enum RuntimeError {
         /// Why.
         message: String,
     },
+    /// A signal stopped `calibrate-sensor`; the robot was told to hold where it was (in free
+    /// air, where the calibration moves it).
+    #[error(
+        "calibrate-sensor interrupted (signal) at pose {pose} of {poses}; the robot holds where it was"
+    )]
+    CalibrationInterrupted {
+        /// The pose it was moving to or resting at (1-based).
+        pose: usize,
+        /// Poses in the plan.
+        poses: usize,
+    },
     /// A calibration move was refused before the arm moved.
     #[error("calibrate-sensor --{key}: {message}")]
     Plan {

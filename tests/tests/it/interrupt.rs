@@ -239,6 +239,39 @@ fn sighup_and_sigpipe_end_the_run_cleanly_instead_of_killing_it() {
 }
 
 #[test]
+fn a_signal_stops_calibrate_sensor_with_the_robot_holding() {
+    // On the real-time clock the five poses take several seconds; SIGINT during the first.
+    let child = Command::new(bin())
+        .arg("calibrate-sensor")
+        .arg(path("configs/sim-hemisphere.toml"))
+        .args(["--set", "experiment.clock=\"realtime\""])
+        .current_dir(root())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn seebelow");
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(
+        Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status()
+            .expect("kill")
+            .success()
+    );
+    let started = Instant::now();
+    let (code, stderr) = finish(child);
+    assert!(started.elapsed() < Duration::from_secs(2), "{stderr}");
+    assert_eq!(code, Some(130), "{stderr}");
+    assert!(
+        stderr.contains("calibrate-sensor interrupted (signal) at pose ")
+            && stderr.contains("the robot holds where it was"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
 fn sigkill_keeps_rows_parseable_and_resume_completes_every_trial() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let trials = ["--set", "experiment.trials=3"];
