@@ -460,6 +460,9 @@ pub struct Palpation {
     off_tumor: u32,
     begun: u64,
     wall: Wall,
+    /// With `rim_map`: the deepest column the tumor test calls tumor, the map's inversion of
+    /// `(d_thres, f_thres)` (m), fixed by the configs.
+    rim_limit: Option<f64>,
     /// The free-air reading at rest before the descent.
     tare: Tare,
     /// Its mean and standard deviation (N), once measured.
@@ -551,7 +554,13 @@ impl Palpation {
         if let Some(c) = &contour {
             c.validate()?;
         }
+        let rim_limit = contour
+            .as_ref()
+            .and_then(|c| c.rim_map.as_ref())
+            .and_then(|m| m.invert(probe.depth_threshold_m, probe.force_threshold_n))
+            .map(|i| i.column_m);
         Ok(Self {
+            rim_limit,
             probe,
             contour,
             phase: Phase::Idle,
@@ -1017,8 +1026,7 @@ impl Palpation {
                 return None;
             }
             let here = map.invert(d, f_z)?.column_m;
-            let limit = map.invert(self.probe.depth_threshold_m, f_t)?.column_m;
-            return Some(here < limit);
+            return Some(here < self.rim_limit?);
         }
         let Some(fit) = self.fit.filter(|_| cfg.rim_aware) else {
             return Some(true);

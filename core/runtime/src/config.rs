@@ -95,21 +95,16 @@ pub const RERUN_SUPPORTED: bool = cfg!(feature = "rerun");
 pub const NO_RERUN: &str = "this seebelow was built without Rerun support; rebuild with `cargo build --release -p seebelow-cli --features rerun`";
 
 /// The discrete probe's tumor test as the strategy runs it: `[strategy.probe]`
-/// `force_threshold_n` and `depth_threshold_m`, each defaulting to the palpation strategy's.
+/// `force_threshold_n` and `depth_threshold_m`, the palpation strategy's defaults where unset
+/// (or where the table is not the palpation strategy's, which its plugin then refuses).
 fn tumor_test(strategy: Option<&RoleTable>) -> crate::locate::TumorTest {
-    let default = seebelow_control::palpation::ProbeConfig::default();
-    let probe = strategy
+    let probe: seebelow_control::palpation::ProbeConfig = strategy
         .and_then(|t| t.config.get("probe"))
-        .and_then(|p| p.as_table());
-    let value = |key: &str, d: f64| {
-        probe
-            .and_then(|p| p.get(key))
-            .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
-            .unwrap_or(d)
-    };
+        .and_then(|p| p.clone().try_into().ok())
+        .unwrap_or_default();
     crate::locate::TumorTest {
-        force_threshold_n: value("force_threshold_n", default.force_threshold_n),
-        depth_threshold_m: value("depth_threshold_m", default.depth_threshold_m),
+        force_threshold_n: probe.force_threshold_n,
+        depth_threshold_m: probe.depth_threshold_m,
     }
 }
 

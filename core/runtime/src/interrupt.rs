@@ -27,9 +27,9 @@ pub fn request() -> u32 {
 }
 
 /// Raises the interrupt level to at least [`FINISH`] without counting a repeat (what a closed
-/// output pipe does: every later write raises SIGPIPE again); returns the level.
-pub fn request_finish() -> u32 {
-    LEVEL.fetch_max(FINISH, Ordering::SeqCst).max(FINISH)
+/// output pipe does: every later write raises SIGPIPE again).
+pub fn request_finish() {
+    LEVEL.fetch_max(FINISH, Ordering::SeqCst);
 }
 
 /// Installs the handlers: SIGINT, SIGTERM and SIGHUP (a lost terminal or ssh session) raise

@@ -1095,8 +1095,8 @@ mod tests {
         hit
     }
 
-    #[test]
-    fn under_the_map_a_contact_that_fails_the_tumor_test_is_not_located() {
+    /// The map calibrated on [`hertz`] tissue over plates 6, 9, 13, 18 and 29 mm deep.
+    fn hertz_map() -> seebelow_tissue::MapCalibration {
         let refs: Vec<seebelow_tissue::ReferenceCurve> = [0.006, 0.009, 0.013, 0.018, 0.029]
             .iter()
             .map(|&h| {
@@ -1107,9 +1107,12 @@ mod tests {
                 }
             })
             .collect();
-        let map = TissueMap::calibrate(&refs, &Default::default())
-            .unwrap()
-            .map;
+        TissueMap::calibrate(&refs, &Default::default()).unwrap()
+    }
+
+    #[test]
+    fn under_the_map_a_contact_that_fails_the_tumor_test_is_not_located() {
+        let map = hertz_map().map;
         // The test: tumor where 4 N is reached within the 15 mm column's indentation at 4 N,
         // so the deepest column it calls tumor is 15 mm (to the map's interpolation error).
         let f_t = 4.0;
@@ -1151,17 +1154,7 @@ mod tests {
 
     #[test]
     fn the_map_locates_a_law_it_was_not_built_from_and_tells_another_tissue() {
-        let refs: Vec<seebelow_tissue::ReferenceCurve> = [0.006, 0.009, 0.013, 0.018, 0.029]
-            .iter()
-            .map(|&h| {
-                let hit = pressed(0.0, h, 6.0, &hertz);
-                seebelow_tissue::ReferenceCurve {
-                    depth_m: h,
-                    samples: hit.curve.iter().map(|&(s, f)| (s + 0.0025, f)).collect(),
-                }
-            })
-            .collect();
-        let cal = TissueMap::calibrate(&refs, &Default::default()).unwrap();
+        let cal = hertz_map();
         let sec = LocationSection {
             method: LocateMethod::Map,
             map: Some(cal.map.clone()),

@@ -43,6 +43,14 @@ use serde::Deserialize;
 
 /// Measured force (N) above which the tip counts as in contact for the speed limit.
 pub const CONTACT_FORCE_N: f64 = 1.0;
+/// The measured reaction force (base frame, N) and its norm when the tip is in contact: a
+/// valid, finite sample above [`CONTACT_FORCE_N`].
+fn in_contact(input: &ControlInput) -> Option<(nalgebra::Vector3<f64>, f64)> {
+    let reaction = input.robot.pose.orientation.na() * input.force.force.na();
+    let f = reaction.norm();
+    (input.force.valid != 0 && f.is_finite() && f > CONTACT_FORCE_N).then_some((reaction, f))
+}
+
 /// Travel into a contact over which the safety stage measures the contact's stiffness (m).
 const STIFFNESS_BASE_M: f64 = 1e-4;
 /// Measured force (N) above which the dry run has touched something (ten times the noise of a
@@ -436,9 +444,7 @@ impl SafetyStage {
         }
         // In contact, the speed into the contact (against the measured reaction force) is
         // limited much more, so that the tip cannot hit a stiff inclusion hard.
-        let reaction = input.robot.pose.orientation.na() * input.force.force.na();
-        let fr = reaction.norm();
-        if input.force.valid != 0 && fr > CONTACT_FORCE_N && fr.is_finite() {
+        if let Some((reaction, fr)) = in_contact(input) {
             let out = reaction / fr;
             let pressing = -v.dot(&out);
             if pressing > PRESS_SPEED_M_S {
@@ -485,13 +491,11 @@ impl SafetyStage {
     /// f_adm, and never more than the press speed's reach (`PRESS_SPEED_M_S` × 50 ms); none
     /// while the tip already presses faster than that (rule 5).
     fn limit_pose_in_contact(&mut self, cmd: &mut RobotCommand, input: &ControlInput) {
-        let reaction = input.robot.pose.orientation.na() * input.force.force.na();
-        let f = reaction.norm();
         let p = input.robot.pose.position.na();
-        if !(input.force.valid != 0 && f.is_finite() && f > CONTACT_FORCE_N) {
+        let Some((reaction, f)) = in_contact(input) else {
             self.contact = None;
             return;
-        }
+        };
         let into = -reaction / f;
         // The slope over at least STIFFNESS_BASE_M of travel into the contact, so that the
         // sensor's noise does not pass for stiffness.
@@ -539,9 +543,7 @@ impl SafetyStage {
         if v.norm() > self.cfg.max_speed_m_s {
             against.push((v.normalize(), v.norm(), self.cfg.max_speed_m_s));
         }
-        let reaction = input.robot.pose.orientation.na() * input.force.force.na();
-        let fr = reaction.norm();
-        if input.force.valid != 0 && fr > CONTACT_FORCE_N && fr.is_finite() {
+        if let Some((reaction, fr)) = in_contact(input) {
             let into = -reaction / fr;
             let pressing = v.dot(&into);
             if pressing > PRESS_SPEED_M_S {

@@ -218,9 +218,8 @@ impl OscGoal {
     /// Finite position and orientation (the quaternion itself: a NaN one has no axis, and its
     /// axis-angle would read as the identity), finite non-negative stiffnesses.
     fn is_sendable(&self) -> bool {
-        let q = self.orientation.quaternion().coords;
-        let unit = (q.norm() - 1.0).abs() <= 1e-6;
-        unit && self.position.iter().chain(q.iter()).all(|v| v.is_finite())
+        Quat::from(self.orientation).is_unit()
+            && self.position.iter().all(|v| v.is_finite())
             && self
                 .stiffness
                 .iter()

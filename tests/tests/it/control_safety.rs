@@ -42,6 +42,16 @@ fn assert_retracted(events: &[serde_json::Value], palpation: u64) {
     assert!(r[0]["to"][2].as_f64().unwrap() > r[0]["from"][2].as_f64().unwrap() + 0.019);
 }
 
+/// The run stopped after its first palpation, which is recorded as aborted, with status
+/// `failed`.
+fn assert_failed_after_one_aborted_palpation(dir: &std::path::Path) {
+    let rows = palpations(dir);
+    assert_eq!(rows.len(), 1);
+    assert!(rows[0].aborted);
+    let summary: serde_json::Value = serde_json::from_str(&read(dir, "summary.json")).unwrap();
+    assert_eq!(summary["status"], "failed");
+}
+
 #[test]
 fn a_huge_commanded_force_is_clamped_and_the_measured_force_stays_under_the_hard_limit() {
     // 1000 N straight down onto the tumor's apex, then onto healthy tissue (a corner).
@@ -160,12 +170,7 @@ fn a_nan_command_retracts_then_stops_the_run_with_the_palpation_recorded() {
         "{c:?}"
     );
     assert_retracted(&events, 0);
-    let rows = palpations(out.path());
-    assert_eq!(rows.len(), 1);
-    assert!(rows[0].aborted);
-    let summary: serde_json::Value =
-        serde_json::from_str(&read(out.path(), "summary.json")).unwrap();
-    assert_eq!(summary["status"], "failed");
+    assert_failed_after_one_aborted_palpation(out.path());
 }
 
 #[test]
@@ -194,12 +199,7 @@ fn an_orientation_that_is_not_a_rotation_never_reaches_the_arm() {
         assert_eq!(bad.len(), 1, "{behaviour}: {events:?}");
         assert!((bad[0]["norm"].as_f64().unwrap() - norm).abs() < 1e-12);
         assert_retracted(&events, 0);
-        let rows = palpations(out.path());
-        assert_eq!(rows.len(), 1);
-        assert!(rows[0].aborted);
-        let summary: serde_json::Value =
-            serde_json::from_str(&read(out.path(), "summary.json")).unwrap();
-        assert_eq!(summary["status"], "failed");
+        assert_failed_after_one_aborted_palpation(out.path());
         // The simulated arm never saw a bad command (it would have faulted: BAD_COMMAND).
         assert!(
             !causes(&events).iter().any(|c| c == "robot-fault"),
